@@ -1,0 +1,116 @@
+//! Exact AC power flow: the ground truth for every executed command.
+//!
+//! Two solvers of the same equations (eq. 7–10): [`NewtonRaphson`], the general polar method on
+//! the bus admittance matrix (PYPOWER's `newtonpf`), and [`RadialSweep`], a backward/forward
+//! current sweep for radial feeders, the hot path. Both stop when the largest active or reactive
+//! power mismatch is below [`TOLERANCE_PU`] and return an error rather than an unconverged state.
+
+mod newton;
+mod sweep;
+
+pub use newton::NewtonRaphson;
+pub use sweep::RadialSweep;
+
+use crate::error::Result;
+use crate::network::Network;
+
+/// Largest allowed |ΔP| or |ΔQ| at any bus, p.u. of the system base.
+pub const TOLERANCE_PU: f64 = 1e-9;
+/// Iteration caps: Newton converges quadratically, the sweep linearly.
+pub const NEWTON_MAX_IT: usize = 20;
+pub const SWEEP_MAX_IT: usize = 200;
+
+/// Net power injected at each bus (generation minus load), MW and MVAr, by internal bus index.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Injections {
+    pub p_mw: Vec<f64>,
+    pub q_mvar: Vec<f64>,
+}
+
+impl Injections {
+    /// The case's own loads, scaled: the base case of `runpf` when `scale` is 1.
+    pub fn from_loads(net: &Network, scale: f64) -> Self {
+        Injections {
+            p_mw: net.buses.iter().map(|b| -b.pd_mw * scale).collect(),
+            q_mvar: net.buses.iter().map(|b| -b.qd_mvar * scale).collect(),
+        }
+    }
+
+    /// Adds generation at an internal bus index.
+    pub fn add(&mut self, bus: usize, p_mw: f64, q_mvar: f64) {
+        self.p_mw[bus] += p_mw;
+        self.q_mvar[bus] += q_mvar;
+    }
+}
+
+/// A converged operating point.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Solution {
+    pub vm_pu: Vec<f64>,
+    pub va_rad: Vec<f64>,
+    pub iterations: usize,
+    /// Largest |ΔP|, |ΔQ| at the returned state, p.u.
+    pub mismatch_pu: f64,
+    /// Power delivered by the substation (the slack generator): P_r of eq. 1.
+    pub slack_p_mw: f64,
+    pub slack_q_mvar: f64,
+    /// Series losses, Σ r·|I|² over in-service branches.
+    pub loss_mw: f64,
+}
+
+impl Solution {
+    pub fn min_vm(&self) -> (usize, f64) {
+        extreme(&self.vm_pu, |a, b| a < b)
+    }
+    pub fn max_vm(&self) -> (usize, f64) {
+        extreme(&self.vm_pu, |a, b| a > b)
+    }
+}
+
+fn extreme(v: &[f64], better: impl Fn(f64, f64) -> bool) -> (usize, f64) {
+    let mut best = (0, v[0]);
+    for (i, &x) in v.iter().enumerate().skip(1) {
+        if better(x, best.1) {
+            best = (i, x);
+        }
+    }
+    best
+}
+
+/// Which solver to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    Newton,
+    #[default]
+    Sweep,
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "newton" | "nr" => Ok(Method::Newton),
+            "sweep" | "bfs" => Ok(Method::Sweep),
+            _ => Err(format!("unknown power-flow method '{s}' (newton or sweep)")),
+        }
+    }
+}
+
+/// A solver with its buffers set up for one network, reused call after call.
+pub trait PowerFlowSolver {
+    fn solve_into(&mut self, inj: &Injections, out: &mut Solution) -> Result<()>;
+
+    fn solve(&mut self, inj: &Injections) -> Result<Solution> {
+        let mut out = Solution::default();
+        self.solve_into(inj, &mut out)?;
+        Ok(out)
+    }
+}
+
+/// One-shot power flow with the chosen method.
+pub fn run(net: &Network, inj: &Injections, method: Method) -> Result<Solution> {
+    match method {
+        Method::Newton => NewtonRaphson::new(net).solve(inj),
+        Method::Sweep => RadialSweep::new(net)?.solve(inj),
+    }
+}
