@@ -6,6 +6,7 @@
 //! the models is re-derived elsewhere.
 
 pub mod error;
+pub mod ess;
 pub mod matpower;
 pub mod network;
 pub mod powerflow;
