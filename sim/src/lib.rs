@@ -5,15 +5,20 @@
 //! dispatch MDP of Section II.B ([`env`]). Everything else in the workspace calls these; none of
 //! the models is re-derived elsewhere.
 
+pub mod env;
 pub mod error;
 pub mod ess;
 pub mod matpower;
 pub mod network;
 pub mod powerflow;
+pub mod scenario;
+pub mod timeseries;
 pub mod ybus;
 
 pub use error::{Result, SimError};
+pub use env::Env;
 pub use network::Network;
+pub use scenario::{PeriodName, Scenario};
 
 /// The workspace's `data/` folder (networks and time series), found from this crate's location
 /// at build time so tests and binaries run from any working directory.

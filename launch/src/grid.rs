@@ -1,0 +1,194 @@
+//! Grid-only subcommands: `pf`, `uncontrolled`, `stress`.
+
+use crate::args::{apply_injections, Inject};
+use anyhow::{Context, Result};
+use sa2co_sim::env::{full_charge_stress, rollout, RunSummary, StressTest};
+use sa2co_sim::powerflow::{self, Injections, Method};
+use sa2co_sim::{Env, Network, PeriodName, Scenario};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub struct PfArgs {
+    /// MATPOWER case file (.m).
+    case: PathBuf,
+    /// Multiplies every bus load.
+    #[arg(long, default_value_t = 1.0)]
+    load_scale: f64,
+    /// Generation added at a bus: BUS=P_MW[,Q_MVAR] (repeatable).
+    #[arg(long = "inject")]
+    inject: Vec<Inject>,
+    /// newton (general) or sweep (radial feeders).
+    #[arg(long, default_value = "newton")]
+    method: Method,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Serialize)]
+struct BusRow {
+    bus: usize,
+    vm_pu: f64,
+    va_deg: f64,
+}
+
+#[derive(Serialize)]
+struct PfReport {
+    case: String,
+    method: &'static str,
+    buses: Vec<BusRow>,
+    slack_p_mw: f64,
+    slack_q_mvar: f64,
+    loss_kw: f64,
+    iterations: usize,
+    mismatch_pu: f64,
+    conversions: Vec<String>,
+    solve_us: f64,
+}
+
+pub fn pf(a: PfArgs) -> Result<()> {
+    let net = Network::from_file(&a.case)?;
+    anyhow::ensure!(a.load_scale.is_finite() && a.load_scale >= 0.0, "--load-scale must be a non-negative number, got {}", a.load_scale);
+    let mut inj = Injections::from_loads(&net, a.load_scale);
+    apply_injections(&net, &mut inj, &a.inject)?;
+    let t0 = Instant::now();
+    let s = powerflow::run(&net, &inj, a.method)?;
+    let solve_us = t0.elapsed().as_secs_f64() * 1e6;
+    let rep = PfReport {
+        case: net.name.clone(),
+        method: match a.method {
+            Method::Newton => "newton",
+            Method::Sweep => "sweep",
+        },
+        buses: net.buses.iter().enumerate().map(|(i, b)| BusRow { bus: b.id, vm_pu: s.vm_pu[i], va_deg: s.va_rad[i].to_degrees() }).collect(),
+        slack_p_mw: s.slack_p_mw,
+        slack_q_mvar: s.slack_q_mvar,
+        loss_kw: s.loss_mw * 1e3,
+        iterations: s.iterations,
+        mismatch_pu: s.mismatch_pu,
+        conversions: net.conversions.clone(),
+        solve_us,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&rep)?);
+        return Ok(());
+    }
+    println!("{} ({} buses), {} power flow", rep.case, net.n_bus(), rep.method);
+    for c in &rep.conversions {
+        println!("  units: {c}");
+    }
+    println!("{:>5} {:>10} {:>10}", "bus", "|V| p.u.", "angle deg");
+    for b in &rep.buses {
+        println!("{:>5} {:>10.5} {:>10.4}", b.bus, b.vm_pu, b.va_deg);
+    }
+    let (imin, vmin) = s.min_vm();
+    println!("slack P {:.4} MW, Q {:.4} MVAr; losses {:.2} kW", rep.slack_p_mw, rep.slack_q_mvar, rep.loss_kw);
+    println!("min |V| {:.5} p.u. at bus {}; converged in {} iterations (mismatch {:.1e} p.u.)", vmin, net.buses[imin].id, rep.iterations, rep.mismatch_pu);
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct ScenarioArgs {
+    /// Scenario file (TOML), e.g. scenarios/ieee33.toml.
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// train or test.
+    #[arg(long, default_value = "test")]
+    pub period: PeriodName,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl ScenarioArgs {
+    pub fn load(&self) -> Result<Scenario> {
+        Scenario::load(&self.scenario).with_context(|| format!("loading scenario {}", self.scenario.display()))
+    }
+}
+
+#[derive(clap::Args)]
+pub struct UncontrolledArgs {
+    #[command(flatten)]
+    sc: ScenarioArgs,
+}
+
+#[derive(Serialize)]
+struct PeriodReport<T: Serialize> {
+    scenario: String,
+    period: String,
+    first_day: String,
+    last_day: String,
+    vmin_pu: f64,
+    vmax_pu: f64,
+    /// Empty cells filled by interpolation in this period's data window.
+    filled: Vec<String>,
+    #[serde(flatten)]
+    result: T,
+}
+
+fn report<T: Serialize>(sc: &Scenario, env: &Env, which: PeriodName, result: T) -> PeriodReport<T> {
+    let p = sc.period(which);
+    PeriodReport {
+        scenario: sc.name.clone(),
+        period: which.to_string(),
+        first_day: p.first.to_string(),
+        last_day: p.last.to_string(),
+        vmin_pu: sc.limits.vmin_pu,
+        vmax_pu: sc.limits.vmax_pu,
+        filled: env.profile().window.filled.iter().map(|f| format!("{} {} (line {}) = {:.2}", f.column, f.time.format("%Y-%m-%dT%H:%MZ"), f.line, f.value)).collect(),
+        result,
+    }
+}
+
+fn print_header<T: Serialize>(r: &PeriodReport<T>) {
+    println!("{} / {} period {} .. {} (limits {:.3} .. {:.3} p.u.)", r.scenario, r.period, r.first_day, r.last_day, r.vmin_pu, r.vmax_pu);
+    for f in &r.filled {
+        println!("  filled by linear interpolation: {f}");
+    }
+}
+
+pub fn uncontrolled(a: UncontrolledArgs) -> Result<()> {
+    let sc = a.sc.load()?;
+    let mut env = Env::new(&sc, a.sc.period)?;
+    let idle = vec![0.0; sc.ess.len()];
+    let sum: RunSummary = rollout(&mut env, |_| idle.clone())?;
+    let r = report(&sc, &env, a.sc.period, sum);
+    if a.sc.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(());
+    }
+    print_header(&r);
+    let s = &r.result;
+    println!("  ESS idle for {} hours ({} days)", s.steps, s.days);
+    println!("  cost {:.2} GBP/day (total {:.2} GBP)", s.cost_per_day_gbp, s.total_cost_gbp);
+    println!("  voltage range {:.4} .. {:.4} p.u.; {} hours with a bus outside limits ({} bus-hours)", s.min_vm_pu, s.max_vm_pu, s.hours_outside_limits, s.violations);
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct StressArgs {
+    #[command(flatten)]
+    sc: ScenarioArgs,
+    /// Hour of the day (UTC, 0-23) at which every ESS charges at full power.
+    #[arg(long, default_value_t = 18)]
+    hour: usize,
+}
+
+pub fn stress(a: StressArgs) -> Result<()> {
+    anyhow::ensure!(a.hour < 24, "--hour must be 0..23, got {}", a.hour);
+    let sc = a.sc.load()?;
+    let mut env = Env::new(&sc, a.sc.period)?;
+    let st: StressTest = full_charge_stress(&mut env, a.hour)?;
+    let r = report(&sc, &env, a.sc.period, st);
+    if a.sc.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(());
+    }
+    print_header(&r);
+    let s = &r.result;
+    println!("  every ESS charging at full power at {:02}:00 UTC, feeder otherwise idle:", s.hour_utc);
+    println!("  {} of {} days put a bus outside the limits; lowest |V| {:.4} p.u.", s.days_outside_limits, s.days, s.min_vm_pu);
+    Ok(())
+}

@@ -1,0 +1,31 @@
+//! `sa2co`: the command line. Each subcommand is a thin layer over the library crates.
+
+mod args;
+mod grid;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "sa2co", version, about = "Safe, economical real-time ESS dispatch in distribution networks (SA2CO)")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// AC power flow of a MATPOWER case, like MATPOWER's runpf.
+    Pf(grid::PfArgs),
+    /// A whole period with every ESS idle: cost per day, voltage range, hours outside limits.
+    Uncontrolled(grid::UncontrolledArgs),
+    /// Days on which charging every ESS at full power at one hour breaks a voltage limit.
+    Stress(grid::StressArgs),
+}
+
+fn main() -> anyhow::Result<()> {
+    match Cli::parse().cmd {
+        Cmd::Pf(a) => grid::pf(a),
+        Cmd::Uncontrolled(a) => grid::uncontrolled(a),
+        Cmd::Stress(a) => grid::stress(a),
+    }
+}

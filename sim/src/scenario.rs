@@ -1,0 +1,339 @@
+//! Scenarios: a network, its devices, limits, tariffs and data periods, read from TOML.
+//!
+//! Paths inside a scenario are relative to the scenario file. Device ratings are written in kW
+//! and kWh (as in the paper's Table I) and held in MW and MWh.
+
+use crate::error::{read_file, Result, SimError};
+use crate::ess::EssParams;
+use crate::network::Network;
+use crate::timeseries::{day_start, Column, GbSeries, Window};
+use chrono::{DateTime, NaiveDate, Utc};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// Hours of price look-ahead in the observation (eq. 12: the present price and 23 more).
+pub const PRICE_HORIZON: usize = 24;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    name: String,
+    network: PathBuf,
+    series: PathBuf,
+    limits: Limits,
+    scaling: Scaling,
+    tariff: Tariff,
+    reward: RewardParams,
+    periods: Periods,
+    ess_defaults: EssDefaults,
+    ess: Vec<EssEntry>,
+    #[serde(default)]
+    wt: Vec<UnitEntry>,
+    #[serde(default)]
+    pv: Vec<UnitEntry>,
+}
+
+/// Voltage limits of eq. 11, p.u., on every bus except the slack.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    pub vmin_pu: f64,
+    pub vmax_pu: f64,
+}
+
+impl Limits {
+    /// Number of buses outside [vmin, vmax]: the frequency δ of eq. 14 counts these.
+    pub fn violations(&self, vm: &[f64]) -> usize {
+        vm.iter().filter(|&&v| v < self.vmin_pu || v > self.vmax_pu).count()
+    }
+
+    /// Largest distance outside the limits, p.u. (0 when inside).
+    pub fn worst_violation(&self, vm: &[f64]) -> f64 {
+        vm.iter().map(|&v| (self.vmin_pu - v).max(v - self.vmax_pu).max(0.0)).fold(0.0, f64::max)
+    }
+}
+
+/// How the GB shapes become bus powers. `peak` is the column's maximum over the whole series file.
+///
+/// bus load(t) = nominal Pd, Qd × load_scale × load_mw(t) / peak(load_mw);
+/// WT(t) = rating × wind_mw(t) / peak(wind_mw); PV(t) = rating × solar_mw(t) / peak(solar_mw);
+/// WT and PV at unity power factor.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scaling {
+    pub load_scale: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Tariff {
+    /// C_r of eq. 1: the constant price of power drawn at the grid connection, £/MWh.
+    pub grid_price_gbp_per_mwh: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardParams {
+    /// C_W of eq. 14, £.
+    pub cost_scale_gbp: f64,
+    /// δ of eq. 14 per bus outside its voltage limits.
+    pub violation_penalty: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Periods {
+    train: DateRange,
+    test: DateRange,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DateRange {
+    start: String,
+    end: String,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EssDefaults {
+    soe_min: f64,
+    soe_max: f64,
+    soe_init: f64,
+    eta_ch: f64,
+    eta_dis: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EssEntry {
+    name: String,
+    bus: usize,
+    p_max_kw: f64,
+    e_kwh: f64,
+    soe_min: Option<f64>,
+    soe_max: Option<f64>,
+    soe_init: Option<f64>,
+    eta_ch: Option<f64>,
+    eta_dis: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct UnitEntry {
+    name: String,
+    bus: usize,
+    rating_kw: f64,
+}
+
+/// A wind turbine or PV plant: a rated source following the GB shape.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unit {
+    pub name: String,
+    /// External bus number.
+    pub bus: usize,
+    pub rating_mw: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PeriodName {
+    Train,
+    Test,
+}
+
+impl std::str::FromStr for PeriodName {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "train" => Ok(PeriodName::Train),
+            "test" => Ok(PeriodName::Test),
+            _ => Err(format!("unknown period '{s}' (train or test)")),
+        }
+    }
+}
+
+impl std::fmt::Display for PeriodName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            PeriodName::Train => "train",
+            PeriodName::Test => "test",
+        })
+    }
+}
+
+/// Whole UTC days, first and last inclusive.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Period {
+    pub first: NaiveDate,
+    pub last: NaiveDate,
+}
+
+impl Period {
+    pub fn start(&self) -> DateTime<Utc> {
+        day_start(self.first)
+    }
+    pub fn days(&self) -> usize {
+        (self.last - self.first).num_days() as usize + 1
+    }
+    pub fn hours(&self) -> usize {
+        24 * self.days()
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub file: String,
+    pub name: String,
+    pub network: Network,
+    pub series: GbSeries,
+    pub limits: Limits,
+    pub scaling: Scaling,
+    pub tariff: Tariff,
+    pub reward: RewardParams,
+    pub train: Period,
+    pub test: Period,
+    pub ess: Vec<EssParams>,
+    pub wt: Vec<Unit>,
+    pub pv: Vec<Unit>,
+}
+
+/// Per-hour shapes for one period, already scaled: what the environment reads each step.
+#[derive(Debug, Clone)]
+pub struct Profile {
+    pub period: Period,
+    /// Load multiplier on the case's nominal Pd/Qd, per hour (length hours + 23).
+    pub load_factor: Vec<f64>,
+    /// Per-unit-of-rating WT and PV output, per hour.
+    pub wind_factor: Vec<f64>,
+    pub solar_factor: Vec<f64>,
+    /// C_e(t), £/MWh.
+    pub price: Vec<f64>,
+    /// Cells filled by interpolation inside this window.
+    pub window: Window,
+}
+
+impl Profile {
+    pub fn hours(&self) -> usize {
+        self.period.hours()
+    }
+}
+
+impl Scenario {
+    pub fn load(path: &Path) -> Result<Self> {
+        let file = path.display().to_string();
+        let err = |msg: String| SimError::Scenario { file: file.clone(), msg };
+        let text = read_file(path)?;
+        let raw: ScenarioFile = toml::from_str(&text).map_err(|e| err(e.to_string()))?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let network = Network::from_file(&dir.join(&raw.network))?;
+        let series = GbSeries::from_file(&dir.join(&raw.series))?;
+
+        let l = raw.limits;
+        if !(l.vmin_pu > 0.5 && l.vmin_pu < l.vmax_pu && l.vmax_pu < 1.5) {
+            return Err(err(format!("limits: need 0.5 < vmin_pu < vmax_pu < 1.5, got vmin_pu={} vmax_pu={}", l.vmin_pu, l.vmax_pu)));
+        }
+        let positive = |v: f64, what: &str| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(format!("{what} must be positive, got {v}"))) };
+        positive(raw.scaling.load_scale, "scaling.load_scale")?;
+        positive(raw.reward.cost_scale_gbp, "reward.cost_scale_gbp")?;
+        if !(raw.reward.violation_penalty >= 0.0) {
+            return Err(err(format!("reward.violation_penalty must be >= 0, got {}", raw.reward.violation_penalty)));
+        }
+        if !raw.tariff.grid_price_gbp_per_mwh.is_finite() {
+            return Err(err("tariff.grid_price_gbp_per_mwh must be a finite number".into()));
+        }
+        let check_bus = |what: &str, name: &str, bus: usize| -> Result<()> {
+            match network.bus_index(bus) {
+                None => Err(err(format!("{what} '{name}': bus {bus} is not in {} (buses are numbered 1..{})", network.file, network.n_bus()))),
+                Some(i) if i == network.slack => Err(err(format!("{what} '{name}': bus {bus} is the slack bus"))),
+                Some(_) => Ok(()),
+            }
+        };
+        let d = &raw.ess_defaults;
+        let mut ess = Vec::new();
+        for e in &raw.ess {
+            check_bus("ess", &e.name, e.bus)?;
+            let p = EssParams {
+                name: e.name.clone(),
+                bus: e.bus,
+                p_max_mw: e.p_max_kw / 1e3,
+                e_mwh: e.e_kwh / 1e3,
+                soe_min: e.soe_min.unwrap_or(d.soe_min),
+                soe_max: e.soe_max.unwrap_or(d.soe_max),
+                soe_init: e.soe_init.unwrap_or(d.soe_init),
+                eta_ch: e.eta_ch.unwrap_or(d.eta_ch),
+                eta_dis: e.eta_dis.unwrap_or(d.eta_dis),
+            };
+            p.validate().map_err(|m| err(format!("ess {m}")))?;
+            ess.push(p);
+        }
+        if ess.is_empty() {
+            return Err(err("no [[ess]] entries".into()));
+        }
+        let units = |what: &str, list: &[UnitEntry]| -> Result<Vec<Unit>> {
+            list.iter()
+                .map(|u| {
+                    check_bus(what, &u.name, u.bus)?;
+                    positive(u.rating_kw, &format!("{what} '{}': rating_kw", u.name))?;
+                    Ok(Unit { name: u.name.clone(), bus: u.bus, rating_mw: u.rating_kw / 1e3 })
+                })
+                .collect()
+        };
+        let wt = units("wt", &raw.wt)?;
+        let pv = units("pv", &raw.pv)?;
+        let period = |what: &str, r: &DateRange| -> Result<Period> {
+            let date = |field: &str, s: &str| NaiveDate::parse_from_str(s, "%Y-%m-%d").map_err(|_| err(format!("periods.{what}.{field} = '{s}' is not a YYYY-MM-DD date")));
+            let p = Period { first: date("start", &r.start)?, last: date("end", &r.end)? };
+            if p.last < p.first {
+                return Err(err(format!("periods.{what}: end {} is before start {}", p.last, p.first)));
+            }
+            Ok(p)
+        };
+        let train = period("train", &raw.periods.train)?;
+        let test = period("test", &raw.periods.test)?;
+        let sc = Scenario {
+            file: file.clone(),
+            name: raw.name,
+            network,
+            series,
+            limits: l,
+            scaling: raw.scaling,
+            tariff: raw.tariff,
+            reward: raw.reward,
+            train,
+            test,
+            ess,
+            wt,
+            pv,
+        };
+        // Refuse now, not mid-training, a period the data cannot cover.
+        for which in [PeriodName::Train, PeriodName::Test] {
+            sc.profile(which).map_err(|e| err(format!("periods.{which}: {e}")))?;
+        }
+        Ok(sc)
+    }
+
+    pub fn period(&self, which: PeriodName) -> Period {
+        match which {
+            PeriodName::Train => self.train,
+            PeriodName::Test => self.test,
+        }
+    }
+
+    /// The scaled shapes of a period, with the 23-hour price look-ahead past its end.
+    pub fn profile(&self, which: PeriodName) -> Result<Profile> {
+        let period = self.period(which);
+        let window = self.series.window(period.start(), period.hours() + PRICE_HORIZON - 1)?;
+        let lp = self.series.peak(Column::Load);
+        let wp = self.series.peak(Column::Wind);
+        let sp = self.series.peak(Column::Solar);
+        let s = self.scaling.load_scale;
+        Ok(Profile {
+            period,
+            load_factor: window.load.iter().map(|x| s * x / lp).collect(),
+            wind_factor: window.wind.iter().map(|x| x / wp).collect(),
+            solar_factor: window.solar.iter().map(|x| x / sp).collect(),
+            price: window.price.clone(),
+            window,
+        })
+    }
+}
