@@ -1,0 +1,57 @@
+//! The exact AC power flow every command is checked with, and the limit-tightening rule used when
+//! the model's voltages and the AC ones disagree.
+
+use crate::error::Result;
+use sa2co_sim::powerflow::{Injections, PowerFlowSolver, RadialSweep, Solution};
+use sa2co_sim::Network;
+
+/// Margin (p.u. of |V|) kept inside the limits by the model, and added to each tightening, so
+/// solver tolerances (~1e-8 on v = |V|²) never leave the AC voltage just outside a limit.
+pub const VOLTAGE_MARGIN_PU: f64 = 1e-5;
+/// Model solves per call before giving up on matching the AC check.
+pub const MAX_ROUNDS: usize = 5;
+
+pub(crate) struct AcCheck {
+    sweep: RadialSweep,
+    inj: Injections,
+    pub sol: Solution,
+}
+
+impl AcCheck {
+    pub fn new(net: &Network) -> Result<Self> {
+        Ok(AcCheck { sweep: RadialSweep::new(net)?, inj: Injections::from_loads(net, 0.0), sol: Solution::default() })
+    }
+
+    /// Solves the power flow for `base` plus ESS charging `p_mw[k]` at internal bus `bus[k]`.
+    pub fn run(&mut self, base: &Injections, bus: &[usize], p_mw: &[f64]) -> Result<&Solution> {
+        self.inj.p_mw.clone_from(&base.p_mw);
+        self.inj.q_mvar.clone_from(&base.q_mvar);
+        for (&i, &p) in bus.iter().zip(p_mw) {
+            self.inj.p_mw[i] -= p;
+        }
+        self.sweep.solve_into(&self.inj, &mut self.sol)?;
+        Ok(&self.sol)
+    }
+}
+
+/// Largest distance (p.u.) by which any voltage lies outside [vmin, vmax]; 0 when all are inside.
+pub fn worst_violation(vm_pu: &[f64], vmin: f64, vmax: f64) -> f64 {
+    vm_pu.iter().map(|&v| (vmin - v).max(v - vmax)).fold(0.0, f64::max)
+}
+
+/// Moves each bus's model limits inward by its AC violation plus the margin; returns whether any
+/// bus violated. `lo`, `hi` are the model's per-bus |V| limits.
+pub(crate) fn tighten(vm_pu: &[f64], vmin: f64, vmax: f64, lo: &mut [f64], hi: &mut [f64]) -> bool {
+    let mut any = false;
+    for (i, &v) in vm_pu.iter().enumerate() {
+        if v < vmin {
+            lo[i] += vmin - v + VOLTAGE_MARGIN_PU;
+            any = true;
+        }
+        if v > vmax {
+            hi[i] -= v - vmax + VOLTAGE_MARGIN_PU;
+            any = true;
+        }
+    }
+    any
+}

@@ -1,0 +1,167 @@
+//! Clarabel's standard form, written by hand: minimise ½xᵀPx + qᵀx subject to Ax + s = b,
+//! s ∈ K. [`Builder`] collects rows by cone (equalities, inequalities, 4-dimensional second-order
+//! cones) so each kind lands in one contiguous block; [`Conic`] keeps one clarabel solver alive
+//! over the fixed matrices and only rewrites the vectors q and b.
+
+use crate::error::{Result, SolverError};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+
+/// A linear form Σ coeff·x[col].
+pub(crate) type Expr = Vec<(usize, f64)>;
+
+/// A row whose right-hand side changes from solve to solve.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum RowId {
+    Eq(usize),
+    Le(usize),
+}
+
+struct Row {
+    a: Expr,
+    b: f64,
+}
+
+#[derive(Default)]
+pub(crate) struct Builder {
+    n: usize,
+    eq: Vec<Row>,
+    le: Vec<Row>,
+    soc: Vec<[Expr; 4]>,
+    p_diag: Vec<(usize, f64)>,
+}
+
+impl Builder {
+    pub fn var(&mut self) -> usize {
+        self.n += 1;
+        self.n - 1
+    }
+
+    pub fn vars(&mut self, k: usize) -> Vec<usize> {
+        (0..k).map(|_| self.var()).collect()
+    }
+
+    /// a·x = b.
+    pub fn eq(&mut self, a: Expr, b: f64) -> RowId {
+        self.eq.push(Row { a, b });
+        RowId::Eq(self.eq.len() - 1)
+    }
+
+    /// a·x ≤ b.
+    pub fn le(&mut self, a: Expr, b: f64) -> RowId {
+        self.le.push(Row { a, b });
+        RowId::Le(self.le.len() - 1)
+    }
+
+    /// ‖(e1, e2, e3)‖ ≤ e0 for linear forms e0..e3.
+    pub fn soc(&mut self, e: [Expr; 4]) {
+        self.soc.push(e);
+    }
+
+    /// Adds ½·value·x[col]² to the objective (P is fixed once built).
+    pub fn quadratic(&mut self, col: usize, value: f64) {
+        self.p_diag.push((col, value));
+    }
+
+    /// Assembles the matrices and starts a solver; `what` names the problem in errors.
+    pub fn finish(self, what: &'static str) -> Result<Conic> {
+        let n_eq = self.eq.len();
+        let n_le = self.le.len();
+        let m = n_eq + n_le + 4 * self.soc.len();
+        let (mut ri, mut ci, mut vals) = (Vec::new(), Vec::new(), Vec::new());
+        let mut b = Vec::with_capacity(m);
+        let mut push = |row: usize, a: &Expr, sign: f64| {
+            for &(c, v) in a {
+                // Structural zeros are dropped here, once: the coefficients of A never change.
+                if v != 0.0 {
+                    ri.push(row);
+                    ci.push(c);
+                    vals.push(sign * v);
+                }
+            }
+        };
+        for (r, row) in self.eq.iter().chain(&self.le).enumerate() {
+            push(r, &row.a, 1.0);
+            b.push(row.b);
+        }
+        // s = b − Ax with b = 0 gives s = e, so A holds −e.
+        for (k, cone) in self.soc.iter().enumerate() {
+            for (i, e) in cone.iter().enumerate() {
+                push(n_eq + n_le + 4 * k + i, e, -1.0);
+                b.push(0.0);
+            }
+        }
+        let a = CscMatrix::new_from_triplets(m, self.n, ri, ci, vals);
+        let (p_cols, p_vals): (Vec<usize>, Vec<f64>) = self.p_diag.into_iter().unzip();
+        let p = CscMatrix::new_from_triplets(self.n, self.n, p_cols.clone(), p_cols, p_vals);
+        let mut cones = Vec::new();
+        if n_eq > 0 {
+            cones.push(SupportedConeT::ZeroConeT(n_eq));
+        }
+        if n_le > 0 {
+            cones.push(SupportedConeT::NonnegativeConeT(n_le));
+        }
+        cones.extend(self.soc.iter().map(|_| SupportedConeT::SecondOrderConeT(4)));
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            // Data updates are refused once presolve or zero-dropping has changed the structure.
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .build()
+            .map_err(|e| SolverError::Setup { what, msg: e.to_string() })?;
+        let q = vec![0.0; self.n];
+        let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| SolverError::Setup { what, msg: e.to_string() })?;
+        Ok(Conic { solver, what, q, b, n_eq })
+    }
+}
+
+/// What one solve found.
+pub(crate) enum Outcome {
+    Solved,
+    Infeasible,
+}
+
+pub(crate) struct Conic {
+    solver: DefaultSolver<f64>,
+    what: &'static str,
+    /// The numbers written into the solver before each solve.
+    pub q: Vec<f64>,
+    pub b: Vec<f64>,
+    n_eq: usize,
+}
+
+impl Conic {
+    pub fn row(&self, id: RowId) -> usize {
+        match id {
+            RowId::Eq(i) => i,
+            RowId::Le(i) => self.n_eq + i,
+        }
+    }
+
+    pub fn set_b(&mut self, id: RowId, value: f64) {
+        let r = self.row(id);
+        self.b[r] = value;
+    }
+
+    /// Writes q and b into the solver and solves; infeasibility is an outcome, any other
+    /// failure to reach a solution is an error.
+    pub fn solve(&mut self) -> Result<Outcome> {
+        let upd = |e: clarabel::solver::DataUpdateError| SolverError::Setup { what: self.what, msg: e.to_string() };
+        self.solver.update_q(&self.q).map_err(upd)?;
+        self.solver.update_b(&self.b).map_err(upd)?;
+        self.solver.solve();
+        match self.solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(Outcome::Solved),
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Ok(Outcome::Infeasible),
+            s => Err(SolverError::Solver { what: self.what, status: format!("{s:?}") }),
+        }
+    }
+
+    pub fn x(&self) -> &[f64] {
+        &self.solver.solution.x
+    }
+
+    pub fn iterations(&self) -> u32 {
+        self.solver.solution.iterations
+    }
+}

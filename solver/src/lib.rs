@@ -1,0 +1,28 @@
+//! sa2co-solver: the optimisation component of SA2CO (Section III.D).
+//!
+//! * [`SafeDispatch`]: one hour, eq. 26 subject to eq. 2–11, or the safe command closest to the
+//!   agent's proposal; the guard and in-process training call it every step.
+//! * [`DayAhead`]: the perfect-foresight "Optimization" baseline, one convex problem per day.
+//! * [`opf::single_period_opf`]: the report behind `sa2co opf`.
+//!
+//! Power flow is the Baran–Wu DistFlow model with its second-order-cone relaxation
+//! ([`distflow`] documents the equations), written directly in clarabel's conic form. Every
+//! command is then checked with the exact AC power flow of `sa2co-sim`; a command is reported
+//! safe only when that check puts every voltage inside the limits.
+//!
+//! Relaxation gap: the largest cone slack max_ij (v_i·l_ij − P_ij² − Q_ij²) in p.u.² of the
+//! system base, zero when the relaxation is exact; the resulting voltage error against the AC
+//! power flow, max_i |√v_i − |V_i||, is reported beside it.
+
+mod ac;
+mod conic;
+pub mod dayahead;
+pub mod dispatch;
+mod distflow;
+pub mod error;
+pub mod opf;
+
+pub use ac::{worst_violation, MAX_ROUNDS, VOLTAGE_MARGIN_PU};
+pub use dayahead::{DayAhead, DayInput, DaySchedule, HourCheck};
+pub use dispatch::{Dispatch, HourInput, Objective, SafeDispatch, Status};
+pub use error::{Result, SolverError};
