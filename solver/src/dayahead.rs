@@ -155,6 +155,8 @@ pub struct DayAhead {
     /// Per-hour, per-bus |V| limits of the model (tightened after AC checks).
     lo: Vec<Vec<f64>>,
     hi: Vec<Vec<f64>>,
+    /// Per-hour loss correction of the lossless upper-voltage rows (see `distflow`).
+    delta: Vec<Vec<f64>>,
     /// Per ESS-hour: Some(true) = charge only, Some(false) = discharge only.
     mode: Vec<Vec<Option<bool>>>,
 }
@@ -184,6 +186,7 @@ impl DayAhead {
             ac: AcCheck::new(net)?,
             lo: vec![vec![0.0; n]; hours],
             hi: vec![vec![0.0; n]; hours],
+            delta: vec![Vec::new(); hours],
             mode: vec![vec![None; ess.len()]; hours],
         })
     }
@@ -194,6 +197,8 @@ impl DayAhead {
         let start = Instant::now();
         self.check(day)?;
         for t in 0..self.hours {
+            let idle = self.ac.run(&day.injections[t], &[], &[])?;
+            self.delta[t] = self.feeder.loss_correction(&day.injections[t], &idle.vm_pu);
             self.lo[t].fill(self.vmin + VOLTAGE_MARGIN_PU);
             self.hi[t].fill(self.vmax - VOLTAGE_MARGIN_PU);
             self.mode[t].fill(None);
@@ -289,7 +294,7 @@ impl DayAhead {
         for t in 0..self.hours {
             let inj = &day.injections[t];
             let blk = &model.blocks[t];
-            blk.set_hour(c, f, &inj.p_mw, &inj.q_mvar, &self.lo[t], &self.hi[t]);
+            blk.set_hour(c, f, &inj.p_mw, &inj.q_mvar, &self.lo[t], &self.hi[t], &self.delta[t]);
             blk.set_loss_weight(c, f, base * loss_price(day.c_r, pref) / pref);
             c.q[blk.p_slack] = base * day.c_r / pref;
             for k in 0..self.ess.len() {

@@ -140,10 +140,11 @@ impl Step {
         Ok(Step { conic: bld.finish(what)?, block, ess, ess_lo, ess_hi, slack })
     }
 
-    fn load(&mut self, f: &Feeder, hour: &HourInput, objective: Objective, lo: &[f64], hi: &[f64]) {
+    #[allow(clippy::too_many_arguments)]
+    fn load(&mut self, f: &Feeder, hour: &HourInput, objective: Objective, lo: &[f64], hi: &[f64], delta: &[f64]) {
         let c = &mut self.conic;
         let base = f.base_mva;
-        self.block.set_hour(c, f, &hour.injections.p_mw, &hour.injections.q_mvar, lo, hi);
+        self.block.set_hour(c, f, &hour.injections.p_mw, &hour.injections.q_mvar, lo, hi, delta);
         for k in 0..self.ess.len() {
             c.set_b(self.ess_hi[k], hour.ess_hi_mw[k] / base);
             c.set_b(self.ess_lo[k], -hour.ess_lo_mw[k] / base);
@@ -198,6 +199,8 @@ pub struct SafeDispatch {
     ac: AcCheck,
     lo: Vec<f64>,
     hi: Vec<f64>,
+    /// The hour's loss correction of the lossless upper-voltage rows (see `distflow`).
+    delta: Vec<f64>,
 }
 
 impl SafeDispatch {
@@ -212,7 +215,7 @@ impl SafeDispatch {
         let feeder = Feeder::new(net)?;
         let ess_bus = ess_buses.iter().enumerate().map(|(k, &id)| Feeder::bus(net, id, &format!("#{k}"))).collect::<Result<Vec<_>>>()?;
         let n = net.n_bus();
-        Ok(SafeDispatch { feeder, ess_bus, vmin, vmax, steps: [None, None, None, None], ac: AcCheck::new(net)?, lo: vec![0.0; n], hi: vec![0.0; n] })
+        Ok(SafeDispatch { feeder, ess_bus, vmin, vmax, steps: [None, None, None, None], ac: AcCheck::new(net)?, lo: vec![0.0; n], hi: vec![0.0; n], delta: vec![0.0; n] })
     }
 
     pub fn n_ess(&self) -> usize {
@@ -233,6 +236,8 @@ impl SafeDispatch {
                 return Ok(self.finish(Status::Optimal, cand, hour, objective, 0, 0, start));
             }
         }
+        let idle = self.ac.run(hour.injections, &[], &[])?;
+        self.delta = self.feeder.loss_correction(hour.injections, &idle.vm_pu);
         self.lo.fill(self.vmin + VOLTAGE_MARGIN_PU);
         self.hi.fill(self.vmax - VOLTAGE_MARGIN_PU);
         let (mut rounds, mut iterations) = (0, 0);
@@ -305,7 +310,7 @@ impl SafeDispatch {
             *slot = Some(Step::new(&self.feeder, &self.ess_bus, project, penalised)?);
         }
         let step = slot.as_mut().expect("just built");
-        step.load(&self.feeder, hour, objective, &self.lo, &self.hi);
+        step.load(&self.feeder, hour, objective, &self.lo, &self.hi, &self.delta);
         let outcome = step.conic.solve()?;
         let its = step.conic.iterations();
         if let Outcome::Infeasible = outcome {

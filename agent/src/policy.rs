@@ -1,0 +1,176 @@
+//! Simple policies: the baselines every learned agent is compared with, and the agents the
+//! co-simulation runs until checkpoints exist. In-process runs and the `sa2co-agent` process use
+//! this same code, so both give the same commands for the same observations.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sa2co_sim::env::ObsLayout;
+use std::str::FromStr;
+
+/// What a policy sees at one step: eq. 12 in [`ObsLayout`] order.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    pub step: u64,
+    pub obs: &'a [f64],
+    pub layout: ObsLayout,
+}
+
+impl Observation<'_> {
+    /// Power bounds of eq. 5–6 at the present SoE, MW.
+    pub fn bounds(&self) -> (&[f64], &[f64]) {
+        (&self.obs[self.layout.p_min()], &self.obs[self.layout.p_max()])
+    }
+    /// C_e(t), then the look-ahead, £/MWh.
+    pub fn prices(&self) -> &[f64] {
+        &self.obs[self.layout.prices()]
+    }
+}
+
+pub trait Policy {
+    /// Writes one power per ESS (MW, + = charging) into `out`.
+    fn act(&mut self, o: &Observation, out: &mut [f64]);
+}
+
+/// A policy by name, as `--agent` takes it: `idle`, `rule[:MARGIN_GBP_PER_MWH]`, `random[:SEED]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Spec {
+    Idle,
+    Rule { margin_gbp_per_mwh: f64 },
+    Random { seed: u64 },
+}
+
+/// Default margin of the rule: an eighth of the test period's mean daily price spread.
+pub const DEFAULT_MARGIN_GBP_PER_MWH: f64 = 3.0;
+
+impl FromStr for Spec {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (name, arg) = match s.split_once(':') {
+            Some((n, a)) => (n, Some(a)),
+            None => (s, None),
+        };
+        let bad = |what: &str| format!("'{s}': {what}");
+        match (name, arg) {
+            ("idle", None) => Ok(Spec::Idle),
+            ("rule", None) => Ok(Spec::Rule { margin_gbp_per_mwh: DEFAULT_MARGIN_GBP_PER_MWH }),
+            ("rule", Some(a)) => match a.parse::<f64>() {
+                Ok(m) if m.is_finite() && m >= 0.0 => Ok(Spec::Rule { margin_gbp_per_mwh: m }),
+                _ => Err(bad("the rule's margin must be a non-negative number of GBP/MWh")),
+            },
+            ("random", None) => Ok(Spec::Random { seed: 0 }),
+            ("random", Some(a)) => a.parse().map(|seed| Spec::Random { seed }).map_err(|_| bad("the seed must be a whole number")),
+            ("idle", Some(_)) => Err(bad("idle takes no parameter")),
+            _ => Err(bad("unknown policy (idle, rule[:MARGIN], random[:SEED]); agent checkpoints come with the learning issue")),
+        }
+    }
+}
+
+impl Spec {
+    pub fn build(self) -> Box<dyn Policy + Send> {
+        match self {
+            Spec::Idle => Box::new(Idle),
+            Spec::Rule { margin_gbp_per_mwh } => Box::new(Rule { margin_gbp_per_mwh }),
+            Spec::Random { seed } => Box::new(Random { seed }),
+        }
+    }
+}
+
+/// Every ESS at zero: the uncontrolled feeder.
+pub struct Idle;
+
+impl Policy for Idle {
+    fn act(&mut self, _: &Observation, out: &mut [f64]) {
+        out.fill(0.0);
+    }
+}
+
+/// Price-threshold arbitrage: charge at the full bound when the present price is below the mean
+/// of the 24-h look-ahead by more than the margin, discharge at the full bound when above it.
+pub struct Rule {
+    pub margin_gbp_per_mwh: f64,
+}
+
+impl Policy for Rule {
+    fn act(&mut self, o: &Observation, out: &mut [f64]) {
+        let prices = o.prices();
+        let mean = prices.iter().sum::<f64>() / prices.len() as f64;
+        let now = prices[0];
+        let (lo, hi) = o.bounds();
+        let pick: &[f64] = if now < mean - self.margin_gbp_per_mwh {
+            hi
+        } else if now > mean + self.margin_gbp_per_mwh {
+            lo
+        } else {
+            out.fill(0.0);
+            return;
+        };
+        out.copy_from_slice(pick);
+    }
+}
+
+/// Uniform within the bounds. The draw depends only on (seed, step), so a restarted or swapped
+/// agent process proposes what the first one would have.
+pub struct Random {
+    pub seed: u64,
+}
+
+impl Policy for Random {
+    fn act(&mut self, o: &Observation, out: &mut [f64]) {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(o.step);
+        let (lo, hi) = o.bounds();
+        for (k, p) in out.iter_mut().enumerate() {
+            *p = rng.gen_range(lo[k]..=hi[k]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs(price_now: f64, lo: f64, hi: f64) -> (Vec<f64>, ObsLayout) {
+        let l = ObsLayout { n_bus: 2, n_ess: 2, n_wt: 0, n_pv: 0 };
+        let mut v = vec![0.0; l.len()];
+        v[l.p_min()].fill(lo);
+        v[l.p_max()].fill(hi);
+        v[l.prices()].fill(30.0);
+        v[l.prices().start] = price_now;
+        (v, l)
+    }
+
+    #[test]
+    fn rule_charges_cheap_discharges_dear_idles_in_between() {
+        let mut r = Rule { margin_gbp_per_mwh: 3.0 };
+        let mut out = [9.0; 2];
+        for (price, want) in [(10.0, 0.2), (60.0, -0.1), (30.0, 0.0)] {
+            let (v, layout) = obs(price, -0.1, 0.2);
+            r.act(&Observation { step: 0, obs: &v, layout }, &mut out);
+            assert_eq!(out, [want; 2], "price {price}");
+        }
+    }
+
+    #[test]
+    fn random_stays_in_bounds_and_depends_only_on_seed_and_step() {
+        let (v, layout) = obs(30.0, -0.1, 0.2);
+        let draw = |seed, step| {
+            let mut out = [0.0; 2];
+            Random { seed }.act(&Observation { step, obs: &v, layout }, &mut out);
+            out
+        };
+        let a = draw(7, 3);
+        assert!(a.iter().all(|p| (-0.1..=0.2).contains(p)));
+        assert_eq!(a, draw(7, 3));
+        assert_ne!(a, draw(7, 4));
+        assert_ne!(a, draw(8, 3));
+    }
+
+    #[test]
+    fn specs_parse_and_name_what_is_wrong() {
+        assert_eq!("idle".parse::<Spec>().unwrap(), Spec::Idle);
+        assert_eq!("rule:5".parse::<Spec>().unwrap(), Spec::Rule { margin_gbp_per_mwh: 5.0 });
+        assert_eq!("random:42".parse::<Spec>().unwrap(), Spec::Random { seed: 42 });
+        assert!("rule:-1".parse::<Spec>().unwrap_err().contains("margin"));
+        assert!("sac.ckpt".parse::<Spec>().unwrap_err().contains("unknown policy"));
+    }
+}

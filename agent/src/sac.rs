@@ -1,0 +1,418 @@
+//! Soft Actor-Critic (Haarnoja et al. 2018) with twin critics, target networks, automatic
+//! entropy temperature and a tanh-squashed Gaussian actor; prioritised replay supplies the
+//! batches and receives the new TD errors. Hyper-parameters default to the paper's Table II.
+//!
+//! Observations are normalised by running mean and variance (updated by the training loop,
+//! stored in checkpoints); actions live in [−1, 1]^K and are mapped onto ESS powers by
+//! [`crate::action_to_power`]. The optimiser is written out here (AdamW, Loshchilov & Hutter)
+//! rather than taken from libtorch because libtorch's optimiser state cannot be saved from
+//! Rust, and `--resume` must continue exactly where a run stopped.
+
+use crate::replay::{Batch, PrioritizedReplay};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use sa2co_sim::atomic;
+use tch::{nn, nn::Module, Device, Kind, Tensor};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SacConfig {
+    pub hidden: i64,
+    pub gamma: f64,
+    pub lr_actor: f64,
+    pub lr_critic: f64,
+    pub tau: f64,
+    pub batch: usize,
+    pub buffer: usize,
+    /// Decoupled weight decay (AdamW) on actor and critics.
+    pub weight_decay: f64,
+    /// PER exponent α and the initial IS exponent β (annealed to 1 over training).
+    pub per_alpha: f64,
+    pub per_beta0: f64,
+    /// Uniform-random steps before the first update.
+    pub warmup: usize,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        SacConfig {
+            hidden: 512,
+            gamma: 0.99,
+            lr_actor: 2e-4,
+            lr_critic: 2e-4,
+            tau: 1e-2,
+            batch: 64,
+            buffer: 200_000,
+            weight_decay: 1e-2,
+            per_alpha: 0.6,
+            per_beta0: 0.4,
+            warmup: 1_000,
+        }
+    }
+}
+
+/// Running mean and variance of observations (Welford), so inputs reach the networks near unit scale.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ObsNorm {
+    pub count: f64,
+    pub mean: Vec<f64>,
+    pub m2: Vec<f64>,
+}
+
+impl ObsNorm {
+    pub fn new(dim: usize) -> Self {
+        ObsNorm { count: 0.0, mean: vec![0.0; dim], m2: vec![0.0; dim] }
+    }
+
+    pub fn update(&mut self, x: &[f64]) {
+        self.count += 1.0;
+        for ((m, s), &v) in self.mean.iter_mut().zip(&mut self.m2).zip(x) {
+            let d = v - *m;
+            *m += d / self.count;
+            *s += d * (v - *m);
+        }
+    }
+
+    /// Normalised copy, clipped to ±10 standard deviations; features that never varied pass through centred.
+    pub fn apply(&self, x: &[f64], out: &mut Vec<f32>) {
+        out.clear();
+        for ((&v, &m), &s) in x.iter().zip(&self.mean).zip(&self.m2) {
+            let var = if self.count > 1.0 { s / (self.count - 1.0) } else { 0.0 };
+            let sd = if var > 1e-12 { var.sqrt() } else { 1.0 };
+            out.push((((v - m) / sd).clamp(-10.0, 10.0)) as f32);
+        }
+    }
+}
+
+/// AdamW over a var store's trainable tensors, with its moments held as tensors we can save.
+struct AdamW {
+    params: Vec<(String, Tensor)>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    step: i64,
+    lr: f64,
+    wd: f64,
+}
+
+impl AdamW {
+    const B1: f64 = 0.9;
+    const B2: f64 = 0.999;
+    const EPS: f64 = 1e-8;
+
+    fn new(vs: &nn::VarStore, lr: f64, wd: f64) -> Self {
+        let mut params: Vec<(String, Tensor)> = vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+        params.sort_by(|a, b| a.0.cmp(&b.0));
+        let m = params.iter().map(|(_, p)| p.zeros_like()).collect();
+        let v = params.iter().map(|(_, p)| p.zeros_like()).collect();
+        AdamW { params, m, v, step: 0, lr, wd }
+    }
+
+    fn zero_grad(&mut self) {
+        for (_, p) in &mut self.params {
+            let mut g = p.grad();
+            if g.defined() {
+                let _ = g.zero_();
+            }
+        }
+    }
+
+    fn backward_step(&mut self, loss: &Tensor) {
+        self.zero_grad();
+        loss.backward();
+        self.step += 1;
+        let bc1 = 1.0 - Self::B1.powi(self.step as i32);
+        let bc2 = 1.0 - Self::B2.powi(self.step as i32);
+        tch::no_grad(|| {
+            for (((_, p), m), v) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v) {
+                let g = p.grad();
+                if !g.defined() {
+                    continue;
+                }
+                let _ = m.g_mul_scalar_(Self::B1).g_add_(&(&g * (1.0 - Self::B1)));
+                let _ = v.g_mul_scalar_(Self::B2).g_add_(&(g.square() * (1.0 - Self::B2)));
+                let _ = p.g_mul_scalar_(1.0 - self.lr * self.wd);
+                let upd = (&*m / bc1) / ((&*v / bc2).sqrt() + Self::EPS) * self.lr;
+                let _ = p.g_sub_(&upd);
+            }
+        });
+    }
+
+    fn state(&self, prefix: &str) -> Vec<(String, Tensor)> {
+        let mut out = vec![(format!("{prefix}.step"), Tensor::from_slice(&[self.step]))];
+        for ((name, _), (m, v)) in self.params.iter().zip(self.m.iter().zip(&self.v)) {
+            out.push((format!("{prefix}.m.{name}"), m.shallow_clone()));
+            out.push((format!("{prefix}.v.{name}"), v.shallow_clone()));
+        }
+        out
+    }
+
+    fn restore(&mut self, prefix: &str, saved: &std::collections::HashMap<String, Tensor>) -> anyhow::Result<()> {
+        let get = |k: String| saved.get(&k).ok_or_else(|| anyhow::anyhow!("optimiser state lacks {k}"));
+        self.step = get(format!("{prefix}.step"))?.int64_value(&[0]);
+        tch::no_grad(|| -> anyhow::Result<()> {
+            for ((name, _), (m, v)) in self.params.iter().zip(self.m.iter_mut().zip(self.v.iter_mut())) {
+                m.copy_(get(format!("{prefix}.m.{name}"))?);
+                v.copy_(get(format!("{prefix}.v.{name}"))?);
+            }
+            Ok(())
+        })
+    }
+}
+
+const LOG_STD_MIN: f64 = -5.0;
+const LOG_STD_MAX: f64 = 2.0;
+
+fn mlp(p: nn::Path, input: i64, hidden: i64, output: i64) -> nn::Sequential {
+    nn::seq()
+        .add(nn::linear(&p / "l1", input, hidden, Default::default()))
+        .add_fn(|x| x.relu())
+        .add(nn::linear(&p / "l2", hidden, hidden, Default::default()))
+        .add_fn(|x| x.relu())
+        .add(nn::linear(&p / "l3", hidden, output, Default::default()))
+}
+
+/// What one update reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct UpdateStats {
+    pub critic_loss: f64,
+    pub actor_loss: f64,
+    pub alpha: f64,
+    pub entropy: f64,
+}
+
+pub struct Sac {
+    pub cfg: SacConfig,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    device: Device,
+    actor_vs: nn::VarStore,
+    actor: nn::Sequential,
+    critic_vs: nn::VarStore,
+    q1: nn::Sequential,
+    q2: nn::Sequential,
+    target_vs: nn::VarStore,
+    q1_t: nn::Sequential,
+    q2_t: nn::Sequential,
+    alpha_vs: nn::VarStore,
+    log_alpha: Tensor,
+    actor_opt: AdamW,
+    critic_opt: AdamW,
+    alpha_opt: AdamW,
+    target_entropy: f64,
+    pub norm: ObsNorm,
+    pub updates: u64,
+}
+
+impl Sac {
+    pub fn new(obs_dim: usize, act_dim: usize, cfg: SacConfig, device: Device) -> Result<Self, tch::TchError> {
+        let (o, a, h) = (obs_dim as i64, act_dim as i64, cfg.hidden);
+        let actor_vs = nn::VarStore::new(device);
+        let actor = mlp(actor_vs.root() / "actor", o, h, 2 * a);
+        let critic_vs = nn::VarStore::new(device);
+        let q1 = mlp(critic_vs.root() / "q1", o + a, h, 1);
+        let q2 = mlp(critic_vs.root() / "q2", o + a, h, 1);
+        let mut target_vs = nn::VarStore::new(device);
+        let q1_t = mlp(target_vs.root() / "q1", o + a, h, 1);
+        let q2_t = mlp(target_vs.root() / "q2", o + a, h, 1);
+        target_vs.copy(&critic_vs)?;
+        target_vs.freeze();
+        let alpha_vs = nn::VarStore::new(device);
+        let log_alpha = alpha_vs.root().var("log_alpha", &[1], nn::Init::Const(0.0));
+        let actor_opt = AdamW::new(&actor_vs, cfg.lr_actor, cfg.weight_decay);
+        let critic_opt = AdamW::new(&critic_vs, cfg.lr_critic, cfg.weight_decay);
+        let alpha_opt = AdamW::new(&alpha_vs, cfg.lr_actor, 0.0);
+        Ok(Sac {
+            cfg,
+            obs_dim,
+            act_dim,
+            device,
+            actor_vs,
+            actor,
+            critic_vs,
+            q1,
+            q2,
+            target_vs,
+            q1_t,
+            q2_t,
+            alpha_vs,
+            log_alpha,
+            actor_opt,
+            critic_opt,
+            alpha_opt,
+            target_entropy: -(act_dim as f64),
+            norm: ObsNorm::new(obs_dim),
+            updates: 0,
+        })
+    }
+
+    /// Squashed Gaussian draw: (action in [−1, 1], log-probability with the tanh correction).
+    fn sample(&self, obs: &Tensor) -> (Tensor, Tensor) {
+        let out = self.actor.forward(obs);
+        let parts = out.chunk(2, -1);
+        let mean = &parts[0];
+        let log_std = parts[1].clamp(LOG_STD_MIN, LOG_STD_MAX);
+        let std = log_std.exp();
+        let eps = mean.randn_like();
+        let u = mean + &std * &eps;
+        let a = u.tanh();
+        let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+        let gauss: Tensor = eps.square() * -0.5 - &log_std - half_log_2pi;
+        let squash: Tensor = (a.square() * -1.0 + 1.0 + 1e-6).log();
+        let sum = |t: Tensor| t.sum_dim_intlist(-1, true, Kind::Float);
+        let log_prob = sum(gauss) - sum(squash);
+        (a, log_prob)
+    }
+
+    /// Action for a raw observation: a draw from the policy, or its mean when `deterministic`.
+    pub fn act(&self, obs: &[f64], deterministic: bool) -> Vec<f64> {
+        let mut x = Vec::with_capacity(self.obs_dim);
+        self.norm.apply(obs, &mut x);
+        tch::no_grad(|| {
+            let t = Tensor::from_slice(&x).to_device(self.device).unsqueeze(0);
+            let a = if deterministic {
+                self.actor.forward(&t).chunk(2, -1)[0].tanh()
+            } else {
+                self.sample(&t).0
+            };
+            Vec::<f64>::try_from(a.squeeze_dim(0).to_kind(Kind::Double).to_device(Device::Cpu)).expect("actor output is a flat vector")
+        })
+    }
+
+    fn q(net: &nn::Sequential, obs: &Tensor, act: &Tensor) -> Tensor {
+        net.forward(&Tensor::cat(&[obs, act], -1))
+    }
+
+    /// One gradient step on critics, actor and temperature from a prioritised batch (observations
+    /// already normalised). Returns the per-item TD errors for the new priorities.
+    pub fn update(&mut self, b: &Batch) -> (UpdateStats, Vec<f32>) {
+        let n = b.rew.len() as i64;
+        let dev = self.device;
+        let t = |v: &[f32], cols: usize| Tensor::from_slice(v).to_device(dev).view([n, cols as i64]);
+        let obs = t(&b.obs, self.obs_dim);
+        let act = t(&b.act, self.act_dim);
+        let next = t(&b.next_obs, self.obs_dim);
+        let rew = t(&b.rew, 1);
+        let done = t(&b.done, 1);
+        let w = t(&b.weight, 1);
+        let alpha = self.log_alpha.exp().detach();
+
+        let target = tch::no_grad(|| {
+            let (a2, logp2) = self.sample(&next);
+            let qt = Self::q(&self.q1_t, &next, &a2).min_other(&Self::q(&self.q2_t, &next, &a2)) - &alpha * logp2;
+            &rew + self.cfg.gamma * (1.0 - &done) * qt
+        });
+        let q1 = Self::q(&self.q1, &obs, &act);
+        let q2 = Self::q(&self.q2, &obs, &act);
+        let td = (&q1 - &target).detach();
+        let critic_loss = 0.5 * ((&w * (&q1 - &target).square()).mean(Kind::Float) + (&w * (&q2 - &target).square()).mean(Kind::Float));
+        self.critic_opt.backward_step(&critic_loss);
+
+        let (a_pi, logp) = self.sample(&obs);
+        let q_pi = Self::q(&self.q1, &obs, &a_pi).min_other(&Self::q(&self.q2, &obs, &a_pi));
+        let actor_loss = (&w * (&alpha * &logp - q_pi)).mean(Kind::Float);
+        self.actor_opt.backward_step(&actor_loss);
+
+        let alpha_loss = -(&self.log_alpha * (logp.detach() + self.target_entropy)).mean(Kind::Float);
+        self.alpha_opt.backward_step(&alpha_loss);
+
+        tch::no_grad(|| {
+            let src = self.critic_vs.variables();
+            for (name, mut dst) in self.target_vs.variables() {
+                let s = &src[&name];
+                dst.copy_(&(s * self.cfg.tau + &dst * (1.0 - self.cfg.tau)));
+            }
+        });
+        self.updates += 1;
+        let stats = UpdateStats {
+            critic_loss: critic_loss.double_value(&[]),
+            actor_loss: actor_loss.double_value(&[]),
+            alpha: alpha.double_value(&[0]),
+            entropy: -logp.mean(Kind::Float).double_value(&[]),
+        };
+        let td: Vec<f32> = Vec::<f32>::try_from(td.view([-1]).to_device(Device::Cpu)).expect("flat TD errors");
+        (stats, td)
+    }
+
+    /// Samples a prioritised batch of raw transitions, normalises it with the present
+    /// statistics, takes one update, and hands the TD errors back as new priorities.
+    pub fn train_step(&mut self, replay: &mut PrioritizedReplay, beta: f64, rng: &mut impl rand::Rng, batch: &mut Batch) -> UpdateStats {
+        replay.sample(self.cfg.batch, beta, rng, batch);
+        let mut row = Vec::with_capacity(self.obs_dim);
+        let mut raw = vec![0.0f64; self.obs_dim];
+        for buf in [&mut batch.obs, &mut batch.next_obs] {
+            for chunk in buf.chunks_mut(self.obs_dim) {
+                for (r, &x) in raw.iter_mut().zip(chunk.iter()) {
+                    *r = f64::from(x);
+                }
+                self.norm.apply(&raw, &mut row);
+                chunk.copy_from_slice(&row);
+            }
+        }
+        let (stats, td) = self.update(batch);
+        replay.update_priorities(&batch.idx, &td);
+        stats
+    }
+
+    /// Writes the policy alone (`actor.safetensors` + `sac.json`): what deployment loads.
+    pub fn save_policy(&self, dir: &Path) -> anyhow::Result<()> {
+        std::fs::create_dir_all(dir)?;
+        atomic::write_with(&dir.join("actor.safetensors"), |tmp| self.actor_vs.save(tmp))?;
+        let meta = Checkpoint { obs_dim: self.obs_dim, act_dim: self.act_dim, cfg: self.cfg, norm: self.norm.clone(), updates: self.updates };
+        atomic::write_bytes(&dir.join("sac.json"), serde_json::to_string_pretty(&meta)?.as_bytes())?;
+        Ok(())
+    }
+
+    /// Writes everything training needs to continue exactly: policy, critics, targets,
+    /// temperature and the optimisers' moments (`train_state.safetensors`).
+    pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
+        self.save_policy(dir)?;
+        let mut named: Vec<(String, Tensor)> = Vec::new();
+        for (name, vs) in [("critic", &self.critic_vs), ("target", &self.target_vs), ("alpha", &self.alpha_vs)] {
+            named.extend(vs.variables().into_iter().map(|(k, t)| (format!("{name}/{k}"), t)));
+        }
+        named.extend(self.actor_opt.state("opt_actor"));
+        named.extend(self.critic_opt.state("opt_critic"));
+        named.extend(self.alpha_opt.state("opt_alpha"));
+        named.sort_by(|a, b| a.0.cmp(&b.0));
+        atomic::write_with(&dir.join("train_state.safetensors"), |tmp| Tensor::write_safetensors(&named, tmp))?;
+        Ok(())
+    }
+
+    /// Loads a policy written by [`save_policy`](Self::save_policy) or [`save`](Self::save),
+    /// and, when `train_state.safetensors` is there, the rest of the training state.
+    pub fn load(dir: &Path, device: Device) -> anyhow::Result<Self> {
+        let path = dir.join("sac.json");
+        let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let meta: Checkpoint = serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let mut sac = Sac::new(meta.obs_dim, meta.act_dim, meta.cfg, device)?;
+        let p = dir.join("actor.safetensors");
+        sac.actor_vs.load(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+        sac.norm = meta.norm;
+        sac.updates = meta.updates;
+        let p = dir.join("train_state.safetensors");
+        if p.exists() {
+            let saved: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?.into_iter().collect();
+            tch::no_grad(|| -> anyhow::Result<()> {
+                for (name, vs) in [("critic", &sac.critic_vs), ("target", &sac.target_vs), ("alpha", &sac.alpha_vs)] {
+                    for (k, mut t) in vs.variables() {
+                        let key = format!("{name}/{k}");
+                        t.copy_(saved.get(&key).ok_or_else(|| anyhow::anyhow!("{}: lacks {key}", p.display()))?);
+                    }
+                }
+                Ok(())
+            })?;
+            sac.actor_opt.restore("opt_actor", &saved)?;
+            sac.critic_opt.restore("opt_critic", &saved)?;
+            sac.alpha_opt.restore("opt_alpha", &saved)?;
+        }
+        Ok(sac)
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    obs_dim: usize,
+    act_dim: usize,
+    cfg: SacConfig,
+    norm: ObsNorm,
+    updates: u64,
+}

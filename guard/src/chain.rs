@@ -1,0 +1,56 @@
+//! The dispatch loop through function calls: the co-simulation's twin in one process. Same
+//! environment, same guard, same optimiser; the processes add only the transport.
+
+use crate::assess::{Decision, Guard, Optimiser};
+use sa2co_ipc::now_ns;
+use sa2co_sim::env::StepResult;
+use sa2co_sim::{Env, PeriodName, Result, Scenario};
+
+/// CLOCK_MONOTONIC, ns, at the points of a step where the co-simulation sends a message:
+/// observation ready (state), proposal made (proposal), command decided (command), executed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Stamps {
+    pub observed: u64,
+    pub proposed: u64,
+    pub decided: u64,
+    pub executed: u64,
+}
+
+/// What one step did.
+pub struct ChainStep<'s> {
+    pub step: u64,
+    pub decision: &'s Decision,
+    pub result: &'s StepResult,
+    /// SoE of each ESS after the step.
+    pub soe: &'s [f64],
+    pub stamps: Stamps,
+}
+
+/// Runs `steps` hours from the start of the period. `propose(step, obs, out)` is the agent.
+pub fn run(
+    sc: &Scenario,
+    period: PeriodName,
+    steps: usize,
+    opt: &mut dyn Optimiser,
+    propose: &mut dyn FnMut(u64, &[f64], &mut [f64]),
+    on_step: &mut dyn FnMut(&ChainStep),
+) -> Result<()> {
+    let mut env = Env::new(sc, period)?;
+    let mut guard = Guard::new(sc, period)?;
+    let mut obs = Vec::new();
+    let mut p = vec![0.0; sc.ess.len()];
+    for step in 0..steps as u64 {
+        env.observe(&mut obs);
+        let observed = now_ns();
+        guard.verify(&obs)?;
+        propose(step, &obs, &mut p);
+        let proposed = now_ns();
+        let decision = guard.decide(Some(&p), opt);
+        let decided = now_ns();
+        let result = env.step(&decision.p_ess_mw)?;
+        guard.commit(&decision.p_ess_mw)?;
+        let stamps = Stamps { observed, proposed, decided, executed: now_ns() };
+        on_step(&ChainStep { step, decision: &decision, result: &result, soe: env.soe(), stamps });
+    }
+    Ok(())
+}

@@ -1,0 +1,43 @@
+//! `sa2co-guard`: the guard process of a co-simulated run (started by `sa2co run`).
+
+use anyhow::Context;
+use clap::Parser;
+use sa2co_guard::process::{serve, GuardArgs};
+use sa2co_ipc::RunId;
+use sa2co_sim::{PeriodName, Scenario};
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(name = "sa2co-guard", about = "Assesses every proposal of a co-simulated run with the exact AC power flow")]
+struct Args {
+    #[arg(long)]
+    run: RunId,
+    #[arg(long)]
+    scenario: PathBuf,
+    #[arg(long, default_value = "test")]
+    period: PeriodName,
+    /// From each state's send time; no proposal by then → the solver.
+    #[arg(long, default_value_t = 200_000)]
+    agent_deadline_us: u64,
+    /// From each state's send time; no solver answer by then → hold.
+    #[arg(long, default_value_t = 1_000_000)]
+    solver_deadline_us: u64,
+    #[arg(long)]
+    spin: bool,
+}
+
+fn main() -> anyhow::Result<()> {
+    let a = Args::parse();
+    anyhow::ensure!(a.agent_deadline_us < a.solver_deadline_us, "--agent-deadline-us ({}) must be below --solver-deadline-us ({})", a.agent_deadline_us, a.solver_deadline_us);
+    let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let args = GuardArgs {
+        run: a.run,
+        period: a.period,
+        agent_deadline: Duration::from_micros(a.agent_deadline_us),
+        solver_deadline: Duration::from_micros(a.solver_deadline_us),
+        spin: a.spin,
+    };
+    serve(args, &sc)?;
+    Ok(())
+}

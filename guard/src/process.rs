@@ -1,0 +1,198 @@
+//! The guard process: for each state, waits for the agent's proposal until the agent deadline,
+//! decides with [`Guard::decide`] (asking the solver process until the solver deadline), sends
+//! the command marked assessed, and steps its replica.
+
+use crate::assess::{Guard, Optimiser, SolveInput};
+use anyhow::{Context, Result};
+use iceoryx2::port::client::Client;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use sa2co_ipc::msg::*;
+use sa2co_ipc::service::{self, open_topic, Error, Ipc, Role, RunId, SolveFactory};
+use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown};
+use sa2co_ipc::{now_ns, topic, Meta, Reason, Trace};
+use sa2co_sim::{PeriodName, Scenario};
+use std::time::Duration;
+
+#[derive(Debug, Clone, Copy)]
+pub struct GuardArgs {
+    pub run: RunId,
+    pub period: PeriodName,
+    /// From the state's send time: no proposal by then → the solver.
+    pub agent_deadline: Duration,
+    /// From the state's send time: no solver answer by then → hold.
+    pub solver_deadline: Duration,
+    pub spin: bool,
+}
+
+type SolveClient = Client<Ipc, [f64], SolveRequestHeader, [f64], SolveResponseHeader>;
+
+/// The solver process behind [`Optimiser`], bounded by the present step's deadline.
+struct RemoteSolver<'a> {
+    factory: &'a SolveFactory,
+    client: SolveClient,
+    inbox: &'a Inbox,
+    bell: Doorbell,
+    stop: &'a Shutdown,
+    run: RunId,
+    step: u64,
+    deadline_ns: u64,
+    trace: Trace,
+}
+
+impl RemoteSolver<'_> {
+    /// Sends the request and waits for the answer until the deadline (`Ok(None)` when late).
+    fn request(&mut self, i: &SolveInput) -> Result<Option<(SolveResponseHeader, Vec<f64>)>, Error> {
+        let n_bus = i.injections.p_mw.len();
+        let len = 2 * n_bus + 2 * i.lo.len();
+        let mut req = self.client.loan_slice_uninit(len).map_err(service::context("loaning a solver request"))?;
+        let mut values = i.injections.p_mw.iter().chain(&i.injections.q_mvar).chain(&i.lo).chain(&i.hi).copied();
+        let sent = now_ns();
+        *req.user_header_mut() = SolveRequestHeader {
+            meta: Meta { sent_ns: sent, ..Meta::new(self.run.0, self.step) },
+            c_e: i.c_e,
+            c_r: i.c_r,
+            objective: OBJECTIVE_COST,
+            n_bus: n_bus as u32,
+            n_ess: i.lo.len() as u32,
+            _reserved: 0,
+            trace: self.trace,
+        };
+        let pending = req.write_from_fn(|_| values.next().unwrap_or(f64::NAN)).send().map_err(service::context("sending a solver request"))?;
+        self.trace.solver_sent_ns = sent;
+        self.bell.ring()?;
+        let answer = self.inbox.until(Some(self.deadline_ns), self.stop, || {
+            let r = pending.receive().map_err(service::context("receiving the solver's answer"))?;
+            Ok(r.map(|r| (*r.user_header(), r.payload().to_vec())))
+        })?;
+        if let Some((h, _)) = &answer {
+            self.trace.solver_recv_ns = h.trace.solver_recv_ns;
+            self.trace.solver_reply_ns = h.meta.sent_ns;
+            self.trace.guard_reply_ns = now_ns();
+        }
+        Ok(answer)
+    }
+}
+
+impl Optimiser for RemoteSolver<'_> {
+    fn solve(&mut self, i: &SolveInput) -> Result<Vec<f64>, Reason> {
+        if self.factory.dynamic_config().number_of_servers() == 0 {
+            return Err(Reason::SolverUnavailable);
+        }
+        match self.request(i) {
+            Ok(Some((h, p))) if h.status == SOLVE_OPTIMAL && p.len() == i.lo.len() => Ok(p),
+            Ok(Some((h, _))) if h.status == SOLVE_INFEASIBLE || h.status == SOLVE_UNVERIFIED => Err(Reason::SolverInfeasible),
+            Ok(Some(_)) => Err(Reason::SolverFailed),
+            Ok(None) => Err(Reason::SolverLate),
+            Err(e) => {
+                eprintln!("sa2co-guard: step {}: {e}", self.step);
+                Err(Reason::SolverFailed)
+            }
+        }
+    }
+}
+
+/// One state, copied out of shared memory.
+struct StateMsg {
+    header: StateHeader,
+    obs: Vec<f64>,
+}
+
+/// The state of step `t`; older ones (a history sample) are skipped, a newer one means a step
+/// went by unassessed, which cannot happen in a sound run.
+fn state_for(sub: &Subscriber<Ipc, [f64], StateHeader>, run: RunId, t: u64) -> Result<Option<StateMsg>, Error> {
+    while let Some(s) = sub.receive().map_err(service::context("receiving a state"))? {
+        let h = *s.user_header();
+        if !h.meta.is_for(run.0) || h.meta.step < t {
+            continue;
+        }
+        if h.meta.step > t {
+            return Err(Error(format!("received the state of step {} while waiting for step {t}", h.meta.step)));
+        }
+        return Ok(Some(StateMsg { header: h, obs: s.payload()[..h.n_obs as usize].to_vec() }));
+    }
+    Ok(None)
+}
+
+/// A proposal for step `t` from any agent (during a swap two may answer; the first counts).
+fn proposal_for(sub: &Subscriber<Ipc, [f64], ProposalHeader>, run: RunId, t: u64) -> Result<Option<(ProposalHeader, Vec<f64>, u64)>, Error> {
+    while let Some(s) = sub.receive().map_err(service::context("receiving a proposal"))? {
+        let h = *s.user_header();
+        if h.meta.is_for(run.0) && h.meta.step == t {
+            return Ok(Some((h, s.payload().to_vec(), now_ns())));
+        }
+    }
+    Ok(None)
+}
+
+/// Serves until the run's last step or SIGTERM/SIGINT. Returns the number of commands sent.
+pub fn serve(a: GuardArgs, sc: &Scenario) -> Result<u64> {
+    let stop = Shutdown::install()?;
+    let mut guard = Guard::new(sc, a.period)?;
+    let n_ess = sc.ess.len();
+    let node = service::node(Role::Guard, a.run)?;
+    let states = open_topic::<topic::State>(&node, a.run)?;
+    let state_sub = states.subscriber_builder().create().map_err(service::context("subscribing to the state"))?;
+    let proposals = open_topic::<topic::Proposal>(&node, a.run)?;
+    let proposal_sub = proposals.subscriber_builder().create().map_err(service::context("subscribing to proposals"))?;
+    let commands = open_topic::<topic::Command>(&node, a.run)?;
+    let command_pub = service::publisher::<topic::Command>(&commands, n_ess)?;
+    let solve = service::open_solve(&node, a.run)?;
+    let client = solve
+        .client_builder()
+        .initial_max_slice_len(2 * sc.network.n_bus() + 2 * n_ess)
+        .create()
+        .map_err(service::context("creating the solver client"))?;
+    let inbox = Inbox::new(&service::open_wake(&node, a.run, Role::Guard)?, a.spin)?;
+    let sim = Doorbell::new(&service::open_wake(&node, a.run, Role::Sim)?, a.spin)?;
+    let mut solver = RemoteSolver {
+        factory: &solve,
+        client,
+        inbox: &inbox,
+        bell: Doorbell::new(&service::open_wake(&node, a.run, Role::Solver)?, a.spin)?,
+        stop: &stop,
+        run: a.run,
+        step: 0,
+        deadline_ns: 0,
+        trace: Trace::default(),
+    };
+    let life = service::open_lifecycle(&node, a.run)?;
+    let life_pub = life.publisher_builder().create().map_err(service::context("creating the lifecycle publisher"))?;
+    let ready = Lifecycle { meta: Meta::new(a.run.0, 0), kind: LIFE_READY, role: Role::Guard as u32, generation: 0, _reserved: 0 };
+    life_pub.send_copy(ready).map_err(service::context("announcing readiness"))?;
+
+    let (agent_ns, solver_ns) = (a.agent_deadline.as_nanos() as u64, a.solver_deadline.as_nanos() as u64);
+    let mut t = 0;
+    while let Some(st) = inbox.until(None, &stop, || state_for(&state_sub, a.run, t))? {
+        guard.verify(&st.obs).with_context(|| format!("step {t}"))?;
+        let state_sent = st.header.meta.sent_ns;
+        let proposal = inbox.until(Some(state_sent + agent_ns), &stop, || proposal_for(&proposal_sub, a.run, t))?;
+        let (generation, mut trace, p) = match proposal {
+            Some((h, p, recv)) => (h.generation, Trace { proposal_sent_ns: h.meta.sent_ns, guard_recv_ns: recv, ..h.trace }, Some(p)),
+            None => (NO_GENERATION, Trace { state_sent_ns: state_sent, ..Default::default() }, None),
+        };
+        solver.step = t;
+        solver.deadline_ns = state_sent + solver_ns;
+        solver.trace = trace;
+        let d = guard.decide(p.as_deref(), &mut solver);
+        trace = solver.trace;
+        let header = CommandHeader {
+            meta: Meta::new(a.run.0, t),
+            assessed: ASSESSED,
+            generation: if d.source == Source::Agent { generation } else { NO_GENERATION },
+            source: d.source as u8,
+            reason: d.reason as u8,
+            hold_reason: d.hold_reason as u8,
+            _reserved: [0; 5],
+            trace,
+        };
+        service::send(&command_pub, header, &[&d.p_ess_mw])?;
+        sim.ring()?;
+        guard.commit(&d.p_ess_mw).with_context(|| format!("stepping the replica at step {t}"))?;
+        t += 1;
+        if t == st.header.steps {
+            break;
+        }
+    }
+    Ok(t)
+}

@@ -1,0 +1,406 @@
+//! Payload headers. Every topic carries `[f64]` data behind one of these `#[repr(C)]` headers;
+//! the slice layout of each is written on its header. Enumerations travel as plain integers
+//! (a bad discriminant read from shared memory must be an error, not undefined behaviour).
+//!
+//! The type names carry the protocol version (`sa2co.v1.*`), so an old and a new build cannot
+//! open each other's services; [`Meta::protocol`] repeats it for outside implementations.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Bumped, together with the `sa2co.vN` type names, on any change of a header or slice layout.
+pub const PROTOCOL_VERSION: u32 = 1;
+
+/// What every message starts with.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("sa2co.v1.Meta")]
+pub struct Meta {
+    pub protocol: u32,
+    pub sender_pid: u32,
+    pub run_id: u64,
+    /// Dispatch step index within the run, from 0.
+    pub step: u64,
+    /// CLOCK_MONOTONIC at send, ns.
+    pub sent_ns: u64,
+}
+
+impl Meta {
+    pub fn new(run_id: u64, step: u64) -> Self {
+        Meta { protocol: PROTOCOL_VERSION, sender_pid: std::process::id(), run_id, step, sent_ns: crate::now_ns() }
+    }
+
+    /// Whether the message belongs to this run and speaks this protocol.
+    pub fn is_for(&self, run_id: u64) -> bool {
+        self.protocol == PROTOCOL_VERSION && self.run_id == run_id
+    }
+}
+
+/// CLOCK_MONOTONIC stamps of one step as it travels the chain, ns; 0 = did not happen.
+/// Each process copies the trace it received and fills its own fields.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("sa2co.v1.Trace")]
+pub struct Trace {
+    pub state_sent_ns: u64,
+    pub agent_recv_ns: u64,
+    pub proposal_sent_ns: u64,
+    pub guard_recv_ns: u64,
+    pub solver_sent_ns: u64,
+    pub solver_recv_ns: u64,
+    pub solver_reply_ns: u64,
+    pub guard_reply_ns: u64,
+    pub command_sent_ns: u64,
+    pub sim_recv_ns: u64,
+}
+
+impl Trace {
+    /// `to − from` in ns when both happened.
+    pub fn span(from: u64, to: u64) -> Option<u64> {
+        (from != 0 && to >= from).then(|| to - from)
+    }
+}
+
+/// Who made the executed command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Source {
+    Agent = 0,
+    Optimiser = 1,
+    Hold = 2,
+}
+
+impl Source {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        [Source::Agent, Source::Optimiser, Source::Hold].into_iter().find(|s| *s as u8 == v)
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Source::Agent => "agent",
+            Source::Optimiser => "optimiser",
+            Source::Hold => "hold",
+        }
+    }
+}
+
+/// Why a command is what it is. [`CommandHeader::reason`] says why the agent's proposal was not
+/// executed (or [`Reason::Safe`] when it was); [`CommandHeader::hold_reason`] why the optimiser's
+/// answer was not either, for the hold command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Reason {
+    None = 0,
+    /// The exact AC power flow found every bus inside the limits.
+    Safe = 1,
+    NotFinite = 2,
+    /// Outside the SoE-dependent power bounds of eq. 5–6, or the wrong number of ESS.
+    OutOfBounds = 3,
+    /// The exact AC power flow put a bus outside the voltage limits.
+    VoltageLimits = 4,
+    /// The exact AC power flow did not converge.
+    PowerFlowFailed = 5,
+    /// No proposal for this step before the agent deadline.
+    AgentLate = 6,
+    /// No solver process is serving this run.
+    SolverUnavailable = 7,
+    /// No answer before the solver deadline.
+    SolverLate = 8,
+    /// The solver found no command inside the limits.
+    SolverInfeasible = 9,
+    /// The solver reported an error.
+    SolverFailed = 10,
+}
+
+impl Reason {
+    const ALL: [Reason; 11] = [
+        Reason::None,
+        Reason::Safe,
+        Reason::NotFinite,
+        Reason::OutOfBounds,
+        Reason::VoltageLimits,
+        Reason::PowerFlowFailed,
+        Reason::AgentLate,
+        Reason::SolverUnavailable,
+        Reason::SolverLate,
+        Reason::SolverInfeasible,
+        Reason::SolverFailed,
+    ];
+    pub fn from_u8(v: u8) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| *r as u8 == v)
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Reason::None => "none",
+            Reason::Safe => "safe",
+            Reason::NotFinite => "not_finite",
+            Reason::OutOfBounds => "out_of_bounds",
+            Reason::VoltageLimits => "voltage_limits",
+            Reason::PowerFlowFailed => "power_flow_failed",
+            Reason::AgentLate => "agent_late",
+            Reason::SolverUnavailable => "solver_unavailable",
+            Reason::SolverLate => "solver_late",
+            Reason::SolverInfeasible => "solver_infeasible",
+            Reason::SolverFailed => "solver_failed",
+        }
+    }
+}
+
+/// Grid state at the start of a step, from the simulator.
+///
+/// Slice: `[obs (n_obs) | P_min (n_ess) | P_max (n_ess)]`, MW and £/MWh. `obs` is eq. 12 in
+/// sa2co-sim's `ObsLayout` order: `[P_L per bus | P_r | P_ESS last | SoE | P_min | P_max |
+/// C_e(t..t+price_horizon−1) | P_WT | P_PV]`; the bounds are repeated after it so an agent
+/// needs no layout to stay inside them.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("sa2co.v1.StateHeader")]
+pub struct StateHeader {
+    pub meta: Meta,
+    /// Hour index within the period.
+    pub hour: u64,
+    /// Steps in this run.
+    pub steps: u64,
+    pub n_obs: u32,
+    pub n_bus: u32,
+    pub n_ess: u32,
+    pub n_wt: u32,
+    pub n_pv: u32,
+    pub price_horizon: u32,
+}
+
+/// An agent's ESS powers for one step. Slice: `[P_ESS (n_ess)]`, MW, + = charging.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("sa2co.v1.ProposalHeader")]
+pub struct ProposalHeader {
+    pub meta: Meta,
+    /// Which agent process: 0 for the first, +1 per swap.
+    pub generation: u32,
+    pub _reserved: u32,
+    pub trace: Trace,
+}
+
+/// [`CommandHeader::assessed`] of a command the guard assessed; the simulator executes nothing else.
+pub const ASSESSED: u32 = 0x5a2c_0a55;
+/// [`CommandHeader::generation`] when no agent proposal was used.
+pub const NO_GENERATION: u32 = u32::MAX;
+
+/// The command to execute, from the guard. Slice: `[P_ESS (n_ess)]`, MW.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("sa2co.v1.CommandHeader")]
+pub struct CommandHeader {
+    pub meta: Meta,
+    /// [`ASSESSED`] when the exact AC power flow of the guard checked this command.
+    pub assessed: u32,
+    /// Generation of the agent whose proposal was assessed, or [`NO_GENERATION`].
+    pub generation: u32,
+    /// [`Source`].
+    pub source: u8,
+    /// [`Reason`]: why the agent's proposal was or was not executed.
+    pub reason: u8,
+    /// [`Reason`]: for a hold command, why the optimiser's answer was not executed.
+    pub hold_reason: u8,
+    pub _reserved: [u8; 5],
+    pub trace: Trace,
+}
+
+/// For learning agents, after each step. Slice: `[obs (n_obs) | action (n_ess) | next obs (n_obs)]`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("sa2co.v1.TransitionHeader")]
+pub struct TransitionHeader {
+    pub meta: Meta,
+    /// Eq. 14.
+    pub reward: f64,
+    pub cost_gbp: f64,
+    pub n_obs: u32,
+    pub n_ess: u32,
+    /// 1 on the run's last step.
+    pub done: u32,
+    /// [`Source`] of the executed action.
+    pub source: u32,
+}
+
+/// What one executed step did, from the simulator. Slice: `[P_ESS executed (n_ess) | SoE after (n_ess)]`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("sa2co.v1.TelemetryHeader")]
+pub struct TelemetryHeader {
+    pub meta: Meta,
+    pub hour: u64,
+    pub cost_gbp: f64,
+    pub reward: f64,
+    pub min_vm_pu: f64,
+    pub max_vm_pu: f64,
+    pub slack_p_mw: f64,
+    /// Buses outside the limits at the executed command (exact AC power flow).
+    pub violations: u32,
+    /// As in the executed [`CommandHeader`].
+    pub generation: u32,
+    pub source: u8,
+    pub reason: u8,
+    pub hold_reason: u8,
+    pub _reserved: u8,
+    /// 1 on the run's last step.
+    pub done: u32,
+    /// Messages on the command topic the simulator refused while waiting for this step's
+    /// (not marked assessed, another run, another step or the wrong length).
+    pub refused: u32,
+    pub trace: Trace,
+}
+
+/// [`SolveRequestHeader::objective`]: eq. 26 cost.
+pub const OBJECTIVE_COST: u32 = 0;
+/// [`SolveRequestHeader::objective`]: the safe command closest to the proposal in the slice.
+pub const OBJECTIVE_PROJECT: u32 = 1;
+
+/// Guard → solver: one hour's optimisation. Slice: `[P_inj (n_bus) | Q_inj (n_bus) | P_min (n_ess) |
+/// P_max (n_ess) | proposal (n_ess, only with OBJECTIVE_PROJECT)]`: net base injections
+/// (generation − load) by internal bus index, ESS excluded, MW and Mvar.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("sa2co.v1.SolveRequestHeader")]
+pub struct SolveRequestHeader {
+    pub meta: Meta,
+    /// Price at the ESS buses and grid price, £/MWh.
+    pub c_e: f64,
+    pub c_r: f64,
+    pub objective: u32,
+    pub n_bus: u32,
+    pub n_ess: u32,
+    pub _reserved: u32,
+    pub trace: Trace,
+}
+
+/// [`SolveResponseHeader::status`]: optimal and inside the limits by the solver's AC check.
+pub const SOLVE_OPTIMAL: u32 = 0;
+/// No command inside the limits exists; the slice holds the least-violating one.
+pub const SOLVE_INFEASIBLE: u32 = 1;
+/// The solver's AC check rejected its own answers.
+pub const SOLVE_UNVERIFIED: u32 = 2;
+/// The solver failed; the slice is empty.
+pub const SOLVE_FAILED: u32 = 3;
+
+/// Solver → guard. Slice: `[P_ESS (n_ess)]`, MW.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("sa2co.v1.SolveResponseHeader")]
+pub struct SolveResponseHeader {
+    pub meta: Meta,
+    pub status: u32,
+    pub _reserved: u32,
+    pub worst_violation_pu: f64,
+    pub solve_ns: u64,
+    pub trace: Trace,
+}
+
+/// [`Lifecycle::kind`]: the process has opened its services and waits for the first message.
+pub const LIFE_READY: u32 = 0;
+/// From the launcher to the simulator: every process is ready, begin.
+pub const LIFE_START: u32 = 1;
+/// From the simulator: the last step has been executed.
+pub const LIFE_DONE: u32 = 2;
+
+/// Start-up and shut-down handshakes (a fixed-size payload, no slice).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("sa2co.v1.Lifecycle")]
+pub struct Lifecycle {
+    pub meta: Meta,
+    pub kind: u32,
+    /// [`crate::Role`] as u32.
+    pub role: u32,
+    pub generation: u32,
+    pub _reserved: u32,
+}
+
+/// A short UTF-8 string in a fixed buffer.
+#[repr(C)]
+#[derive(Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("sa2co.v1.Text")]
+pub struct Text {
+    pub len: u32,
+    pub bytes: [u8; Text::CAPACITY],
+}
+
+impl Text {
+    pub const CAPACITY: usize = 508;
+
+    /// Refuses strings that do not fit rather than cutting a path short.
+    pub fn new(s: &str) -> Result<Self, String> {
+        let b = s.as_bytes();
+        if b.len() > Self::CAPACITY {
+            return Err(format!("'{s}' is {} bytes, more than the {} a message holds", b.len(), Self::CAPACITY));
+        }
+        let mut t = Text::default();
+        t.bytes[..b.len()].copy_from_slice(b);
+        t.len = b.len() as u32;
+        Ok(t)
+    }
+
+    pub fn as_str(&self) -> &str {
+        let n = (self.len as usize).min(Self::CAPACITY);
+        std::str::from_utf8(&self.bytes[..n]).unwrap_or("<not UTF-8>")
+    }
+}
+
+impl Default for Text {
+    fn default() -> Self {
+        Text { len: 0, bytes: [0; Self::CAPACITY] }
+    }
+}
+
+impl std::fmt::Debug for Text {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.as_str())
+    }
+}
+
+/// `sa2co swap` → launcher: replace the agent with a policy name or an agent binary's path.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("sa2co.v1.SwapRequest")]
+pub struct SwapRequest {
+    pub meta: Meta,
+    pub agent: Text,
+}
+
+/// Launcher → `sa2co swap`: the outcome.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("sa2co.v1.SwapResponse")]
+pub struct SwapResponse {
+    pub meta: Meta,
+    /// 1 when the new agent is running and the old one was told to stop.
+    pub ok: u32,
+    /// The new agent's generation.
+    pub generation: u32,
+    /// The error, or a short description of what was done.
+    pub message: Text,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn enums_round_trip_and_refuse_unknown_values() {
+        for r in Reason::ALL {
+            assert_eq!(Reason::from_u8(r as u8), Some(r));
+        }
+        assert_eq!(Reason::from_u8(200), None);
+        assert_eq!(Source::from_u8(Source::Hold as u8), Some(Source::Hold));
+        assert_eq!(Source::from_u8(3), None);
+    }
+
+    #[test]
+    fn text_refuses_what_does_not_fit() {
+        assert_eq!(Text::new("rule").unwrap().as_str(), "rule");
+        assert!(Text::new(&"x".repeat(Text::CAPACITY + 1)).unwrap_err().contains("more than"));
+    }
+
+    #[test]
+    fn type_names_carry_the_protocol_version() {
+        // SAFETY: type_name only reads a string constant.
+        let name = unsafe { <CommandHeader as ZeroCopySend>::type_name() };
+        assert_eq!(name, format!("sa2co.v{PROTOCOL_VERSION}.CommandHeader"));
+    }
+}

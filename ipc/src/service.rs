@@ -1,0 +1,339 @@
+//! Service names and quality of service, in one place so every process opens every service with
+//! the same settings (iceoryx2 checks them when a second process opens a service).
+
+use crate::msg::*;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
+use std::fmt::{self, Debug, Display};
+use std::str::FromStr;
+
+/// The iceoryx2 service flavour: shared memory between processes.
+pub type Ipc = iceoryx2::service::ipc::Service;
+pub type TopicFactory<H> = publish_subscribe::PortFactory<Ipc, [f64], H>;
+pub type EventFactory = event::PortFactory<Ipc>;
+pub type LifecycleFactory = publish_subscribe::PortFactory<Ipc, Lifecycle, ()>;
+pub type SolveFactory = request_response::PortFactory<Ipc, [f64], SolveRequestHeader, [f64], SolveResponseHeader>;
+pub type SwapFactory = request_response::PortFactory<Ipc, SwapRequest, (), SwapResponse, ()>;
+
+/// Room for every process of a run plus a few overlapping agents during swaps and tools.
+const MAX_NODES: usize = 16;
+/// Agents that may be connected at once: the old and the new during a swap, with margin.
+const MAX_AGENTS: usize = 4;
+
+/// What went wrong, with the service or port it concerns.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Error(pub String);
+
+impl Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Error {}
+
+/// Wraps an iceoryx2 error with what was being done.
+pub fn context<E: Debug>(what: impl Display) -> impl FnOnce(E) -> Error {
+    move |e| Error(format!("{what}: {e:?}"))
+}
+
+/// Names one run; its services live under `sa2co/<16 hex digits>/`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct RunId(pub u64);
+
+impl RunId {
+    /// A new id from the clock and the process id (splitmix64 mixed), unique per launch.
+    pub fn fresh() -> Self {
+        let wall = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0);
+        let mut z = wall ^ crate::now_ns().rotate_left(17) ^ (u64::from(std::process::id()) << 40);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        RunId(z ^ (z >> 31))
+    }
+
+    pub fn service_name(&self, leaf: &str) -> Result<ServiceName, Error> {
+        let s = format!("sa2co/{self}/{leaf}");
+        ServiceName::new(&s).map_err(context(format!("service name '{s}'")))
+    }
+}
+
+impl Display for RunId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{:016x}", self.0)
+    }
+}
+
+impl FromStr for RunId {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        u64::from_str_radix(s.trim(), 16).map(RunId).map_err(|_| format!("'{s}' is not a run id (16 hex digits, as printed by `sa2co run`)"))
+    }
+}
+
+/// The processes of a run. Each has one wake-up event service that its peers notify.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Role {
+    Sim = 0,
+    Agent = 1,
+    Guard = 2,
+    Solver = 3,
+    Launcher = 4,
+}
+
+impl Role {
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Sim => "sim",
+            Role::Agent => "agent",
+            Role::Guard => "guard",
+            Role::Solver => "solver",
+            Role::Launcher => "launcher",
+        }
+    }
+    pub fn from_u32(v: u32) -> Option<Self> {
+        [Role::Sim, Role::Agent, Role::Guard, Role::Solver, Role::Launcher].into_iter().find(|r| *r as u32 == v)
+    }
+}
+
+/// A node for one process of a run. Signals are left to [`crate::wait::Shutdown`], so that
+/// every process shuts down through the same flag whether it links iceoryx2's handler or not.
+pub fn node(role: Role, run: RunId) -> Result<Node<Ipc>, Error> {
+    // iceoryx2 warns on every start that it found no config file; IOX2_LOG_LEVEL still overrides.
+    set_log_level_from_env_or(LogLevel::Error);
+    let name = format!("sa2co-{}-{run}", role.name());
+    let name = NodeName::new(&name).map_err(context(format!("node name '{name}'")))?;
+    NodeBuilder::new().name(&name).signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().map_err(context(format!("creating the iceoryx2 node of the {}", role.name())))
+}
+
+/// A publish–subscribe service of `[f64]` slices behind a header, and its quality of service.
+pub trait Topic {
+    type Header: Debug + Default + Copy + ZeroCopySend + HasMeta;
+    const NAME: &'static str;
+    /// Subscriber buffer, messages.
+    const BUFFER: usize;
+    /// Messages a late subscriber receives on connecting.
+    const HISTORY: usize;
+    /// Whether a full buffer drops its oldest message (latest-wins) instead of holding the sender.
+    const SAFE_OVERFLOW: bool;
+    const MAX_PUBLISHERS: usize;
+    const MAX_SUBSCRIBERS: usize;
+}
+
+/// Grid state, latest-wins; history 1 so an agent joining mid-run sees the present step.
+pub struct State;
+impl Topic for State {
+    type Header = StateHeader;
+    const NAME: &'static str = "state";
+    const BUFFER: usize = 2;
+    const HISTORY: usize = 1;
+    const SAFE_OVERFLOW: bool = true;
+    const MAX_PUBLISHERS: usize = 1;
+    const MAX_SUBSCRIBERS: usize = MAX_AGENTS + 4;
+}
+
+/// Agent proposals; stale ones may be dropped (the guard uses only the present step's).
+pub struct Proposal;
+impl Topic for Proposal {
+    type Header = ProposalHeader;
+    const NAME: &'static str = "proposal";
+    const BUFFER: usize = 8;
+    const HISTORY: usize = 0;
+    const SAFE_OVERFLOW: bool = true;
+    const MAX_PUBLISHERS: usize = MAX_AGENTS;
+    const MAX_SUBSCRIBERS: usize = 2;
+}
+
+/// Assessed commands: never dropped.
+pub struct Command;
+impl Topic for Command {
+    type Header = CommandHeader;
+    const NAME: &'static str = "command";
+    const BUFFER: usize = 4;
+    const HISTORY: usize = 0;
+    const SAFE_OVERFLOW: bool = false;
+    const MAX_PUBLISHERS: usize = 1;
+    const MAX_SUBSCRIBERS: usize = 2;
+}
+
+/// Transitions for learning agents; a slow learner loses old ones rather than stalling the grid.
+pub struct Transition;
+impl Topic for Transition {
+    type Header = TransitionHeader;
+    const NAME: &'static str = "transition";
+    const BUFFER: usize = 256;
+    const HISTORY: usize = 0;
+    const SAFE_OVERFLOW: bool = true;
+    const MAX_PUBLISHERS: usize = 1;
+    const MAX_SUBSCRIBERS: usize = MAX_AGENTS + 2;
+}
+
+/// Per-step results for the launcher: never dropped (the summary counts every step); the
+/// launcher drains it without being woken, so its buffer covers a few ms of fast lockstep.
+pub struct Telemetry;
+impl Topic for Telemetry {
+    type Header = TelemetryHeader;
+    const NAME: &'static str = "telemetry";
+    const BUFFER: usize = 4096;
+    const HISTORY: usize = 0;
+    const SAFE_OVERFLOW: bool = false;
+    const MAX_PUBLISHERS: usize = 1;
+    const MAX_SUBSCRIBERS: usize = 2;
+}
+
+/// Access to the [`Meta`] every header starts with.
+pub trait HasMeta {
+    fn meta_mut(&mut self) -> &mut Meta;
+}
+
+macro_rules! has_meta {
+    ($($t:ty),*) => {$(impl HasMeta for $t { fn meta_mut(&mut self) -> &mut Meta { &mut self.meta } })*};
+}
+has_meta!(StateHeader, ProposalHeader, CommandHeader, TransitionHeader, TelemetryHeader, SolveRequestHeader, SolveResponseHeader);
+
+pub fn open_topic<T: Topic>(node: &Node<Ipc>, run: RunId) -> Result<TopicFactory<T::Header>, Error> {
+    let name = run.service_name(T::NAME)?;
+    node.service_builder(&name)
+        .publish_subscribe::<[f64]>()
+        .user_header::<T::Header>()
+        .enable_safe_overflow(T::SAFE_OVERFLOW)
+        .history_size(T::HISTORY)
+        .subscriber_max_buffer_size(T::BUFFER)
+        .max_publishers(T::MAX_PUBLISHERS)
+        .max_subscribers(T::MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(context(format!("opening service {name}")))
+}
+
+/// A publisher for slices of at most `max_len` values; a topic that must not lose messages
+/// holds the sender until the receiver has room.
+pub fn publisher<T: Topic>(f: &TopicFactory<T::Header>, max_len: usize) -> Result<Publisher<Ipc, [f64], T::Header>, Error> {
+    let strategy = if T::SAFE_OVERFLOW { BackpressureStrategy::DiscardData } else { BackpressureStrategy::RetryUntilDelivered };
+    f.publisher_builder()
+        .initial_max_slice_len(max_len.max(1))
+        .allocation_strategy(AllocationStrategy::PowerOfTwo)
+        .backpressure_strategy(strategy)
+        .create()
+        .map_err(context(format!("creating a publisher on {}", T::NAME)))
+}
+
+/// Sends `header` with the concatenation of `parts`, stamping the send time just before sending.
+/// Returns that stamp.
+pub fn send<H: Debug + Default + ZeroCopySend + HasMeta>(p: &Publisher<Ipc, [f64], H>, mut header: H, parts: &[&[f64]]) -> Result<u64, Error> {
+    let len = parts.iter().map(|x| x.len()).sum();
+    let mut sample = p.loan_slice_uninit(len).map_err(context(format!("loaning {len} values")))?;
+    let mut values = parts.iter().flat_map(|x| x.iter().copied());
+    let t = crate::now_ns();
+    header.meta_mut().sent_ns = t;
+    *sample.user_header_mut() = header;
+    let sample = sample.write_from_fn(|_| values.next().unwrap_or(f64::NAN));
+    sample.send().map_err(context("sending"))?;
+    Ok(t)
+}
+
+pub fn open_wake(node: &Node<Ipc>, run: RunId, role: Role) -> Result<EventFactory, Error> {
+    let name = run.service_name(&format!("wake/{}", role.name()))?;
+    node.service_builder(&name)
+        .event()
+        .max_listeners(MAX_AGENTS + 2)
+        .max_notifiers(8)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(context(format!("opening event service {name}")))
+}
+
+/// Ready / start / done handshakes between the launcher and its processes.
+pub fn open_lifecycle(node: &Node<Ipc>, run: RunId) -> Result<LifecycleFactory, Error> {
+    let name = run.service_name("lifecycle")?;
+    node.service_builder(&name)
+        .publish_subscribe::<Lifecycle>()
+        .enable_safe_overflow(false)
+        .history_size(0)
+        .subscriber_max_buffer_size(32)
+        .max_publishers(MAX_NODES)
+        .max_subscribers(4)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(context(format!("opening service {name}")))
+}
+
+/// The solver's request–response service; one request in flight per client plus one being
+/// abandoned at a deadline.
+pub fn open_solve(node: &Node<Ipc>, run: RunId) -> Result<SolveFactory, Error> {
+    let name = run.service_name("solve")?;
+    node.service_builder(&name)
+        .request_response::<[f64], [f64]>()
+        .request_user_header::<SolveRequestHeader>()
+        .response_user_header::<SolveResponseHeader>()
+        .max_active_requests_per_client(4)
+        .max_response_buffer_size(2)
+        .max_servers(2)
+        .max_clients(2)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(context(format!("opening service {name}")))
+}
+
+/// `sa2co swap` asks the launcher of a run to replace its agent.
+pub fn open_swap(node: &Node<Ipc>, run: RunId) -> Result<SwapFactory, Error> {
+    let name = run.service_name("swap")?;
+    node.service_builder(&name)
+        .request_response::<SwapRequest, SwapResponse>()
+        .max_active_requests_per_client(1)
+        .max_servers(1)
+        .max_clients(4)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(context(format!("opening service {name}")))
+}
+
+/// Removes what processes that died without cleaning up left in shared memory (their nodes,
+/// ports and, when nobody else holds them, their services). Returns (removed, failed).
+pub fn cleanup_dead_nodes(node: &Node<Ipc>) -> (u64, u64) {
+    let s = node.try_cleanup_dead_nodes();
+    (s.cleanups, s.failed_cleanups)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_ids_print_and_parse_as_hex() {
+        let r = RunId(0x00ab_cdef_0123_4567);
+        assert_eq!(r.to_string(), "00abcdef01234567");
+        assert_eq!("00abcdef01234567".parse::<RunId>().unwrap(), r);
+        assert!("xyz".parse::<RunId>().unwrap_err().contains("not a run id"));
+        assert_ne!(RunId::fresh(), RunId::fresh());
+    }
+
+    #[test]
+    fn a_slice_message_arrives_with_its_header() {
+        let run = RunId::fresh();
+        let node = node(Role::Sim, run).unwrap();
+        let f = open_topic::<State>(&node, run).unwrap();
+        let p = publisher::<State>(&f, 3).unwrap();
+        let s = f.subscriber_builder().create().unwrap();
+        let h = StateHeader { meta: Meta::new(run.0, 7), hour: 5, n_obs: 3, ..Default::default() };
+        let t = send(&p, h, &[&[1.0, 2.0], &[3.0]]).unwrap();
+        let got = s.receive().unwrap().expect("a message");
+        assert_eq!(got.payload(), &[1.0, 2.0, 3.0]);
+        assert_eq!(got.user_header().meta.step, 7);
+        assert_eq!(got.user_header().meta.sent_ns, t);
+        assert!(got.user_header().meta.is_for(run.0));
+        assert!(!got.user_header().meta.is_for(run.0 + 1));
+    }
+
+    #[test]
+    fn two_runs_do_not_see_each_other() {
+        let (a, b) = (RunId::fresh(), RunId::fresh());
+        let node = node(Role::Guard, a).unwrap();
+        let fa = open_topic::<Command>(&node, a).unwrap();
+        let fb = open_topic::<Command>(&node, b).unwrap();
+        let pa = publisher::<Command>(&fa, 2).unwrap();
+        let sb = fb.subscriber_builder().create().unwrap();
+        send(&pa, CommandHeader { meta: Meta::new(a.0, 0), ..Default::default() }, &[&[0.0, 0.0]]).unwrap();
+        assert!(sb.receive().unwrap().is_none());
+    }
+}
