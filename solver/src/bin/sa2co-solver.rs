@@ -1,0 +1,108 @@
+//! `sa2co-solver`: the optimisation process of a co-simulated run (started by `sa2co run`).
+//!
+//! Stateless request–response: each request carries one hour (base injections, ESS bounds,
+//! prices), the answer is [`SafeDispatch::solve`]'s command with its status. The guard
+//! checks the answer again with its own exact power flow before anything is executed.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use sa2co_ipc::msg::*;
+use sa2co_ipc::service::{self, Role, RunId};
+use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown};
+use sa2co_ipc::{now_ns, Meta, Trace};
+use sa2co_sim::powerflow::Injections;
+use sa2co_sim::Scenario;
+use sa2co_solver::{HourInput, Objective, SafeDispatch, Status};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "sa2co-solver", about = "Serves the single-step safe dispatch of a co-simulated run")]
+struct Args {
+    #[arg(long)]
+    run: RunId,
+    #[arg(long)]
+    scenario: PathBuf,
+    #[arg(long)]
+    spin: bool,
+}
+
+/// Splits a request's slice, naming what does not add up.
+fn hour_of<'a>(h: &SolveRequestHeader, v: &'a [f64]) -> Result<(Injections, &'a [f64], &'a [f64], Option<&'a [f64]>), String> {
+    let (nb, ne) = (h.n_bus as usize, h.n_ess as usize);
+    let project = match h.objective {
+        OBJECTIVE_COST => false,
+        OBJECTIVE_PROJECT => true,
+        o => return Err(format!("unknown objective {o}")),
+    };
+    let want = 2 * nb + (2 + usize::from(project)) * ne;
+    if v.len() != want {
+        return Err(format!("{} values for {nb} buses and {ne} ESS, expected {want}", v.len()));
+    }
+    let inj = Injections { p_mw: v[..nb].to_vec(), q_mvar: v[nb..2 * nb].to_vec() };
+    let (lo, rest) = v[2 * nb..].split_at(ne);
+    let (hi, proposal) = rest.split_at(ne);
+    Ok((inj, lo, hi, project.then_some(proposal)))
+}
+
+fn main() -> Result<()> {
+    let a = Args::parse();
+    let stop = Shutdown::install()?;
+    let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let buses: Vec<usize> = sc.ess.iter().map(|e| e.bus).collect();
+    let mut sd = SafeDispatch::new(&sc.network, &buses, sc.limits.vmin_pu, sc.limits.vmax_pu)?;
+    let node = service::node(Role::Solver, a.run)?;
+    let solve = service::open_solve(&node, a.run)?;
+    let server = solve.server_builder().initial_max_slice_len(sc.ess.len()).create().map_err(service::context("creating the solver server"))?;
+    let inbox = Inbox::new(&service::open_wake(&node, a.run, Role::Solver)?, a.spin)?;
+    let guard = Doorbell::new(&service::open_wake(&node, a.run, Role::Guard)?, a.spin)?;
+    let life = service::open_lifecycle(&node, a.run)?;
+    let life_pub = life.publisher_builder().create().map_err(service::context("creating the lifecycle publisher"))?;
+    let ready = Lifecycle { meta: Meta::new(a.run.0, 0), kind: LIFE_READY, role: Role::Solver as u32, generation: 0, _reserved: 0 };
+    life_pub.send_copy(ready).map_err(service::context("announcing readiness"))?;
+
+    while let Some(req) = inbox.until(None, &stop, || server.receive().map_err(service::context("receiving a request")))? {
+        let recv = now_ns();
+        let h = *req.user_header();
+        if !h.meta.is_for(a.run.0) {
+            continue;
+        }
+        let started = std::time::Instant::now();
+        let (status, worst, p) = match hour_of(&h, req.payload()) {
+            Err(msg) => {
+                eprintln!("sa2co-solver: step {}: bad request: {msg}", h.meta.step);
+                (SOLVE_FAILED, 0.0, Vec::new())
+            }
+            Ok((inj, lo, hi, proposal)) => {
+                let hour = HourInput { injections: &inj, ess_lo_mw: lo, ess_hi_mw: hi, c_e: h.c_e, c_r: h.c_r };
+                let objective = proposal.map_or(Objective::Cost, |proposal| Objective::Project { proposal });
+                match sd.solve(&hour, objective) {
+                    Ok(d) => match d.status {
+                        Status::Optimal => (SOLVE_OPTIMAL, 0.0, d.p_ess_mw),
+                        Status::Infeasible { worst_violation_pu } => (SOLVE_INFEASIBLE, worst_violation_pu, d.p_ess_mw),
+                        Status::Unverified { worst_violation_pu } => (SOLVE_UNVERIFIED, worst_violation_pu, d.p_ess_mw),
+                    },
+                    Err(e) => {
+                        eprintln!("sa2co-solver: step {}: {e}", h.meta.step);
+                        (SOLVE_FAILED, 0.0, Vec::new())
+                    }
+                }
+            }
+        };
+        let trace = Trace { solver_sent_ns: h.meta.sent_ns, solver_recv_ns: recv, ..h.trace };
+        let mut resp = req.loan_slice_uninit(p.len()).map_err(service::context("loaning a response"))?.write_from_fn(|k| p[k]);
+        *resp.user_header_mut() = SolveResponseHeader {
+            meta: Meta::new(a.run.0, h.meta.step),
+            status,
+            _reserved: 0,
+            worst_violation_pu: worst,
+            solve_ns: started.elapsed().as_nanos() as u64,
+            trace,
+        };
+        // A guard that gave up at its deadline has dropped the request; that is not an error here.
+        if let Err(e) = resp.send() {
+            eprintln!("sa2co-solver: step {}: the answer was not delivered: {e:?}", h.meta.step);
+        }
+        guard.ring()?;
+    }
+    Ok(())
+}
