@@ -45,8 +45,8 @@ impl RemoteSolver<'_> {
     fn request(&mut self, i: &SolveInput) -> Result<Option<(SolveResponseHeader, Vec<f64>)>, Error> {
         let n_bus = i.injections.p_mw.len();
         let len = 2 * n_bus + 2 * i.lo.len();
-        let mut req = self.client.loan_slice_uninit(len).map_err(service::context("loaning a solver request"))?;
         let mut values = i.injections.p_mw.iter().chain(&i.injections.q_mvar).chain(&i.lo).chain(&i.hi).copied();
+        let mut req = self.client.loan_slice_uninit(len).map_err(service::context("loaning a solver request"))?.write_from_fn(|_| values.next().unwrap_or(f64::NAN));
         let sent = now_ns();
         *req.user_header_mut() = SolveRequestHeader {
             meta: Meta { sent_ns: sent, ..Meta::new(self.run.0, self.step) },
@@ -58,7 +58,7 @@ impl RemoteSolver<'_> {
             _reserved: 0,
             trace: self.trace,
         };
-        let pending = req.write_from_fn(|_| values.next().unwrap_or(f64::NAN)).send().map_err(service::context("sending a solver request"))?;
+        let pending = req.send().map_err(service::context("sending a solver request"))?;
         self.trace.solver_sent_ns = sent;
         self.bell.ring()?;
         let answer = self.inbox.until(Some(self.deadline_ns), self.stop, || {

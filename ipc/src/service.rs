@@ -222,12 +222,11 @@ pub fn publisher<T: Topic>(f: &TopicFactory<T::Header>, max_len: usize) -> Resul
 /// Returns that stamp.
 pub fn send<H: Debug + Default + ZeroCopySend + HasMeta>(p: &Publisher<Ipc, [f64], H>, mut header: H, parts: &[&[f64]]) -> Result<u64, Error> {
     let len = parts.iter().map(|x| x.len()).sum();
-    let mut sample = p.loan_slice_uninit(len).map_err(context(format!("loaning {len} values")))?;
     let mut values = parts.iter().flat_map(|x| x.iter().copied());
+    let mut sample = p.loan_slice_uninit(len).map_err(context(format!("loaning {len} values")))?.write_from_fn(|_| values.next().unwrap_or(f64::NAN));
     let t = crate::now_ns();
     header.meta_mut().sent_ns = t;
     *sample.user_header_mut() = header;
-    let sample = sample.write_from_fn(|_| values.next().unwrap_or(f64::NAN));
     sample.send().map_err(context("sending"))?;
     Ok(t)
 }

@@ -1,0 +1,198 @@
+//! `sa2co-sim`: the simulator process of a co-simulated run (started by `sa2co run`).
+//!
+//! Owns the [`Env`]. Each step it publishes the state, waits for the guard's command, executes it
+//! only when it is marked assessed and is for this run and step, then publishes the transition
+//! and the step's telemetry. Lockstep by default; `--realtime-ms P` starts step t at t·P.
+
+use sa2co_ipc::msg::*;
+use sa2co_ipc::service::{self, open_topic, Ipc, Role, RunId};
+use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown};
+use sa2co_ipc::{now_ns, topic, Meta, Trace};
+use sa2co_sim::scenario::PRICE_HORIZON;
+use sa2co_sim::{Env, PeriodName, Scenario};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+type Res<T> = Result<T, String>;
+
+const USAGE: &str = "usage: sa2co-sim --run HEX --scenario FILE [--period train|test] [--steps N] [--realtime-ms P] [--command-timeout-ms T] [--spin]";
+
+struct Args {
+    run: RunId,
+    scenario: PathBuf,
+    period: PeriodName,
+    /// 0 = the whole period.
+    steps: usize,
+    /// 0 = lockstep.
+    realtime_ms: u64,
+    /// How long to wait for the guard's command before giving up on the run.
+    command_timeout_ms: u64,
+    spin: bool,
+}
+
+/// By hand: this crate's library takes no command-line dependency for one small binary.
+fn parse_args() -> Res<Args> {
+    let mut it = std::env::args().skip(1);
+    let (mut run, mut scenario) = (None, None);
+    let mut a = Args { run: RunId(0), scenario: PathBuf::new(), period: PeriodName::Test, steps: 0, realtime_ms: 0, command_timeout_ms: 10_000, spin: false };
+    while let Some(flag) = it.next() {
+        let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value; {USAGE}"));
+        let number = |v: String| v.parse::<u64>().map_err(|_| format!("{flag} {v}: not a whole number"));
+        match flag.as_str() {
+            "--run" => run = Some(value()?.parse::<RunId>()?),
+            "--scenario" => scenario = Some(PathBuf::from(value()?)),
+            "--period" => a.period = value()?.parse()?,
+            "--steps" => a.steps = number(value()?)? as usize,
+            "--realtime-ms" => a.realtime_ms = number(value()?)?,
+            "--command-timeout-ms" => a.command_timeout_ms = number(value()?)?,
+            "--spin" => a.spin = true,
+            _ => return Err(format!("unknown argument '{flag}'; {USAGE}")),
+        }
+    }
+    a.run = run.ok_or_else(|| format!("--run is required; {USAGE}"))?;
+    a.scenario = scenario.ok_or_else(|| format!("--scenario is required; {USAGE}"))?;
+    Ok(a)
+}
+
+/// A command taken off the topic.
+struct Received {
+    header: CommandHeader,
+    p: Vec<f64>,
+    recv_ns: u64,
+}
+
+/// The guard's command for step `t`, refusing (and counting) anything else on the topic.
+fn command_for(sub: &iceoryx2::port::subscriber::Subscriber<Ipc, [f64], CommandHeader>, run: RunId, t: u64, n_ess: usize, refused: &mut u32) -> Result<Option<Received>, service::Error> {
+    while let Some(s) = sub.receive().map_err(service::context("receiving a command"))? {
+        let h = *s.user_header();
+        let why = if !h.meta.is_for(run.0) {
+            "it is for another run or protocol version"
+        } else if h.assessed != ASSESSED {
+            "it is not marked assessed by the guard"
+        } else if h.meta.step != t {
+            "it is for another step"
+        } else if s.payload().len() != n_ess {
+            "it has the wrong number of ESS powers"
+        } else {
+            return Ok(Some(Received { header: h, p: s.payload().to_vec(), recv_ns: now_ns() }));
+        };
+        *refused += 1;
+        eprintln!("sa2co-sim: step {t}: refused a command for step {} from pid {}: {why}", h.meta.step, h.meta.sender_pid);
+    }
+    Ok(None)
+}
+
+fn run(a: Args) -> Res<()> {
+    let stop = Shutdown::install().map_err(|e| e.to_string())?;
+    let sc = Scenario::load(&a.scenario).map_err(|e| format!("loading scenario {}: {e}", a.scenario.display()))?;
+    let mut env = Env::new(&sc, a.period).map_err(|e| e.to_string())?;
+    let steps = if a.steps == 0 { env.hours() } else { a.steps };
+    if steps > env.hours() {
+        return Err(format!("--steps {steps}: the {} period of {} has {} hours", a.period, sc.name, env.hours()));
+    }
+    let layout = env.layout();
+    let (n_obs, n_ess) = (layout.len(), layout.n_ess);
+    let e = |x: service::Error| x.to_string();
+    let node = service::node(Role::Sim, a.run).map_err(e)?;
+    let state_pub = service::publisher::<topic::State>(&open_topic::<topic::State>(&node, a.run).map_err(e)?, n_obs + 2 * n_ess).map_err(e)?;
+    let commands = open_topic::<topic::Command>(&node, a.run).map_err(e)?;
+    let command_sub = commands.subscriber_builder().create().map_err(|x| format!("subscribing to commands: {x:?}"))?;
+    let transition_pub = service::publisher::<topic::Transition>(&open_topic::<topic::Transition>(&node, a.run).map_err(e)?, 2 * n_obs + n_ess).map_err(e)?;
+    let telemetry_pub = service::publisher::<topic::Telemetry>(&open_topic::<topic::Telemetry>(&node, a.run).map_err(e)?, 2 * n_ess).map_err(e)?;
+    let inbox = Inbox::new(&service::open_wake(&node, a.run, Role::Sim).map_err(e)?, a.spin).map_err(e)?;
+    let agent = Doorbell::new(&service::open_wake(&node, a.run, Role::Agent).map_err(e)?, a.spin).map_err(e)?;
+    let guard = Doorbell::new(&service::open_wake(&node, a.run, Role::Guard).map_err(e)?, a.spin).map_err(e)?;
+    let life = service::open_lifecycle(&node, a.run).map_err(e)?;
+    let life_pub = life.publisher_builder().create().map_err(|x| format!("creating the lifecycle publisher: {x:?}"))?;
+    let life_sub = life.subscriber_builder().create().map_err(|x| format!("subscribing to the lifecycle: {x:?}"))?;
+    let announce = |kind, step| {
+        let m = Lifecycle { meta: Meta::new(a.run.0, step), kind, role: Role::Sim as u32, generation: 0, _reserved: 0 };
+        life_pub.send_copy(m).map(|_| ()).map_err(|x| format!("announcing {kind}: {x:?}"))
+    };
+    announce(LIFE_READY, 0)?;
+    let start = inbox
+        .until(None, &stop, || {
+            while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
+                if m.meta.is_for(a.run.0) && m.kind == LIFE_START {
+                    return Ok(Some(()));
+                }
+            }
+            Ok(None)
+        })
+        .map_err(e)?;
+    if start.is_none() {
+        return Ok(());
+    }
+
+    let t0 = now_ns();
+    let mut obs = Vec::new();
+    let mut next = Vec::new();
+    env.observe(&mut obs);
+    let state_header = |t: u64, hour: usize| StateHeader {
+        meta: Meta::new(a.run.0, t),
+        hour: hour as u64,
+        steps: steps as u64,
+        n_obs: n_obs as u32,
+        n_bus: layout.n_bus as u32,
+        n_ess: n_ess as u32,
+        n_wt: layout.n_wt as u32,
+        n_pv: layout.n_pv as u32,
+        price_horizon: PRICE_HORIZON as u32,
+    };
+    for t in 0..steps as u64 {
+        if a.realtime_ms > 0 {
+            let due = t0 + t * a.realtime_ms * 1_000_000;
+            std::thread::sleep(std::time::Duration::from_nanos(due.saturating_sub(now_ns())));
+        }
+        let bounds = (&obs[layout.p_min()], &obs[layout.p_max()]);
+        service::send(&state_pub, state_header(t, env.hour()), &[&obs, bounds.0, bounds.1]).map_err(e)?;
+        agent.ring().map_err(e)?;
+        guard.ring().map_err(e)?;
+        let mut refused = 0;
+        let deadline = now_ns() + a.command_timeout_ms * 1_000_000;
+        let Some(cmd) = inbox.until(Some(deadline), &stop, || command_for(&command_sub, a.run, t, n_ess, &mut refused)).map_err(e)? else {
+            if stop.requested() {
+                return Ok(());
+            }
+            return Err(format!("no assessed command for step {t} within {} ms: is the guard running?", a.command_timeout_ms));
+        };
+        let r = env.step(&cmd.p).map_err(|x| format!("step {t}: the grid refused the guard's command: {x}"))?;
+        env.observe(&mut next);
+        let done = u32::from(t + 1 == steps as u64);
+        let source = cmd.header.source;
+        let th = TransitionHeader { meta: Meta::new(a.run.0, t), reward: r.reward, cost_gbp: r.cost_gbp, n_obs: n_obs as u32, n_ess: n_ess as u32, done, source: u32::from(source) };
+        service::send(&transition_pub, th, &[&obs, &cmd.p, &next]).map_err(e)?;
+        let trace = Trace { command_sent_ns: cmd.header.meta.sent_ns, sim_recv_ns: cmd.recv_ns, ..cmd.header.trace };
+        let tel = TelemetryHeader {
+            meta: Meta::new(a.run.0, t),
+            hour: r.hour as u64,
+            cost_gbp: r.cost_gbp,
+            reward: r.reward,
+            min_vm_pu: r.min_vm_pu,
+            max_vm_pu: r.max_vm_pu,
+            slack_p_mw: r.slack_p_mw,
+            violations: r.violations as u32,
+            generation: cmd.header.generation,
+            source,
+            reason: cmd.header.reason,
+            hold_reason: cmd.header.hold_reason,
+            _reserved: 0,
+            done,
+            refused,
+            trace,
+        };
+        service::send(&telemetry_pub, tel, &[&cmd.p, env.soe()]).map_err(e)?;
+        std::mem::swap(&mut obs, &mut next);
+    }
+    announce(LIFE_DONE, steps as u64)
+}
+
+fn main() -> ExitCode {
+    match parse_args().and_then(run) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("sa2co-sim: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
