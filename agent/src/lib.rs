@@ -1,6 +1,8 @@
 //! sa2co-agent: what proposes ESS powers. SAC with prioritised replay ([`sac`], [`replay`]).
 
+pub mod optim;
 pub mod policy;
+pub mod security;
 pub mod process;
 pub mod replay;
 pub mod sac;

@@ -8,5 +8,7 @@
 pub mod assess;
 pub mod chain;
 pub mod process;
+pub mod risk;
+pub mod security_net;
 
 pub use assess::{Decision, Guard, LocalSolver, Optimiser, SolveInput};

@@ -28,6 +28,8 @@ struct ScenarioFile {
     ess_defaults: EssDefaults,
     ess: Vec<EssEntry>,
     #[serde(default)]
+    guard: GuardParams,
+    #[serde(default)]
     wt: Vec<UnitEntry>,
     #[serde(default)]
     pv: Vec<UnitEntry>,
@@ -78,6 +80,14 @@ pub struct RewardParams {
     pub cost_scale_gbp: f64,
     /// δ of eq. 14 per bus outside its voltage limits.
     pub violation_penalty: f64,
+}
+
+/// How the security-assessment network picks its high-risk buses (see `sa2co_guard::risk`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GuardParams {
+    /// How many buses to watch; when absent, every bus that the stress test takes outside the limits.
+    pub high_risk_buses: Option<usize>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -190,6 +200,7 @@ pub struct Scenario {
     pub scaling: Scaling,
     pub tariff: Tariff,
     pub reward: RewardParams,
+    pub guard: GuardParams,
     pub train: Period,
     pub test: Period,
     pub ess: Vec<EssParams>,
@@ -266,6 +277,11 @@ impl Scenario {
             p.validate().map_err(|m| err(format!("ess {m}")))?;
             ess.push(p);
         }
+        if let Some(n) = raw.guard.high_risk_buses {
+            if n == 0 || n >= network.n_bus() {
+                return Err(err(format!("guard.high_risk_buses must be in 1..{}, got {n}", network.n_bus() - 1)));
+            }
+        }
         if ess.is_empty() {
             return Err(err("no [[ess]] entries".into()));
         }
@@ -299,6 +315,7 @@ impl Scenario {
             scaling: raw.scaling,
             tariff: raw.tariff,
             reward: raw.reward,
+            guard: raw.guard,
             train,
             test,
             ess,

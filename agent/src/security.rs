@@ -1,0 +1,192 @@
+//! Training the security-assessment network (Section III.B, Algorithm 1 lines 8–13) on exact
+//! power-flow labels, then freezing it into the guard's plain-Rust [`SecurityNet`].
+//!
+//! Every fifth sample is held out. Training stops when both the running training RMSE and the
+//! held-out RMSE are below `freeze_rmse_pu`. The paper froze at a loss of 1e-2, a tenth of the
+//! 0.1 p.u. voltage band; we default to 2e-3 p.u. (2 % of the band) because the margin that keeps
+//! unsafe proposals out is as wide as the network's largest error.
+
+use crate::optim::AdamW;
+use rand::Rng;
+use sa2co_guard::security_net::{SecurityMeta, SecurityNet};
+use sa2co_sim::atomic;
+use sa2co_sim::powerflow::Injections;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::path::Path;
+use tch::{nn, nn::Module, Device, Kind, Tensor};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SecurityConfig {
+    pub hidden: i64,
+    pub lr: f64,
+    pub batch: usize,
+    pub freeze_rmse_pu: f64,
+    /// Samples before the first update (the input scaler is fitted on them).
+    pub warmup: usize,
+    /// Updates averaged for the running training RMSE.
+    pub window: usize,
+    pub buffer: usize,
+}
+
+impl Default for SecurityConfig {
+    fn default() -> Self {
+        SecurityConfig { hidden: 128, lr: 2e-4, batch: 64, freeze_rmse_pu: 2e-3, warmup: 512, window: 480, buffer: 100_000 }
+    }
+}
+
+/// V = 1 − OUT_SCALE · y: the network predicts voltage drops of order 0.1 p.u. as numbers of order 1.
+const OUT_SCALE: f64 = 0.1;
+
+pub struct SecurityTrainer {
+    pub cfg: SecurityConfig,
+    risk_bus: Vec<usize>,
+    risk_bus_id: Vec<usize>,
+    n_in: usize,
+    vs: nn::VarStore,
+    net: nn::Sequential,
+    opt: AdamW,
+    train: Vec<(Vec<f64>, Vec<f64>)>,
+    holdout: Vec<(Vec<f64>, Vec<f64>)>,
+    seen: usize,
+    scaler: Option<(Vec<f64>, Vec<f64>)>,
+    recent: VecDeque<f64>,
+}
+
+impl SecurityTrainer {
+    /// `risk_bus`: internal indices of the high-risk buses; `risk_bus_id`: their external numbers.
+    pub fn new(n_bus: usize, risk_bus: Vec<usize>, risk_bus_id: Vec<usize>, cfg: SecurityConfig) -> Self {
+        let vs = nn::VarStore::new(Device::Cpu);
+        let n_in = 2 * n_bus;
+        let root = vs.root();
+        let net = nn::seq()
+            .add(nn::linear(&root / "l1", n_in as i64, cfg.hidden, Default::default()))
+            .add_fn(|x| x.relu())
+            .add(nn::linear(&root / "l2", cfg.hidden, cfg.hidden, Default::default()))
+            .add_fn(|x| x.relu())
+            .add(nn::linear(&root / "l3", cfg.hidden, risk_bus.len() as i64, Default::default()));
+        let opt = AdamW::new(&vs, cfg.lr, 0.0);
+        SecurityTrainer { cfg, risk_bus, risk_bus_id, n_in, vs, net, opt, train: Vec::new(), holdout: Vec::new(), seen: 0, scaler: None, recent: VecDeque::new() }
+    }
+
+    pub fn risk_bus(&self) -> &[usize] {
+        &self.risk_bus
+    }
+
+    /// Records one exact power flow: the injections assessed and every bus's |V|.
+    pub fn observe(&mut self, inj: &Injections, vm_pu: &[f64]) {
+        let x: Vec<f64> = inj.p_mw.iter().chain(&inj.q_mvar).copied().collect();
+        let y: Vec<f64> = self.risk_bus.iter().map(|&i| vm_pu[i]).collect();
+        self.seen += 1;
+        let buf = if self.seen % 5 == 0 { &mut self.holdout } else { &mut self.train };
+        if buf.len() < self.cfg.buffer {
+            buf.push((x, y));
+        } else {
+            let k = self.seen % self.cfg.buffer;
+            buf[k] = (x, y);
+        }
+    }
+
+    fn fit_scaler(&mut self) {
+        let n = self.train.len() as f64;
+        let mut mean = vec![0.0; self.n_in];
+        let mut var = vec![0.0; self.n_in];
+        for (x, _) in &self.train {
+            for (m, v) in mean.iter_mut().zip(x) {
+                *m += v / n;
+            }
+        }
+        for (x, _) in &self.train {
+            for ((s, m), v) in var.iter_mut().zip(&mean).zip(x) {
+                *s += (v - m) * (v - m) / n;
+            }
+        }
+        // Buses with no load and no device have constant zero input: leave them unscaled.
+        let std = var.into_iter().map(|v: f64| if v > 1e-12 { v.sqrt() } else { 1.0 }).collect();
+        self.scaler = Some((mean, std));
+    }
+
+    fn tensors(&self, rows: &[&(Vec<f64>, Vec<f64>)]) -> (Tensor, Tensor) {
+        let (mean, std) = self.scaler.as_ref().expect("scaler fitted before use");
+        let mut xs = Vec::with_capacity(rows.len() * self.n_in);
+        let mut ys = Vec::with_capacity(rows.len() * self.risk_bus.len());
+        for (x, y) in rows {
+            xs.extend(x.iter().zip(mean).zip(std).map(|((v, m), s)| ((v - m) / s) as f32));
+            ys.extend(y.iter().map(|v| ((1.0 - v) / OUT_SCALE) as f32));
+        }
+        let n = rows.len() as i64;
+        (Tensor::from_slice(&xs).view([n, self.n_in as i64]), Tensor::from_slice(&ys).view([n, self.risk_bus.len() as i64]))
+    }
+
+    /// Eq. 16 per sample, averaged over the batch, in p.u. of voltage.
+    fn rmse(pred: &Tensor, y: &Tensor) -> Tensor {
+        ((pred - y).square().mean_dim(-1, false, Kind::Float) + 1e-12).sqrt().mean(Kind::Float) * OUT_SCALE
+    }
+
+    /// One Adam step on a random batch; returns its RMSE (p.u.), or None while warming up.
+    pub fn train_step(&mut self, rng: &mut impl Rng) -> Option<f64> {
+        if self.train.len() < self.cfg.warmup {
+            return None;
+        }
+        if self.scaler.is_none() {
+            self.fit_scaler();
+        }
+        let rows: Vec<&(Vec<f64>, Vec<f64>)> = (0..self.cfg.batch).map(|_| &self.train[rng.gen_range(0..self.train.len())]).collect();
+        let (x, y) = self.tensors(&rows);
+        let loss = Self::rmse(&self.net.forward(&x), &y);
+        self.opt.backward_step(&loss);
+        let l = loss.double_value(&[]);
+        self.recent.push_back(l);
+        if self.recent.len() > self.cfg.window {
+            self.recent.pop_front();
+        }
+        Some(l)
+    }
+
+    /// Running mean of the last `window` batch RMSEs.
+    pub fn running_rmse(&self) -> Option<f64> {
+        (self.recent.len() == self.cfg.window).then(|| self.recent.iter().sum::<f64>() / self.recent.len() as f64)
+    }
+
+    /// Per-sample errors on the held-out set: (RMSE over all, largest |error| at any bus).
+    pub fn holdout_errors(&self) -> Option<(f64, f64)> {
+        if self.holdout.is_empty() || self.scaler.is_none() {
+            return None;
+        }
+        let rows: Vec<&(Vec<f64>, Vec<f64>)> = self.holdout.iter().collect();
+        let (x, y) = self.tensors(&rows);
+        let pred = tch::no_grad(|| self.net.forward(&x));
+        let rmse = Self::rmse(&pred, &y).double_value(&[]);
+        let worst = (pred - y).abs().max().double_value(&[]) * OUT_SCALE;
+        Some((rmse, worst))
+    }
+
+    /// True once training and held-out RMSE are both below the threshold.
+    pub fn converged(&self) -> bool {
+        let t = self.cfg.freeze_rmse_pu;
+        matches!((self.running_rmse(), self.holdout_errors()), (Some(r), Some((h, _))) if r < t && h < t)
+    }
+
+    /// The frozen network, with its margin set to the largest held-out error.
+    pub fn freeze(&self) -> anyhow::Result<SecurityNet> {
+        let (rmse, worst) = self.holdout_errors().ok_or_else(|| anyhow::anyhow!("the security network has not been trained yet"))?;
+        let (mean, std) = self.scaler.clone().expect("trained implies scaled");
+        let meta = SecurityMeta { risk_bus: self.risk_bus.clone(), risk_bus_id: self.risk_bus_id.clone(), in_mean: mean, in_std: std, out_scale: OUT_SCALE, margin_pu: worst, rmse_pu: rmse, layers: 3 };
+        let mut tensors = Vec::new();
+        for (name, t) in self.vs.variables() {
+            let shape: Vec<usize> = t.size().iter().map(|&d| d as usize).collect();
+            let vals = Vec::<f32>::try_from(t.detach().view([-1])).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+            tensors.push((name, shape, vals));
+        }
+        SecurityNet::from_tensors(meta, &tensors)
+    }
+
+    /// Writes `security.json` and `security.safetensors` of the frozen network into `dir`.
+    pub fn save_frozen(&self, dir: &Path) -> anyhow::Result<SecurityNet> {
+        let net = self.freeze()?;
+        std::fs::create_dir_all(dir)?;
+        atomic::write_with(&dir.join("security.safetensors"), |tmp| self.vs.save(tmp))?;
+        atomic::write_bytes(&dir.join("security.json"), serde_json::to_string_pretty(&net.meta)?.as_bytes())?;
+        Ok(net)
+    }
+}
