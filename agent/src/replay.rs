@@ -6,6 +6,8 @@
 //! the largest weight in the batch; β is annealed towards 1 by the caller.
 
 use rand::Rng;
+use std::path::Path;
+use tch::Tensor;
 
 /// A binary tree whose leaves hold priorities and whose inner nodes hold the sums below them:
 /// O(log n) update and O(log n) draw by cumulative mass.
@@ -172,6 +174,52 @@ impl PrioritizedReplay {
     }
 }
 
+impl PrioritizedReplay {
+    /// Writes the whole buffer, priorities included, as one safetensors file (atomically).
+    pub fn save(&self, path: &Path) -> anyhow::Result<()> {
+        let (n, o, a) = (self.len, self.obs_dim, self.act_dim);
+        let leaves: Vec<f64> = (0..n).map(|i| self.tree.get(i)).collect();
+        let ints = [self.cap as i64, n as i64, self.next as i64, o as i64, a as i64];
+        let floats = [self.max_priority, self.alpha, self.eps];
+        let named: Vec<(&str, Tensor)> = vec![
+            ("act", Tensor::from_slice(&self.act[..n * a])),
+            ("done", Tensor::from_slice(&self.done[..n])),
+            ("floats", Tensor::from_slice(&floats)),
+            ("ints", Tensor::from_slice(&ints)),
+            ("leaves", Tensor::from_slice(&leaves)),
+            ("next_obs", Tensor::from_slice(&self.next_obs[..n * o])),
+            ("obs", Tensor::from_slice(&self.obs[..n * o])),
+            ("rew", Tensor::from_slice(&self.rew[..n])),
+        ];
+        sa2co_sim::atomic::write_with(path, |tmp| Tensor::write_safetensors(&named, tmp))?;
+        Ok(())
+    }
+
+    pub fn load(path: &Path) -> anyhow::Result<Self> {
+        let named: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?.into_iter().collect();
+        let get = |k: &str| named.get(k).ok_or_else(|| anyhow::anyhow!("{}: no tensor '{k}'", path.display()));
+        let ints = Vec::<i64>::try_from(get("ints")?)?;
+        let floats = Vec::<f64>::try_from(get("floats")?)?;
+        let [cap, n, next, o, a] = ints[..] else { anyhow::bail!("{}: 'ints' has {} values, expected 5", path.display(), ints.len()) };
+        let (cap, n, next, o, a) = (cap as usize, n as usize, next as usize, o as usize, a as usize);
+        let mut r = PrioritizedReplay::new(cap, o, a, floats[1]);
+        r.eps = floats[2];
+        r.max_priority = floats[0];
+        r.len = n;
+        r.next = next;
+        let f32s = |k: &str| -> anyhow::Result<Vec<f32>> { Ok(Vec::<f32>::try_from(get(k)?)?) };
+        r.obs[..n * o].copy_from_slice(&f32s("obs")?);
+        r.next_obs[..n * o].copy_from_slice(&f32s("next_obs")?);
+        r.act[..n * a].copy_from_slice(&f32s("act")?);
+        r.rew[..n].copy_from_slice(&f32s("rew")?);
+        r.done[..n].copy_from_slice(&f32s("done")?);
+        for (i, p) in Vec::<f64>::try_from(get("leaves")?)?.into_iter().enumerate() {
+            r.tree.set(i, p);
+        }
+        Ok(r)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -224,6 +272,21 @@ mod tests {
         for (&i, &w) in b.idx.iter().zip(&b.weight) {
             let p = [1.0, 4.0, 9.0, 16.0][i];
             assert!((f64::from(w) - pmin / p).abs() < 1e-5, "item {i}: w {w}");
+        }
+    }
+
+    #[test]
+    fn save_and_load_keep_contents_and_priorities() {
+        let mut r = filled(&[1.0, 2.0, 3.0], 0.6);
+        r.push(&[7.0], &[0.5], 1.5, &[8.0], true);
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("replay.safetensors");
+        r.save(&p).unwrap();
+        let back = PrioritizedReplay::load(&p).unwrap();
+        assert_eq!((back.len, back.next, back.max_priority), (r.len, r.next, r.max_priority));
+        assert_eq!((back.obs.clone(), back.rew.clone(), back.done.clone()), (r.obs.clone(), r.rew.clone(), r.done.clone()));
+        for i in 0..r.len {
+            assert_eq!(back.probability(i), r.probability(i));
         }
     }
 

@@ -181,6 +181,56 @@ impl SecurityTrainer {
         SecurityNet::from_tensors(meta, &tensors)
     }
 
+    /// Everything needed to continue training exactly, as one safetensors file (atomically).
+    pub fn save_state(&self, path: &Path) -> anyhow::Result<()> {
+        let mut named: Vec<(String, Tensor)> = self.vs.variables().into_iter().map(|(k, t)| (format!("w/{k}"), t)).collect();
+        named.extend(self.opt.state("opt"));
+        let rows = |set: &[(Vec<f64>, Vec<f64>)], x: bool| -> Tensor {
+            let flat: Vec<f64> = set.iter().flat_map(|(a, b)| if x { a.clone() } else { b.clone() }).collect();
+            Tensor::from_slice(&flat)
+        };
+        named.push(("train_x".into(), rows(&self.train, true)));
+        named.push(("train_y".into(), rows(&self.train, false)));
+        named.push(("hold_x".into(), rows(&self.holdout, true)));
+        named.push(("hold_y".into(), rows(&self.holdout, false)));
+        named.push(("seen".into(), Tensor::from_slice(&[self.seen as i64])));
+        named.push(("recent".into(), Tensor::from_slice(&self.recent.iter().copied().collect::<Vec<f64>>())));
+        if let Some((m, sd)) = &self.scaler {
+            named.push(("scaler_mean".into(), Tensor::from_slice(m)));
+            named.push(("scaler_std".into(), Tensor::from_slice(sd)));
+        }
+        atomic::write_with(path, |tmp| Tensor::write_safetensors(&named, tmp))?;
+        Ok(())
+    }
+
+    /// Restores what [`save_state`](Self::save_state) wrote into a trainer built with the same shape.
+    pub fn load_state(&mut self, path: &Path) -> anyhow::Result<()> {
+        let saved: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?.into_iter().collect();
+        let get = |k: &str| saved.get(k).ok_or_else(|| anyhow::anyhow!("{}: no tensor '{k}'", path.display()));
+        tch::no_grad(|| -> anyhow::Result<()> {
+            for (k, mut t) in self.vs.variables() {
+                t.copy_(get(&format!("w/{k}"))?);
+            }
+            Ok(())
+        })?;
+        self.opt.restore("opt", &saved)?;
+        let (nx, ny) = (self.n_in, self.risk_bus.len());
+        let set = |x: &str, y: &str| -> anyhow::Result<Vec<(Vec<f64>, Vec<f64>)>> {
+            let xs = Vec::<f64>::try_from(get(x)?)?;
+            let ys = Vec::<f64>::try_from(get(y)?)?;
+            Ok(xs.chunks(nx).zip(ys.chunks(ny)).map(|(a, b)| (a.to_vec(), b.to_vec())).collect())
+        };
+        self.train = set("train_x", "train_y")?;
+        self.holdout = set("hold_x", "hold_y")?;
+        self.seen = get("seen")?.int64_value(&[0]) as usize;
+        self.recent = Vec::<f64>::try_from(get("recent")?)?.into();
+        self.scaler = match (saved.get("scaler_mean"), saved.get("scaler_std")) {
+            (Some(m), Some(s)) => Some((Vec::<f64>::try_from(m)?, Vec::<f64>::try_from(s)?)),
+            _ => None,
+        };
+        Ok(())
+    }
+
     /// Writes `security.json` and `security.safetensors` of the frozen network into `dir`.
     pub fn save_frozen(&self, dir: &Path) -> anyhow::Result<SecurityNet> {
         let net = self.freeze()?;

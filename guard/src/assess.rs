@@ -101,6 +101,20 @@ impl<'a> Guard<'a> {
     /// Assesses a command for the present hour. The bounds are taken exactly (no tolerance), so
     /// whatever passes here the simulator accepts.
     pub fn check(&mut self, p: &[f64]) -> Reason {
+        match self.admissible(p) {
+            Reason::Safe => {}
+            r => return r,
+        }
+        match self.env.power_flow(p) {
+            Ok(s) if self.limits.violations(&s.vm_pu) == 0 => Reason::Safe,
+            Ok(_) => Reason::VoltageLimits,
+            Err(_) => Reason::PowerFlowFailed,
+        }
+    }
+
+    /// The checks that come before any voltage assessment: one finite power per ESS, inside
+    /// its bounds. `Safe` means the command may go on to be assessed.
+    pub fn admissible(&self, p: &[f64]) -> Reason {
         let bounds = self.env.bounds();
         if p.len() != bounds.len() {
             return Reason::OutOfBounds;
@@ -111,11 +125,7 @@ impl<'a> Guard<'a> {
         if p.iter().zip(&bounds).any(|(&x, &(lo, hi))| x < lo || x > hi) {
             return Reason::OutOfBounds;
         }
-        match self.env.power_flow(p) {
-            Ok(s) if self.limits.violations(&s.vm_pu) == 0 => Reason::Safe,
-            Ok(_) => Reason::VoltageLimits,
-            Err(_) => Reason::PowerFlowFailed,
-        }
+        Reason::Safe
     }
 
     pub fn solve_input(&self) -> SolveInput {
@@ -126,6 +136,12 @@ impl<'a> Guard<'a> {
     /// The switching rule. `proposal` is `None` when the agent missed its deadline.
     pub fn decide(&mut self, proposal: Option<&[f64]>, opt: &mut dyn Optimiser) -> Decision {
         let reason = proposal.map_or(Reason::AgentLate, |p| self.check(p));
+        self.decide_with(proposal, reason, opt)
+    }
+
+    /// The switching rule with the verdict on the proposal already reached (by [`check`](Self::check)
+    /// or by the security-assessment network): `Safe` executes it, anything else falls back.
+    pub fn decide_with(&mut self, proposal: Option<&[f64]>, reason: Reason, opt: &mut dyn Optimiser) -> Decision {
         if let (Reason::Safe, Some(p)) = (reason, proposal) {
             return Decision { p_ess_mw: p.to_vec(), source: Source::Agent, reason, hold_reason: Reason::None };
         }

@@ -196,14 +196,22 @@ impl<'a> Env<'a> {
         }
     }
 
+    /// Bus injections of the present hour with these ESS powers (charging is load): the P and Q
+    /// the security-assessment network reads.
+    pub fn injections_into(&self, p_ess_mw: &[f64], inj: &mut Injections) {
+        inj.p_mw.resize(self.sc.network.n_bus(), 0.0);
+        inj.q_mvar.resize(self.sc.network.n_bus(), 0.0);
+        self.fill_base(inj);
+        for (&p, &i) in p_ess_mw.iter().zip(&self.ess_bus) {
+            inj.p_mw[i] -= p;
+        }
+    }
+
     /// Exact AC power flow of the present hour at the given ESS powers, without stepping.
     /// This is how an exact-power-flow guard assesses a proposal.
     pub fn power_flow(&mut self, p_ess_mw: &[f64]) -> Result<&Solution> {
         let mut inj = std::mem::replace(&mut self.inj, Injections { p_mw: Vec::new(), q_mvar: Vec::new() });
-        self.fill_base(&mut inj);
-        for (&p, &i) in p_ess_mw.iter().zip(&self.ess_bus) {
-            inj.p_mw[i] -= p;
-        }
+        self.injections_into(p_ess_mw, &mut inj);
         let r = self.pf.solve_into(&inj, &mut self.sol);
         self.inj = inj;
         r?;
