@@ -125,7 +125,7 @@ fn proposal_for(sub: &Subscriber<Ipc, [f64], ProposalHeader>, run: RunId, t: u64
     Ok(None)
 }
 
-/// Serves until the run's last step or SIGTERM/SIGINT. Returns the number of commands sent.
+/// Serves until SIGTERM/SIGINT. Returns the number of commands sent.
 pub fn serve(a: GuardArgs, sc: &Scenario) -> Result<u64> {
     let stop = Shutdown::install()?;
     let mut guard = Guard::new(sc, a.period)?;
@@ -190,9 +190,6 @@ pub fn serve(a: GuardArgs, sc: &Scenario) -> Result<u64> {
         sim.ring()?;
         guard.commit(&d.p_ess_mw).with_context(|| format!("stepping the replica at step {t}"))?;
         t += 1;
-        if t == st.header.steps {
-            break;
-        }
     }
     Ok(t)
 }

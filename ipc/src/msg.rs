@@ -26,7 +26,9 @@ pub struct Meta {
 
 impl Meta {
     pub fn new(run_id: u64, step: u64) -> Self {
-        Meta { protocol: PROTOCOL_VERSION, sender_pid: std::process::id(), run_id, step, sent_ns: crate::now_ns() }
+        // getpid is a system call; messages are made on the hot path.
+        static PID: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
+        Meta { protocol: PROTOCOL_VERSION, sender_pid: *PID.get_or_init(std::process::id), run_id, step, sent_ns: crate::now_ns() }
     }
 
     /// Whether the message belongs to this run and speaks this protocol.
@@ -296,8 +298,6 @@ pub struct SolveResponseHeader {
 pub const LIFE_READY: u32 = 0;
 /// From the launcher to the simulator: every process is ready, begin.
 pub const LIFE_START: u32 = 1;
-/// From the simulator: the last step has been executed.
-pub const LIFE_DONE: u32 = 2;
 
 /// Start-up and shut-down handshakes (a fixed-size payload, no slice).
 #[repr(C)]

@@ -242,7 +242,7 @@ pub fn open_wake(node: &Node<Ipc>, run: RunId, role: Role) -> Result<EventFactor
         .map_err(context(format!("opening event service {name}")))
 }
 
-/// Ready / start / done handshakes between the launcher and its processes.
+/// Ready / start handshakes between the launcher and its processes.
 pub fn open_lifecycle(node: &Node<Ipc>, run: RunId) -> Result<LifecycleFactory, Error> {
     let name = run.service_name("lifecycle")?;
     node.service_builder(&name)

@@ -4,6 +4,7 @@
 use crate::service::{context, Error, EventFactory, Ipc};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::FileDescriptorBased;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
@@ -44,6 +45,11 @@ impl Inbox {
     /// Blocks until notified, `deadline_ns` (CLOCK_MONOTONIC) or [`MAX_BLOCK`], whichever is
     /// first; when polling it only yields the CPU (the chain may share one core). Spurious
     /// returns are fine: callers re-check their subscribers, the clock and the shutdown flag.
+    ///
+    /// The wait is a `ppoll` on the listener's file descriptor, then a non-blocking drain: the
+    /// listener's own timed wait switches the socket between blocking modes on every call (five
+    /// more system calls per wake-up), and a WaitSet would tie every process loop to a borrow of
+    /// the listener. A signal interrupts `ppoll` at once.
     pub fn wait(&self, deadline_ns: Option<u64>) -> Result<(), Error> {
         let Some(l) = &self.listener else {
             std::thread::yield_now();
@@ -53,10 +59,19 @@ impl Inbox {
         if left.is_zero() {
             return Ok(());
         }
-        match l.timed_wait(|_| {}, left) {
-            Ok(_) | Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
-            Err(e) => Err(Error(format!("waiting on the listener: {e:?}"))),
+        // SAFETY: the descriptor belongs to the listener, which outlives this call.
+        let fd = unsafe { l.file_descriptor().native_handle() };
+        let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+        let ts = libc::timespec { tv_sec: left.as_secs() as libc::time_t, tv_nsec: left.subsec_nanos() as libc::c_long };
+        // SAFETY: one valid pollfd, a valid timeout, no signal mask change.
+        let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+        if r < 0 && std::io::Error::last_os_error().raw_os_error() != Some(libc::EINTR) {
+            return Err(Error(format!("waiting on the listener: {}", std::io::Error::last_os_error())));
         }
+        if r > 0 {
+            l.try_wait(|_| {}).map_err(context("draining the listener"))?;
+        }
+        Ok(())
     }
 
     /// Polls `poll` until it yields a value, the deadline passes (`Ok(None)`) or a shutdown is

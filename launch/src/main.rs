@@ -1,6 +1,7 @@
 //! `sa2co`: the command line. Each subcommand is a thin layer over the library crates.
 
 mod args;
+mod cosim;
 mod grid;
 
 use clap::{Parser, Subcommand};
@@ -20,6 +21,12 @@ enum Cmd {
     Uncontrolled(grid::UncontrolledArgs),
     /// Days on which charging every ESS at full power at one hour breaks a voltage limit.
     Stress(grid::StressArgs),
+    /// Co-simulation: sim, agent, guard and solver as four processes over iceoryx2.
+    Run(cosim::RunArgs),
+    /// Replace the agent of a running co-simulation; the others keep going.
+    Swap(cosim::SwapArgs),
+    /// `run` with per-hop latency beside the same loop in one process.
+    Profile(cosim::RunArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -27,5 +34,8 @@ fn main() -> anyhow::Result<()> {
         Cmd::Pf(a) => grid::pf(a),
         Cmd::Uncontrolled(a) => grid::uncontrolled(a),
         Cmd::Stress(a) => grid::stress(a),
+        Cmd::Run(a) => cosim::run(a),
+        Cmd::Swap(a) => cosim::swap(a),
+        Cmd::Profile(a) => cosim::profile(a),
     }
 }

@@ -105,11 +105,8 @@ fn run(a: Args) -> Res<()> {
     let life = service::open_lifecycle(&node, a.run).map_err(e)?;
     let life_pub = life.publisher_builder().create().map_err(|x| format!("creating the lifecycle publisher: {x:?}"))?;
     let life_sub = life.subscriber_builder().create().map_err(|x| format!("subscribing to the lifecycle: {x:?}"))?;
-    let announce = |kind, step| {
-        let m = Lifecycle { meta: Meta::new(a.run.0, step), kind, role: Role::Sim as u32, generation: 0, _reserved: 0 };
-        life_pub.send_copy(m).map(|_| ()).map_err(|x| format!("announcing {kind}: {x:?}"))
-    };
-    announce(LIFE_READY, 0)?;
+    let ready = Lifecycle { meta: Meta::new(a.run.0, 0), kind: LIFE_READY, role: Role::Sim as u32, generation: 0, _reserved: 0 };
+    life_pub.send_copy(ready).map_err(|x| format!("announcing readiness: {x:?}"))?;
     let start = inbox
         .until(None, &stop, || {
             while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
@@ -184,7 +181,7 @@ fn run(a: Args) -> Res<()> {
         service::send(&telemetry_pub, tel, &[&cmd.p, env.soe()]).map_err(e)?;
         std::mem::swap(&mut obs, &mut next);
     }
-    announce(LIFE_DONE, steps as u64)
+    Ok(())
 }
 
 fn main() -> ExitCode {

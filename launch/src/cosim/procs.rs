@@ -1,0 +1,163 @@
+//! The child processes of a run: found next to the `sa2co` binary, pinned, tied to the
+//! launcher's life, stopped in order.
+
+use anyhow::{bail, Context, Result};
+use sa2co_ipc::Role;
+use std::collections::BTreeMap;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::str::FromStr;
+use std::time::{Duration, Instant};
+
+/// How long a process may take to leave after SIGTERM before it is killed.
+const STOP_GRACE: Duration = Duration::from_secs(3);
+
+/// A process binary next to the running `sa2co` (cargo puts all workspace binaries together).
+pub fn sibling(name: &str) -> Result<PathBuf> {
+    let me = std::env::current_exe().context("locating the sa2co binary")?;
+    let p = me.with_file_name(name);
+    if !p.is_file() {
+        bail!("{name} not found next to {} (build every process: cargo build --release --workspace --bins)", me.display());
+    }
+    Ok(p)
+}
+
+/// `--cores sim=0,agent=0,guard=0,solver=1`: the core each process is pinned to.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Cores(pub BTreeMap<&'static str, usize>);
+
+impl FromStr for Cores {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let available: Vec<usize> = core_affinity::get_core_ids().unwrap_or_default().into_iter().map(|c| c.id).collect();
+        let mut m = BTreeMap::new();
+        for item in s.split(',').filter(|x| !x.trim().is_empty()) {
+            let (role, core) = item.split_once('=').ok_or_else(|| format!("'{item}': expected ROLE=CORE"))?;
+            let role = [Role::Sim, Role::Agent, Role::Guard, Role::Solver]
+                .into_iter()
+                .map(Role::name)
+                .find(|n| *n == role.trim())
+                .ok_or_else(|| format!("'{item}': the processes are sim, agent, guard and solver"))?;
+            let core: usize = core.trim().parse().map_err(|_| format!("'{item}': core must be a number"))?;
+            if !available.contains(&core) {
+                return Err(format!("'{item}': core {core} is not available to this process (cores {available:?})"));
+            }
+            m.insert(role, core);
+        }
+        Ok(Cores(m))
+    }
+}
+
+impl Cores {
+    pub fn of(&self, role: Role) -> Option<usize> {
+        self.0.get(role.name()).copied()
+    }
+}
+
+/// One child and what it is.
+pub struct Proc {
+    pub role: Role,
+    pub generation: u32,
+    pub child: Child,
+}
+
+impl Proc {
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+    pub fn label(&self) -> String {
+        match self.role {
+            Role::Agent => format!("agent (generation {}, pid {})", self.generation, self.pid()),
+            r => format!("{} (pid {})", r.name(), self.pid()),
+        }
+    }
+}
+
+/// Starts `exe args…` in its own process group (a terminal's Ctrl-C reaches only the launcher,
+/// which stops the processes in order), with SIGTERM on the launcher's death and, when given,
+/// pinned to one core.
+pub fn spawn(role: Role, generation: u32, exe: &Path, args: &[String], core: Option<usize>) -> Result<Proc> {
+    let mut cmd = Command::new(exe);
+    cmd.args(args).stdin(Stdio::null()).process_group(0);
+    // SAFETY: between fork and exec this calls only async-signal-safe functions (prctl,
+    // getppid, sched_setaffinity through core_affinity, which builds its CPU set on the stack).
+    let parent = std::process::id() as libc::pid_t;
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 || libc::getppid() != parent {
+                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
+            }
+            if let Some(id) = core {
+                if !core_affinity::set_for_current(core_affinity::CoreId { id }) {
+                    return Err(std::io::Error::from_raw_os_error(libc::EINVAL));
+                }
+            }
+            Ok(())
+        });
+    }
+    let child = cmd.spawn().with_context(|| format!("starting {} ({})", exe.display(), role.name()))?;
+    Ok(Proc { role, generation, child })
+}
+
+pub fn describe(s: ExitStatus) -> String {
+    match (s.code(), s.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(sig)) => format!("signal {sig}"),
+        _ => s.to_string(),
+    }
+}
+
+/// SIGTERM, then SIGKILL after [`STOP_GRACE`]; always reaps. Returns how it ended.
+pub fn stop(p: &mut Proc) -> String {
+    if let Ok(Some(s)) = p.child.try_wait() {
+        return describe(s);
+    }
+    // SAFETY: the pid is our own unreaped child, so it cannot have been reused.
+    unsafe { libc::kill(p.child.id() as libc::pid_t, libc::SIGTERM) };
+    let t0 = Instant::now();
+    while t0.elapsed() < STOP_GRACE {
+        if let Ok(Some(s)) = p.child.try_wait() {
+            return describe(s);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let _ = p.child.kill();
+    p.child.wait().map(|s| format!("{} after SIGKILL", describe(s))).unwrap_or_else(|e| e.to_string())
+}
+
+/// Every process of a run; whatever is still running when this is dropped is stopped.
+#[derive(Default)]
+pub struct Procs(pub Vec<Proc>);
+
+impl Procs {
+    /// Stops the processes of `role` (all generations).
+    pub fn stop_role(&mut self, role: Role) {
+        for p in self.0.iter_mut().filter(|p| p.role == role) {
+            stop(p);
+        }
+    }
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for p in &mut self.0 {
+            stop(p);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cores_parse_and_name_what_is_wrong() {
+        let c: Cores = "sim=0,agent=0".parse().unwrap();
+        assert_eq!(c.of(Role::Sim), Some(0));
+        assert_eq!(c.of(Role::Solver), None);
+        assert!("gpu=0".parse::<Cores>().unwrap_err().contains("sim, agent, guard and solver"));
+        assert!("sim=x".parse::<Cores>().unwrap_err().contains("number"));
+        assert!("sim=4096".parse::<Cores>().unwrap_err().contains("not available"));
+    }
+}
