@@ -9,7 +9,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, open_topic, Error, Ipc, Role, RunId, SolveFactory};
-use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown};
+use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown, MAX_BLOCK};
 use sa2co_ipc::{now_ns, topic, Meta, Reason, Trace};
 use sa2co_sim::{PeriodName, Scenario};
 use std::time::Duration;
@@ -24,6 +24,9 @@ pub struct GuardArgs {
     pub solver_deadline: Duration,
     pub spin: bool,
 }
+
+/// Shortest interval at which the guard looks for a state nobody has proposed for.
+const TICK_MIN_NS: u64 = 100_000;
 
 type SolveClient = Client<Ipc, [f64], SolveRequestHeader, [f64], SolveResponseHeader>;
 
@@ -162,8 +165,18 @@ pub fn serve(a: GuardArgs, sc: &Scenario) -> Result<u64> {
     life_pub.send_copy(ready).map_err(service::context("announcing readiness"))?;
 
     let (agent_ns, solver_ns) = (a.agent_deadline.as_nanos() as u64, a.solver_deadline.as_nanos() as u64);
+    // The simulator does not wake the guard for a new state: the proposal does, so a step costs
+    // one wake-up here, not two. Without a proposal the guard finds the state within a tick,
+    // well before the agent deadline, and then waits for that deadline exactly.
+    let tick = (agent_ns / 4).clamp(TICK_MIN_NS, MAX_BLOCK.as_nanos() as u64);
     let mut t = 0;
-    while let Some(st) = inbox.until(None, &stop, || state_for(&state_sub, a.run, t))? {
+    loop {
+        let Some(st) = inbox.until(Some(now_ns() + tick), &stop, || state_for(&state_sub, a.run, t))? else {
+            if stop.requested() {
+                break;
+            }
+            continue;
+        };
         guard.verify(&st.obs).with_context(|| format!("step {t}"))?;
         let state_sent = st.header.meta.sent_ns;
         let proposal = inbox.until(Some(state_sent + agent_ns), &stop, || proposal_for(&proposal_sub, a.run, t))?;

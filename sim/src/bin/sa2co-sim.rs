@@ -101,7 +101,6 @@ fn run(a: Args) -> Res<()> {
     let telemetry_pub = service::publisher::<topic::Telemetry>(&open_topic::<topic::Telemetry>(&node, a.run).map_err(e)?, 2 * n_ess).map_err(e)?;
     let inbox = Inbox::new(&service::open_wake(&node, a.run, Role::Sim).map_err(e)?, a.spin).map_err(e)?;
     let agent = Doorbell::new(&service::open_wake(&node, a.run, Role::Agent).map_err(e)?, a.spin).map_err(e)?;
-    let guard = Doorbell::new(&service::open_wake(&node, a.run, Role::Guard).map_err(e)?, a.spin).map_err(e)?;
     let life = service::open_lifecycle(&node, a.run).map_err(e)?;
     let life_pub = life.publisher_builder().create().map_err(|x| format!("creating the lifecycle publisher: {x:?}"))?;
     let life_sub = life.subscriber_builder().create().map_err(|x| format!("subscribing to the lifecycle: {x:?}"))?;
@@ -144,7 +143,6 @@ fn run(a: Args) -> Res<()> {
         let bounds = (&obs[layout.p_min()], &obs[layout.p_max()]);
         service::send(&state_pub, state_header(t, env.hour()), &[&obs, bounds.0, bounds.1]).map_err(e)?;
         agent.ring().map_err(e)?;
-        guard.ring().map_err(e)?;
         let mut refused = 0;
         let deadline = now_ns() + a.command_timeout_ms * 1_000_000;
         let Some(cmd) = inbox.until(Some(deadline), &stop, || command_for(&command_sub, a.run, t, n_ess, &mut refused)).map_err(e)? else {
