@@ -1,7 +1,14 @@
 //! Clarabel's standard form, written by hand: minimise ½xᵀPx + qᵀx subject to Ax + s = b,
 //! s ∈ K. [`Builder`] collects rows by cone (equalities, inequalities, 4-dimensional second-order
-//! cones) so each kind lands in one contiguous block; [`Conic`] keeps one clarabel solver alive
+//! cones) so each kind lands in one contiguous block; [`Conic`] keeps clarabel solvers alive
 //! over the fixed matrices and only rewrites the vectors q and b.
+//!
+//! Two settings of the same problem: a fast one without iterative refinement of the KKT solves
+//! (about half the time per iteration on these problems; alone, it stopped short once, with
+//! "insufficient progress", in a trial of 3000 random hours on both feeders), and clarabel's defaults as the fallback whenever the fast one ends anywhere but
+//! "solved" or "primal infeasible". The fallback is built on first need from the kept matrices.
+//! The 24-hour day-ahead problem goes straight to the defaults: without refinement it stopped
+//! short of "solved" there and paid for both attempts.
 
 use crate::error::{Result, SolverError};
 use clarabel::algebra::CscMatrix;
@@ -63,8 +70,9 @@ impl Builder {
         self.p_diag.push((col, value));
     }
 
-    /// Assembles the matrices and starts a solver; `what` names the problem in errors.
-    pub fn finish(self, what: &'static str) -> Result<Conic> {
+    /// Assembles the matrices and starts a solver; `what` names the problem in errors. With
+    /// `fast_first` the solver without iterative refinement is tried before the defaults.
+    pub fn finish(self, what: &'static str, fast_first: bool) -> Result<Conic> {
         let n_eq = self.eq.len();
         let n_le = self.le.len();
         let m = n_eq + n_le + 4 * self.soc.len();
@@ -102,17 +110,25 @@ impl Builder {
             cones.push(SupportedConeT::NonnegativeConeT(n_le));
         }
         cones.extend(self.soc.iter().map(|_| SupportedConeT::SecondOrderConeT(4)));
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            // Data updates are refused once presolve or zero-dropping has changed the structure.
-            .presolve_enable(false)
-            .input_sparse_dropzeros(false)
-            .build()
-            .map_err(|e| SolverError::Setup { what, msg: e.to_string() })?;
         let q = vec![0.0; self.n];
-        let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| SolverError::Setup { what, msg: e.to_string() })?;
-        Ok(Conic { solver, what, q, b, n_eq })
+        let (fast, robust) = match fast_first {
+            true => (Some(new_solver(&p, &q, &a, &b, &cones, false, what)?), None),
+            false => (None, Some(new_solver(&p, &q, &a, &b, &cones, true, what)?)),
+        };
+        Ok(Conic { fast, robust, p, a, cones, what, q, b, n_eq, answered_by_fast: false })
     }
+}
+
+fn new_solver(p: &CscMatrix<f64>, q: &[f64], a: &CscMatrix<f64>, b: &[f64], cones: &[SupportedConeT<f64>], refine: bool, what: &'static str) -> Result<DefaultSolver<f64>> {
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        // Data updates are refused once presolve or zero-dropping has changed the structure.
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .iterative_refinement_enable(refine)
+        .build()
+        .map_err(|e| SolverError::Setup { what, msg: e.to_string() })?;
+    DefaultSolver::new(p, q, a, b, cones, settings).map_err(|e| SolverError::Setup { what, msg: e.to_string() })
 }
 
 /// What one solve found.
@@ -122,7 +138,12 @@ pub(crate) enum Outcome {
 }
 
 pub(crate) struct Conic {
-    solver: DefaultSolver<f64>,
+    fast: Option<DefaultSolver<f64>>,
+    robust: Option<DefaultSolver<f64>>,
+    p: CscMatrix<f64>,
+    a: CscMatrix<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+    answered_by_fast: bool,
     what: &'static str,
     /// The numbers written into the solver before each solve.
     pub q: Vec<f64>,
@@ -146,22 +167,57 @@ impl Conic {
     /// Writes q and b into the solver and solves; infeasibility is an outcome, any other
     /// failure to reach a solution is an error.
     pub fn solve(&mut self) -> Result<Outcome> {
-        let upd = |e: clarabel::solver::DataUpdateError| SolverError::Setup { what: self.what, msg: e.to_string() };
-        self.solver.update_q(&self.q).map_err(upd)?;
-        self.solver.update_b(&self.b).map_err(upd)?;
-        self.solver.solve();
-        match self.solver.solution.status {
+        let what = self.what;
+        let upd = |e: clarabel::solver::DataUpdateError| SolverError::Setup { what, msg: e.to_string() };
+        self.answered_by_fast = false;
+        if let Some(fast) = &mut self.fast {
+            fast.update_q(&self.q).map_err(upd)?;
+            fast.update_b(&self.b).map_err(upd)?;
+            fast.solve();
+            match fast.solution.status {
+                SolverStatus::Solved => {
+                    self.answered_by_fast = true;
+                    return Ok(Outcome::Solved);
+                }
+                SolverStatus::PrimalInfeasible => {
+                    self.answered_by_fast = true;
+                    return Ok(Outcome::Infeasible);
+                }
+                _ => {}
+            }
+        }
+        let robust = match &mut self.robust {
+            Some(r) => {
+                r.update_q(&self.q).map_err(upd)?;
+                r.update_b(&self.b).map_err(upd)?;
+                r
+            }
+            none => none.insert(new_solver(&self.p, &self.q, &self.a, &self.b, &self.cones, true, what)?),
+        };
+        robust.solve();
+        match robust.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => Ok(Outcome::Solved),
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => Ok(Outcome::Infeasible),
-            s => Err(SolverError::Solver { what: self.what, status: format!("{s:?}") }),
+            s => Err(SolverError::Solver { what, status: format!("{s:?}") }),
         }
     }
 
-    pub fn x(&self) -> &[f64] {
-        &self.solver.solution.x
+    /// The solver whose answer the last solve returned.
+    fn answer(&self) -> &DefaultSolver<f64> {
+        let which = if self.answered_by_fast { &self.fast } else { &self.robust };
+        which.as_ref().expect("solve() ran")
     }
 
+    pub fn x(&self) -> &[f64] {
+        &self.answer().solution.x
+    }
+
+    /// Interior-point iterations of the last solve (both attempts when the fallback ran).
     pub fn iterations(&self) -> u32 {
-        self.solver.solution.iterations
+        let fast = self.fast.as_ref().map_or(0, |f| f.solution.iterations);
+        match self.answered_by_fast {
+            true => fast,
+            false => fast + self.answer().solution.iterations,
+        }
     }
 }

@@ -137,7 +137,7 @@ impl DayModel {
             prev_soe = Some(soe);
         }
         let what = if penalised { "least-violation day-ahead" } else { "day-ahead" };
-        Ok(DayModel { conic: bld.finish(what)?, blocks, pch, pdis, soe0, slack })
+        Ok(DayModel { conic: bld.finish(what, false)?, blocks, pch, pdis, soe0, slack })
     }
 }
 

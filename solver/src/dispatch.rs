@@ -27,8 +27,9 @@ pub(crate) fn loss_price(c_r: f64, pref: f64) -> f64 {
 /// The projection's unit of power: Σ((P − P_RL)/S)² keeps the objective near 1 for feeder ESS.
 const PROJECT_SCALE_MW: f64 = 0.1;
 /// Loss weight in the projection (per MW of losses, per S): the only thing that makes the cone
-/// tight there, and small enough to move the projection by ~1e-6 MW.
-const PROJECT_LOSS_WEIGHT: f64 = 1e-4;
+/// tight there (1e-4 left cone slacks of 3e-5 on case118zh), small enough to move the
+/// projection by ~5e-6 MW.
+const PROJECT_LOSS_WEIGHT: f64 = 1e-3;
 /// Weight of the voltage-violation slack (per p.u. of |V|²) against the normalised objective:
 /// far above any objective gradient, so the least-violation command is found first.
 pub(crate) const VIOLATION_WEIGHT: f64 = 1e5;
@@ -137,7 +138,7 @@ impl Step {
             (false, true) => "least-violation cost",
             (true, true) => "least-violation projection",
         };
-        Ok(Step { conic: bld.finish(what)?, block, ess, ess_lo, ess_hi, slack })
+        Ok(Step { conic: bld.finish(what, true)?, block, ess, ess_lo, ess_hi, slack })
     }
 
     #[allow(clippy::too_many_arguments)]

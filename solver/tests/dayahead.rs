@@ -52,8 +52,9 @@ fn greedy(ess: &[EssParams], c_e: &[f64], soe0: &[f64], n: usize) -> Vec<Vec<f64
 /// Eq. 2–6 hold hour by hour and every hour passes a Newton–Raphson AC check.
 fn assert_physical(net: &Network, inj: &[Injections], ess: &[EssParams], soe0: &[f64], d: &DaySchedule) {
     assert_eq!(d.soe[0], soe0);
+    assert_eq!(d.hours.len(), 24);
     assert_eq!(d.soe_end(), &d.soe[24][..]);
-    for t in 0..24 {
+    for (t, hour) in d.hours.iter().enumerate() {
         for (k, e) in ess.iter().enumerate() {
             let (p, s) = (d.p_ess_mw[t][k], d.soe[t][k]);
             let (lo, hi) = e.bounds(s);
@@ -63,8 +64,8 @@ fn assert_physical(net: &Network, inj: &[Injections], ess: &[EssParams], soe0: &
         }
         let s = ac(net, &inj[t], ess, &d.p_ess_mw[t]);
         assert_eq!(violation(&s), 0.0, "hour {t}");
-        assert!((s.slack_p_mw - d.hours[t].slack_p_mw).abs() < 1e-7);
-        assert_eq!(d.hours[t].worst_violation_pu, 0.0);
+        assert!((s.slack_p_mw - hour.slack_p_mw).abs() < 1e-7);
+        assert_eq!(hour.worst_violation_pu, 0.0);
     }
 }
 

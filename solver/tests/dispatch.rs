@@ -72,8 +72,8 @@ fn cost_puts_every_ess_at_the_bound_its_price_favours() {
     for (c_e, want) in [(40.0, &lo), (-200.0, &hi)] {
         let d = sd.solve(&HourInput { injections: &inj, ess_lo_mw: &lo, ess_hi_mw: &hi, c_e, c_r: 50.0 }, Objective::Cost).unwrap();
         assert_eq!(d.status, Status::Optimal);
-        for k in 0..ess.len() {
-            assert!((d.p_ess_mw[k] - want[k]).abs() < 1e-6, "C_e {c_e}: ESS{} at {} MW, expected {}", k + 1, d.p_ess_mw[k], want[k]);
+        for (k, (p, w)) in d.p_ess_mw.iter().zip(want).enumerate() {
+            assert!((p - w).abs() < 1e-6, "C_e {c_e}: ESS{} at {p} MW, expected {w}", k + 1);
         }
         let s = ac(&net, &inj, &ess, &d.p_ess_mw);
         assert!((d.slack_p_mw - s.slack_p_mw).abs() < 1e-7);
