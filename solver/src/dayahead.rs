@@ -1,7 +1,7 @@
 //! The perfect-foresight day-ahead optimisation (the paper's "Optimization" baseline): one convex
 //! problem per day over all hours, knowing the day's true injections and prices.
 //!
-//! Per hour t the DistFlow SOCP of [`crate::distflow`]; per ESS k separate charge and discharge
+//! Per hour t the DistFlow SOCP (the `distflow` module); per ESS k separate charge and discharge
 //! powers 0 ≤ Pch, Pdis ≤ Pmax with the SoE dynamics of eq. 2,
 //! SoE_{t+1} = SoE_t + (η_ch·Pch − Pdis/η_dis)·Δt/E, and SoE_min ≤ SoE ≤ SoE_max; objective
 //! eq. 1, Σ_t [C_r·P_slack(t) + C_e(t)·Σ_k (Pch − Pdis)].

@@ -61,8 +61,8 @@ pub struct HourInput<'a> {
 pub enum Status {
     /// Optimal for the model, and the AC power flow puts every voltage inside the limits.
     Optimal,
-    /// No command satisfies the limits; the one returned minimises the worst violation.
-    /// `worst_violation_pu` is that command's worst AC violation.
+    /// The model (with any tightened limits) admits no command inside the limits; the one
+    /// returned minimises the worst violation. `worst_violation_pu` is its worst AC violation.
     Infeasible { worst_violation_pu: f64 },
     /// The model had solutions but the AC check rejected each of them within the rounds allowed;
     /// the returned command is the one with the smallest AC violation.

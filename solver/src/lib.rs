@@ -5,10 +5,14 @@
 //! * [`DayAhead`]: the perfect-foresight "Optimization" baseline, one convex problem per day.
 //! * [`opf::single_period_opf`]: the report behind `sa2co opf`.
 //!
-//! Power flow is the Baran–Wu DistFlow model with its second-order-cone relaxation
-//! ([`distflow`] documents the equations), written directly in clarabel's conic form. Every
-//! command is then checked with the exact AC power flow of `sa2co-sim`; a command is reported
-//! safe only when that check puts every voltage inside the limits.
+//! Power flow is the Baran–Wu DistFlow model with its second-order-cone relaxation, the upper
+//! voltage limit applied to the lossless voltage so reverse flows cannot make the relaxation
+//! invent losses (the `distflow` module documents the equations), written directly in
+//! clarabel's conic form. Every command is then checked with the exact AC power flow of
+//! `sa2co-sim`; a command is reported safe ([`Status::Optimal`]) only when that check puts every
+//! voltage inside the limits. Where it does not, the limits of the offending buses are moved in
+//! by the violation plus [`VOLTAGE_MARGIN_PU`] and the model is solved again, up to
+//! [`MAX_ROUNDS`] times.
 //!
 //! Relaxation gap: the largest cone slack max_ij (v_i·l_ij − P_ij² − Q_ij²) in p.u.² of the
 //! system base, zero when the relaxation is exact; the resulting voltage error against the AC
