@@ -3,6 +3,7 @@
 pub mod optim;
 pub mod policy;
 pub mod security;
+pub mod train;
 pub mod process;
 pub mod replay;
 pub mod sac;

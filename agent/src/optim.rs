@@ -43,17 +43,24 @@ impl AdamW {
         self.step += 1;
         let bc1 = 1.0 - Self::B1.powi(self.step as i32);
         let bc2 = 1.0 - Self::B2.powi(self.step as i32);
+        // p ← p·(1 − lr·wd) − (lr·√bc2/bc1) · m / (√v + ε·√bc2): the bias-corrected step folded
+        // into two scalars, so each tensor is swept a handful of times in place.
+        let step = -self.lr * bc2.sqrt() / bc1;
+        let eps = Self::EPS * bc2.sqrt();
         tch::no_grad(|| {
             for (((_, p), m), v) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v) {
                 let g = p.grad();
                 if !g.defined() {
                     continue;
                 }
-                let _ = m.g_mul_scalar_(Self::B1).g_add_(&(&g * (1.0 - Self::B1)));
-                let _ = v.g_mul_scalar_(Self::B2).g_add_(&(g.square() * (1.0 - Self::B2)));
-                let _ = p.g_mul_scalar_(1.0 - self.lr * self.wd);
-                let upd = (&*m / bc1) / ((&*v / bc2).sqrt() + Self::EPS) * self.lr;
-                let _ = p.g_sub_(&upd);
+                let _ = m.lerp_(&g, 1.0 - Self::B1);
+                let _ = v.g_mul_scalar_(Self::B2).addcmul_(&(&g * (1.0 - Self::B2)), &g);
+                let mut denom = v.sqrt();
+                let _ = denom.g_add_scalar_(eps);
+                if self.wd != 0.0 {
+                    let _ = p.g_mul_scalar_(1.0 - self.lr * self.wd);
+                }
+                let _ = p.addcdiv_(&(&*m * step), &denom);
             }
         });
     }

@@ -241,8 +241,7 @@ impl Sac {
         tch::no_grad(|| {
             let src = self.critic_vs.variables();
             for (name, mut dst) in self.target_vs.variables() {
-                let s = &src[&name];
-                dst.copy_(&(s * self.cfg.tau + &dst * (1.0 - self.cfg.tau)));
+                let _ = dst.lerp_(&src[&name], self.cfg.tau);
             }
         });
         self.updates += 1;

@@ -3,6 +3,7 @@
 mod args;
 mod cosim;
 mod grid;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -27,6 +28,8 @@ enum Cmd {
     Swap(cosim::SwapArgs),
     /// `run` with per-hop latency beside the same loop in one process.
     Profile(cosim::RunArgs),
+    /// Train an agent in one process (SA2CO: Algorithm 1).
+    Train(train::TrainArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -37,5 +40,6 @@ fn main() -> anyhow::Result<()> {
         Cmd::Run(a) => cosim::run(a),
         Cmd::Swap(a) => cosim::swap(a),
         Cmd::Profile(a) => cosim::profile(a),
+        Cmd::Train(a) => train::train(a),
     }
 }

@@ -1,0 +1,42 @@
+//! One SAC update (batch 64, two hidden layers of 512, the ieee33 observation size) and one
+//! policy inference, on one libtorch thread. `scripts/bench-sac.sh` runs the same update in
+//! PyTorch beside it.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use rand::{Rng, SeedableRng};
+use sa2co_agent::replay::{Batch, PrioritizedReplay};
+use sa2co_agent::sac::{Sac, SacConfig};
+
+/// ieee33: 33 bus loads + P_r + 4 × (P, SoE, P_min, P_max) + 24 prices + 3 WT + 3 PV.
+const OBS: usize = 80;
+const ACT: usize = 4;
+
+fn setup() -> (Sac, PrioritizedReplay) {
+    tch::set_num_threads(1);
+    tch::manual_seed(0);
+    let sac = Sac::new(OBS, ACT, SacConfig::default(), tch::Device::Cpu).unwrap();
+    let mut replay = PrioritizedReplay::new(10_000, OBS, ACT, 0.6);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    for _ in 0..10_000 {
+        let o: Vec<f32> = (0..OBS).map(|_| rng.gen()).collect();
+        let a: Vec<f32> = (0..ACT).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        replay.push(&o, &a, rng.gen(), &o, false);
+    }
+    (sac, replay)
+}
+
+fn update(c: &mut Criterion) {
+    let (mut sac, mut replay) = setup();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut batch = Batch::default();
+    c.bench_function("sac_update/b64_h512", |b| b.iter(|| sac.train_step(&mut replay, 0.4, &mut rng, &mut batch)));
+    let obs = vec![0.5; OBS];
+    c.bench_function("sac_act/h512", |b| b.iter(|| sac.act(&obs, true)));
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(30);
+    targets = update
+}
+criterion_main!(benches);

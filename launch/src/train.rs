@@ -1,0 +1,92 @@
+//! `sa2co train`: in-process training with a progress bar and a run folder.
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use sa2co_agent::sac::SacConfig;
+use sa2co_agent::security::SecurityConfig;
+use sa2co_agent::train::{Algo, TrainConfig, Trainer};
+use sa2co_sim::Scenario;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    #[arg(long)]
+    scenario: PathBuf,
+    /// sa2co, acpf-sac or sac.
+    #[arg(long, default_value = "sa2co")]
+    algo: Algo,
+    /// Episodes of the 480-hour training period (Table II: 300).
+    #[arg(long, default_value_t = 300)]
+    episodes: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Run folder (default runs/<scenario>-<algo>-s<seed>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in --out from its last checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// Episodes between checkpoints.
+    #[arg(long, default_value_t = 10)]
+    checkpoint_every: usize,
+    /// Hidden units per layer of actor and critics (Table II: 512).
+    #[arg(long, default_value_t = 512)]
+    hidden: i64,
+    /// Uniform-random steps before learning starts.
+    #[arg(long, default_value_t = 1000)]
+    warmup: usize,
+    /// libtorch threads (one is as fast as two for this size, and leaves a core free).
+    #[arg(long, default_value_t = 1)]
+    threads: i32,
+    /// Only `cpu` is built into this binary's training loop for now.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// Run the four processes instead of function calls (see `sa2co run`).
+    #[arg(long)]
+    cosim: bool,
+}
+
+pub fn train(a: TrainArgs) -> Result<()> {
+    anyhow::ensure!(!a.cosim, "--cosim training is not available yet: train in-process (the default) and run the policy with `sa2co run --agent DIR`");
+    anyhow::ensure!(a.device == "cpu", "--device {}: only cpu is supported by the training loop so far", a.device);
+    anyhow::ensure!(a.episodes > 0 && a.checkpoint_every > 0, "--episodes and --checkpoint-every must be positive");
+    tch::set_num_threads(a.threads);
+    let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let algo_name = serde_json::to_value(a.algo)?.as_str().unwrap_or("algo").to_owned();
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}-s{}", sc.name, algo_name, a.seed)));
+    let cfg = TrainConfig {
+        scenario: a.scenario.clone(),
+        algo: a.algo,
+        episodes: a.episodes,
+        seed: a.seed,
+        checkpoint_every: a.checkpoint_every,
+        sac: SacConfig { hidden: a.hidden, warmup: a.warmup, ..SacConfig::default() },
+        security: SecurityConfig::default(),
+    };
+    let mut t = Trainer::new(&sc, cfg, &out, a.resume)?;
+    if a.resume {
+        t.cfg.episodes = a.episodes;
+    }
+    let bar = ProgressBar::new(a.episodes as u64);
+    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} ep  {msg}  [{elapsed_precise} < {eta_precise}]")?);
+    bar.set_position(t.episodes_done() as u64);
+    t.run(|m| {
+        bar.set_message(format!(
+            "reward {:.1}  cost {:.1} £/day  override {:.1}%  unsafe exec {}  guard {}  {:.0} steps/s",
+            m.reward,
+            m.cost_per_day,
+            100.0 * m.overrides as f64 / 480.0,
+            m.unsafe_executed,
+            match (m.guard_frozen, m.guard_rmse) {
+                (true, Some(r)) => format!("frozen {r:.1e}"),
+                (false, Some(r)) => format!("rmse {r:.1e}"),
+                _ => "-".into(),
+            },
+            m.steps_per_s
+        ));
+        bar.inc(1);
+    })?;
+    bar.finish();
+    println!("run folder: {} (metrics.csv, policy/, security/, checkpoint/)", out.display());
+    Ok(())
+}
