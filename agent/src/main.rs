@@ -24,7 +24,7 @@ struct Args {
 
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
-    let mut policy = a.policy.build();
+    let mut policy = a.policy.build()?;
     serve(AgentArgs { run: a.run, generation: a.generation, spin: a.spin }, policy.as_mut())?;
     Ok(())
 }

@@ -2,9 +2,12 @@
 //! co-simulation runs until checkpoints exist. In-process runs and the `sa2co-agent` process use
 //! this same code, so both give the same commands for the same observations.
 
+use crate::action_to_power;
+use crate::sac::Sac;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sa2co_sim::env::ObsLayout;
+use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
 /// What a policy sees at one step: eq. 12 in [`ObsLayout`] order.
@@ -31,12 +34,15 @@ pub trait Policy {
     fn act(&mut self, o: &Observation, out: &mut [f64]);
 }
 
-/// A policy by name, as `--agent` takes it: `idle`, `rule[:MARGIN_GBP_PER_MWH]`, `random[:SEED]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A policy by name, as `--agent` takes it: `idle`, `rule[:MARGIN_GBP_PER_MWH]`, `random[:SEED]`,
+/// or the path of a trained SAC policy folder (`sac.json` + `actor.safetensors`, as
+/// `sa2co train` writes into `<run>/policy/`).
+#[derive(Debug, Clone, PartialEq)]
 pub enum Spec {
     Idle,
     Rule { margin_gbp_per_mwh: f64 },
     Random { seed: u64 },
+    Checkpoint(PathBuf),
 }
 
 /// Default margin of the rule: an eighth of the test period's mean daily price spread.
@@ -50,6 +56,14 @@ impl FromStr for Spec {
             None => (s, None),
         };
         let bad = |what: &str| format!("'{s}': {what}");
+        let path = Path::new(s);
+        if path.is_dir() {
+            return if path.join("sac.json").is_file() {
+                Ok(Spec::Checkpoint(path.to_path_buf()))
+            } else {
+                Err(bad("a folder, but not a SAC policy (no sac.json in it)"))
+            };
+        }
         match (name, arg) {
             ("idle", None) => Ok(Spec::Idle),
             ("rule", None) => Ok(Spec::Rule { margin_gbp_per_mwh: DEFAULT_MARGIN_GBP_PER_MWH }),
@@ -60,17 +74,40 @@ impl FromStr for Spec {
             ("random", None) => Ok(Spec::Random { seed: 0 }),
             ("random", Some(a)) => a.parse().map(|seed| Spec::Random { seed }).map_err(|_| bad("the seed must be a whole number")),
             ("idle", Some(_)) => Err(bad("idle takes no parameter")),
-            _ => Err(bad("unknown policy (idle, rule[:MARGIN], random[:SEED]); agent checkpoints come with the learning issue")),
+            _ => Err(bad("unknown policy (idle, rule[:MARGIN], random[:SEED], or a trained policy folder)")),
         }
     }
 }
 
 impl Spec {
-    pub fn build(self) -> Box<dyn Policy + Send> {
-        match self {
+    /// The policy, ready to act; a checkpoint is loaded here (and may fail).
+    pub fn build(&self) -> anyhow::Result<Box<dyn Policy + Send>> {
+        Ok(match self {
             Spec::Idle => Box::new(Idle),
-            Spec::Rule { margin_gbp_per_mwh } => Box::new(Rule { margin_gbp_per_mwh }),
-            Spec::Random { seed } => Box::new(Random { seed }),
+            Spec::Rule { margin_gbp_per_mwh } => Box::new(Rule { margin_gbp_per_mwh: *margin_gbp_per_mwh }),
+            Spec::Random { seed } => Box::new(Random { seed: *seed }),
+            Spec::Checkpoint(dir) => Box::new(Trained::load(dir)?),
+        })
+    }
+}
+
+/// A trained SAC actor, acting with its mean action (no exploration noise at deployment).
+pub struct Trained {
+    sac: Sac,
+}
+
+impl Trained {
+    pub fn load(dir: &Path) -> anyhow::Result<Self> {
+        Ok(Trained { sac: Sac::load(dir, tch::Device::Cpu)? })
+    }
+}
+
+impl Policy for Trained {
+    fn act(&mut self, o: &Observation, out: &mut [f64]) {
+        let a = self.sac.act(o.obs, true);
+        let (lo, hi) = o.bounds();
+        for (k, p) in out.iter_mut().enumerate() {
+            *p = action_to_power(a[k], lo[k], hi[k]);
         }
     }
 }

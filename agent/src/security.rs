@@ -3,14 +3,20 @@
 //!
 //! Every fifth sample is held out. Training stops when both the running training RMSE and the
 //! held-out RMSE are below `freeze_rmse_pu`. The paper froze at a loss of 1e-2, a tenth of the
-//! 0.1 p.u. voltage band; we default to 2e-3 p.u. (2 % of the band) because the margin that keeps
-//! unsafe proposals out is as wide as the network's largest error.
+//! 0.1 p.u. voltage band; we default to 1e-3 p.u. (1 % of the band), because the margin that
+//! keeps unsafe proposals out grows with the network's errors.
+//!
+//! The margin is calibrated on the held-out set as the smallest one under which every held-out
+//! sample that the exact power flow found outside the limits is judged unsafe: for a sample
+//! below V_min it must exceed (lowest predicted |V| − V_min). Errors far from the limits do not
+//! widen it; when the held-out set has no unsafe sample, the largest held-out error is used.
 
 use crate::optim::AdamW;
 use rand::Rng;
 use sa2co_guard::security_net::{SecurityMeta, SecurityNet};
 use sa2co_sim::atomic;
 use sa2co_sim::powerflow::Injections;
+use sa2co_sim::scenario::Limits;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::path::Path;
@@ -31,7 +37,7 @@ pub struct SecurityConfig {
 
 impl Default for SecurityConfig {
     fn default() -> Self {
-        SecurityConfig { hidden: 128, lr: 2e-4, batch: 64, freeze_rmse_pu: 2e-3, warmup: 512, window: 480, buffer: 100_000 }
+        SecurityConfig { hidden: 128, lr: 2e-4, batch: 64, freeze_rmse_pu: 1e-3, warmup: 512, window: 480, buffer: 100_000 }
     }
 }
 
@@ -167,11 +173,40 @@ impl SecurityTrainer {
         matches!((self.running_rmse(), self.holdout_errors()), (Some(r), Some((h, _))) if r < t && h < t)
     }
 
-    /// The frozen network, with its margin set to the largest held-out error.
-    pub fn freeze(&self) -> anyhow::Result<SecurityNet> {
-        let (rmse, worst) = self.holdout_errors().ok_or_else(|| anyhow::anyhow!("the security network has not been trained yet"))?;
+    /// Predicted |V| of the high-risk buses for every held-out sample, with the true ones.
+    fn holdout_predictions(&self) -> Vec<(Vec<f64>, Vec<f64>)> {
+        let rows: Vec<&(Vec<f64>, Vec<f64>)> = self.holdout.iter().collect();
+        let (x, _) = self.tensors(&rows);
+        let pred = tch::no_grad(|| self.net.forward(&x));
+        let k = self.risk_bus.len();
+        let flat = Vec::<f32>::try_from(pred.view([-1])).expect("flat predictions");
+        flat.chunks(k).zip(&self.holdout).map(|(p, (_, y))| (p.iter().map(|&v| 1.0 - OUT_SCALE * f64::from(v)).collect(), y.clone())).collect()
+    }
+
+    /// The smallest margin that flags every unsafe held-out sample (see the module notes), plus 1e-4 p.u.
+    fn calibrate_margin(&self, limits: &Limits) -> f64 {
+        let mut need: Option<f64> = None;
+        let mut worst_err: f64 = 0.0;
+        for (pred, truth) in self.holdout_predictions() {
+            let lo = pred.iter().cloned().fold(f64::INFINITY, f64::min);
+            let hi = pred.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            worst_err = pred.iter().zip(&truth).map(|(p, t)| (p - t).abs()).fold(worst_err, f64::max);
+            if truth.iter().any(|&v| v < limits.vmin_pu) {
+                need = Some(need.unwrap_or(0.0).max(lo - limits.vmin_pu));
+            }
+            if truth.iter().any(|&v| v > limits.vmax_pu) {
+                need = Some(need.unwrap_or(0.0).max(limits.vmax_pu - hi));
+            }
+        }
+        need.map_or(worst_err, |m| m.max(0.0)) + 1e-4
+    }
+
+    /// The frozen network, with its margin calibrated on the held-out set.
+    pub fn freeze(&self, limits: &Limits) -> anyhow::Result<SecurityNet> {
+        let (rmse, _) = self.holdout_errors().ok_or_else(|| anyhow::anyhow!("the security network has not been trained yet"))?;
         let (mean, std) = self.scaler.clone().expect("trained implies scaled");
-        let meta = SecurityMeta { risk_bus: self.risk_bus.clone(), risk_bus_id: self.risk_bus_id.clone(), in_mean: mean, in_std: std, out_scale: OUT_SCALE, margin_pu: worst, rmse_pu: rmse, layers: 3 };
+        let margin_pu = self.calibrate_margin(limits);
+        let meta = SecurityMeta { risk_bus: self.risk_bus.clone(), risk_bus_id: self.risk_bus_id.clone(), in_mean: mean, in_std: std, out_scale: OUT_SCALE, margin_pu, rmse_pu: rmse, layers: 3 };
         let mut tensors = Vec::new();
         for (name, t) in self.vs.variables() {
             let shape: Vec<usize> = t.size().iter().map(|&d| d as usize).collect();
@@ -232,8 +267,8 @@ impl SecurityTrainer {
     }
 
     /// Writes `security.json` and `security.safetensors` of the frozen network into `dir`.
-    pub fn save_frozen(&self, dir: &Path) -> anyhow::Result<SecurityNet> {
-        let net = self.freeze()?;
+    pub fn save_frozen(&self, dir: &Path, limits: &Limits) -> anyhow::Result<SecurityNet> {
+        let net = self.freeze(limits)?;
         std::fs::create_dir_all(dir)?;
         atomic::write_with(&dir.join("security.safetensors"), |tmp| self.vs.save(tmp))?;
         atomic::write_bytes(&dir.join("security.json"), serde_json::to_string_pretty(&net.meta)?.as_bytes())?;

@@ -217,10 +217,8 @@ impl<'a> Trainer<'a> {
                 Algo::Sa2co => match &mut self.frozen {
                     Some(net) => {
                         guard.env().injections_into(&p, &mut inj);
-                        net.predict(&inj, &mut pred);
-                        let mg = net.meta.margin_pu;
-                        let bad = pred.iter().filter(|&&v| v < limits.vmin_pu + mg || v > limits.vmax_pu - mg).count();
-                        (if bad == 0 { Reason::Safe } else { Reason::VoltageLimits }, bad)
+                        let v = net.assess(&inj, &limits, &mut pred);
+                        (if v.safe { Reason::Safe } else { Reason::VoltageLimits }, v.flagged)
                     }
                     None => self.exact(&mut guard, &p, &mut inj, &mut rng),
                 },
@@ -283,9 +281,10 @@ impl<'a> Trainer<'a> {
             guard.env().injections_into(p, inj);
             sec.observe(inj, &guard.env().solution().vm_pu);
             sec.train_step(rng);
-            if sec.converged() {
+            // The held-out check is a pass over thousands of samples: every 4 simulated days is enough.
+            if self.progress.env_steps % 96 == 0 && sec.converged() {
                 let dir = self.out.join("security");
-                self.frozen = Some(sec.save_frozen(&dir).expect("writing the frozen security network"));
+                self.frozen = Some(sec.save_frozen(&dir, &self.sc.limits).expect("writing the frozen security network"));
                 self.progress.frozen_at_step = Some(self.progress.env_steps);
                 self.security = None;
             }

@@ -7,6 +7,7 @@
 
 pub mod assess;
 pub mod chain;
+pub mod judge;
 pub mod process;
 pub mod risk;
 pub mod security_net;

@@ -6,8 +6,8 @@
 //! which is faster than a libtorch call and keeps the guard free of libtorch.
 //!
 //! A proposal is judged unsafe when a predicted voltage comes within `margin_pu` of a limit. The
-//! margin is calibrated on held-out exact power flows as the largest prediction error seen there,
-//! so no unsafe held-out sample passes.
+//! margin is calibrated on held-out exact power flows (`sa2co_agent::security`) as the smallest
+//! one under which no unsafe held-out sample passes.
 
 use anyhow::{anyhow, Context, Result};
 use sa2co_sim::powerflow::Injections;
@@ -53,6 +53,8 @@ pub struct SecurityNet {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NetVerdict {
     pub safe: bool,
+    /// High-risk buses predicted within the margin of a limit.
+    pub flagged: usize,
     /// Lowest and highest predicted |V| over the high-risk buses.
     pub min_pred_pu: f64,
     pub max_pred_pu: f64,
@@ -118,7 +120,8 @@ impl SecurityNet {
                 for (w, x) in row.iter().zip(&self.x) {
                     acc += w * x;
                 }
-                self.h.push(if k < last { acc.max(0.0) } else { acc });
+                // ReLU that lets NaN through (f32::max would turn it into 0 and hide a broken network).
+                self.h.push(if k == last || acc.is_nan() || acc > 0.0 { acc } else { 0.0 });
             }
             std::mem::swap(&mut self.x, &mut self.h);
         }
@@ -126,12 +129,56 @@ impl SecurityNet {
         out.extend(self.x.iter().map(|&y| 1.0 - m.out_scale * f64::from(y)));
     }
 
-    /// The switching rule: unsafe when any predicted voltage is within the margin of a limit.
+    /// The switching rule: unsafe when any predicted voltage is within the margin of a limit
+    /// (or not a number: a network that outputs NaN has judged nothing).
     pub fn assess(&mut self, inj: &Injections, limits: &Limits, scratch: &mut Vec<f64>) -> NetVerdict {
         self.predict(inj, scratch);
-        let (lo, hi) = scratch.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
         let m = self.meta.margin_pu;
-        let safe = lo.is_finite() && hi.is_finite() && lo >= limits.vmin_pu + m && hi <= limits.vmax_pu - m;
-        NetVerdict { safe, min_pred_pu: lo, max_pred_pu: hi }
+        let (lo, hi) = (limits.vmin_pu + m, limits.vmax_pu - m);
+        let flagged = scratch.iter().filter(|&&v| !(v >= lo && v <= hi)).count();
+        let (min, max) = scratch.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        NetVerdict { safe: flagged == 0, flagged, min_pred_pu: min, max_pred_pu: max }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two layers, inputs (P, Q) of one bus → y = relu(w·x) − relu(−w·x) = w·x, so V = 1 − 0.1·w·x.
+    fn net(w: [f32; 2]) -> SecurityNet {
+        let meta = SecurityMeta { risk_bus: vec![1], risk_bus_id: vec![2], in_mean: vec![0.0; 2], in_std: vec![1.0; 2], out_scale: 0.1, margin_pu: 0.01, rmse_pu: 0.0, layers: 2 };
+        let t = |n: &str, shape: Vec<usize>, v: Vec<f32>| (n.to_string(), shape, v);
+        let tensors = [
+            t("l1.weight", vec![2, 2], vec![w[0], w[1], -w[0], -w[1]]),
+            t("l1.bias", vec![2], vec![0.0; 2]),
+            t("l2.weight", vec![1, 2], vec![1.0, -1.0]),
+            t("l2.bias", vec![1], vec![0.0]),
+        ];
+        SecurityNet::from_tensors(meta, &tensors).unwrap()
+    }
+
+    fn verdict(n: &mut SecurityNet, p: f64) -> NetVerdict {
+        let inj = Injections { p_mw: vec![p], q_mvar: vec![0.0] };
+        n.assess(&inj, &Limits { vmin_pu: 0.95, vmax_pu: 1.05 }, &mut Vec::new())
+    }
+
+    #[test]
+    fn the_margin_is_kept_on_both_sides() {
+        let mut n = net([1.0, 0.0]);
+        // V = 1 − 0.1·p: safe inside [0.96, 1.04], flagged within 0.01 of a limit.
+        assert!(verdict(&mut n, 0.0).safe);
+        assert!(verdict(&mut n, 0.35).safe);
+        assert_eq!(verdict(&mut n, 0.45).flagged, 1);
+        assert_eq!(verdict(&mut n, -0.45).flagged, 1);
+    }
+
+    #[test]
+    fn a_network_that_outputs_nan_judges_nothing_safe() {
+        for bad in [f32::NAN, f32::INFINITY] {
+            let mut n = net([bad, 0.0]);
+            let v = verdict(&mut n, 0.1);
+            assert!(!v.safe && v.flagged == 1, "{bad}: {v:?}");
+        }
     }
 }

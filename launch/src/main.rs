@@ -3,6 +3,8 @@
 mod args;
 mod cosim;
 mod grid;
+mod judge;
+mod opt;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -22,6 +24,10 @@ enum Cmd {
     Uncontrolled(grid::UncontrolledArgs),
     /// Days on which charging every ESS at full power at one hour breaks a voltage limit.
     Stress(grid::StressArgs),
+    /// Single-period OPF of a MATPOWER case: ESS powers that keep every voltage inside limits.
+    Opf(opt::OpfArgs),
+    /// Perfect-foresight day-ahead optimisation of every day of a period, executed exactly.
+    Opt(opt::OptArgs),
     /// Co-simulation: sim, agent, guard and solver as four processes over iceoryx2.
     Run(cosim::RunArgs),
     /// Replace the agent of a running co-simulation; the others keep going.
@@ -30,6 +36,8 @@ enum Cmd {
     Profile(cosim::RunArgs),
     /// Train an agent in one process (SA2CO: Algorithm 1).
     Train(train::TrainArgs),
+    /// Score a frozen security network against the exact AC power flow (RMSE, false negatives/positives).
+    GuardEval(judge::GuardEvalArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -37,9 +45,12 @@ fn main() -> anyhow::Result<()> {
         Cmd::Pf(a) => grid::pf(a),
         Cmd::Uncontrolled(a) => grid::uncontrolled(a),
         Cmd::Stress(a) => grid::stress(a),
+        Cmd::Opf(a) => opt::opf(a),
+        Cmd::Opt(a) => opt::opt(a),
         Cmd::Run(a) => cosim::run(a),
         Cmd::Swap(a) => cosim::swap(a),
         Cmd::Profile(a) => cosim::profile(a),
         Cmd::Train(a) => train::train(a),
+        Cmd::GuardEval(a) => judge::guard_eval(a),
     }
 }

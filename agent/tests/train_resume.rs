@@ -1,0 +1,57 @@
+//! `--resume` continues a run exactly: one run of 3 episodes against a run stopped after 2 and
+//! resumed from its checkpoint (a second process would see only the run folder; so does the
+//! second `Trainer` here). Small networks keep it quick; the code path is the full SA2CO loop
+//! (exact power-flow judge, security-network training, optimiser overrides).
+
+use sa2co_agent::sac::SacConfig;
+use sa2co_agent::security::SecurityConfig;
+use sa2co_agent::train::{Algo, EpisodeMetrics, TrainConfig, Trainer};
+use sa2co_sim::Scenario;
+use std::path::Path;
+
+fn config(sc_path: &Path, episodes: usize) -> TrainConfig {
+    TrainConfig {
+        scenario: sc_path.to_owned(),
+        algo: Algo::Sa2co,
+        episodes,
+        seed: 3,
+        checkpoint_every: 1,
+        sac: SacConfig { hidden: 32, warmup: 200, buffer: 5_000, ..SacConfig::default() },
+        security: SecurityConfig { hidden: 16, warmup: 128, ..SecurityConfig::default() },
+    }
+}
+
+/// Everything of an episode's metrics except the wall-clock ones.
+fn deterministic(m: &EpisodeMetrics) -> String {
+    let mut m = m.clone();
+    m.steps_per_s = 0.0;
+    m.wall_s = 0.0;
+    format!("{m:?}")
+}
+
+#[test]
+fn resumed_run_equals_uninterrupted_run() {
+    tch::set_num_threads(1);
+    let sc_path = sa2co_sim::data_dir().join("../scenarios/ieee33.toml");
+    let sc = Scenario::load(&sc_path).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let (whole, parts) = (tmp.path().join("whole"), tmp.path().join("parts"));
+
+    let mut t = Trainer::new(&sc, config(&sc_path, 3), &whole, false).unwrap();
+    t.run(|_| {}).unwrap();
+    let reference: Vec<String> = t.metrics.iter().map(deterministic).collect();
+
+    let mut t = Trainer::new(&sc, config(&sc_path, 2), &parts, false).unwrap();
+    t.run(|_| {}).unwrap();
+    drop(t);
+    let mut t = Trainer::new(&sc, config(&sc_path, 3), &parts, true).unwrap();
+    assert_eq!(t.episodes_done(), 2);
+    t.cfg.episodes = 3;
+    t.run(|_| {}).unwrap();
+    let resumed: Vec<String> = t.metrics.iter().map(deterministic).collect();
+
+    assert_eq!(resumed, reference);
+    for f in ["policy/actor.safetensors", "checkpoint/replay.safetensors", "checkpoint/sac/train_state.safetensors"] {
+        assert!(std::fs::read(whole.join(f)).unwrap() == std::fs::read(parts.join(f)).unwrap(), "{f} differs");
+    }
+}
