@@ -1,8 +1,10 @@
 //! The exact AC power flow every command is checked with, and the limit-tightening rule used when
-//! the model's voltages and the AC ones disagree.
+//! the model's voltages and the AC ones disagree. How far a voltage lies outside the limits is
+//! `sa2co_sim`'s [`Limits::worst_violation`], the measure the environment uses too.
 
 use crate::error::Result;
 use sa2co_sim::powerflow::{Injections, PowerFlowSolver, RadialSweep, Solution};
+use sa2co_sim::scenario::Limits;
 use sa2co_sim::Network;
 
 /// Margin (p.u. of |V|) kept inside the limits by the model, and added to each tightening, so
@@ -34,14 +36,10 @@ impl AcCheck {
     }
 }
 
-/// Largest distance (p.u.) by which any voltage lies outside [vmin, vmax]; 0 when all are inside.
-pub fn worst_violation(vm_pu: &[f64], vmin: f64, vmax: f64) -> f64 {
-    vm_pu.iter().map(|&v| (vmin - v).max(v - vmax)).fold(0.0, f64::max)
-}
-
 /// Moves each bus's model limits inward by its AC violation plus the margin; returns whether any
 /// bus violated. `lo`, `hi` are the model's per-bus |V| limits.
-pub(crate) fn tighten(vm_pu: &[f64], vmin: f64, vmax: f64, lo: &mut [f64], hi: &mut [f64]) -> bool {
+pub(crate) fn tighten(vm_pu: &[f64], limits: &Limits, lo: &mut [f64], hi: &mut [f64]) -> bool {
+    let (vmin, vmax) = (limits.vmin_pu, limits.vmax_pu);
     let mut any = false;
     for (i, &v) in vm_pu.iter().enumerate() {
         if v < vmin {

@@ -12,14 +12,20 @@
 //! out of the objective) and the day is solved again; [`DaySchedule::simultaneous`] counts how often
 //! the first solve did it. The schedule returned is the net power, and its SoE is eq. 2 applied
 //! to the net power ([`EssParams::next_soe`]), which is what the caller's environment will do.
+//! Each net power is clamped into eq. 5–6 at that SoE ([`EssParams::bounds`]), so an environment
+//! that refuses out-of-bounds commands takes the schedule as it is; the interior-point solution
+//! meets the model's bounds only to its tolerance, and [`DaySchedule::clamped_mw`] reports the
+//! largest correction this made.
 
 use crate::ac::{self, AcCheck, MAX_ROUNDS, VOLTAGE_MARGIN_PU};
 use crate::conic::{Builder, Conic, Outcome, RowId};
 use crate::dispatch::{loss_price, Status, VIOLATION_WEIGHT};
 use crate::distflow::{add_block, Block, Feeder};
 use crate::error::{Result, SolverError};
+use sa2co_sim::env::hour_cost;
 use sa2co_sim::ess::{EssParams, DT_H};
 use sa2co_sim::powerflow::Injections;
+use sa2co_sim::scenario::Limits;
 use sa2co_sim::Network;
 use std::time::{Duration, Instant};
 
@@ -73,6 +79,8 @@ pub struct DaySchedule {
     pub voltage_error_pu: f64,
     /// ESS-hours in which the first solve charged and discharged at once.
     pub simultaneous: usize,
+    /// Largest change (MW) the clamp into eq. 5–6 made to a model net power (solver tolerance).
+    pub clamped_mw: f64,
     pub rounds: usize,
     pub iterations: u32,
     pub solve_time: Duration,
@@ -146,8 +154,7 @@ pub struct DayAhead {
     feeder: Feeder,
     ess: Vec<EssParams>,
     ess_bus: Vec<usize>,
-    vmin: f64,
-    vmax: f64,
+    limits: Limits,
     hours: usize,
     /// Built on first use: [normal, least-violation].
     models: [Option<DayModel>; 2],
@@ -179,8 +186,7 @@ impl DayAhead {
             feeder,
             ess: ess.to_vec(),
             ess_bus,
-            vmin,
-            vmax,
+            limits: Limits { vmin_pu: vmin, vmax_pu: vmax },
             hours,
             models: [None, None],
             ac: AcCheck::new(net)?,
@@ -199,8 +205,8 @@ impl DayAhead {
         for t in 0..self.hours {
             let idle = self.ac.run(&day.injections[t], &[], &[])?;
             self.delta[t] = self.feeder.loss_correction(&day.injections[t], &idle.vm_pu);
-            self.lo[t].fill(self.vmin + VOLTAGE_MARGIN_PU);
-            self.hi[t].fill(self.vmax - VOLTAGE_MARGIN_PU);
+            self.lo[t].fill(self.limits.vmin_pu + VOLTAGE_MARGIN_PU);
+            self.hi[t].fill(self.limits.vmax_pu - VOLTAGE_MARGIN_PU);
             self.mode[t].fill(None);
         }
         let (mut rounds, mut iterations, mut tightenings) = (0, 0, 0);
@@ -223,7 +229,7 @@ impl DayAhead {
                 return Ok(finish(sched, Status::Optimal, simultaneous, rounds, iterations, start));
             }
             for (t, h) in sched.hours.iter().enumerate() {
-                ac::tighten(&h.vm_pu, self.vmin, self.vmax, &mut self.lo[t], &mut self.hi[t]);
+                ac::tighten(&h.vm_pu, &self.limits, &mut self.lo[t], &mut self.hi[t]);
             }
             if best.as_ref().is_none_or(|b| worst < max_violation(b)) {
                 best = Some(sched);
@@ -316,8 +322,17 @@ impl DayAhead {
         let mut p_ess_mw = Vec::with_capacity(self.hours);
         let mut soe = vec![day.soe_init.to_vec()];
         let (mut hours, mut objective, mut gap, mut verr) = (Vec::with_capacity(self.hours), 0.0, 0.0f64, 0.0f64);
+        let mut clamped = 0.0f64;
         for t in 0..self.hours {
-            let p: Vec<f64> = (0..m).map(|k| ((x[model.pch[t][k]] - x[model.pdis[t][k]]) * base).clamp(-self.ess[k].p_max_mw, self.ess[k].p_max_mw)).collect();
+            let p: Vec<f64> = (0..m)
+                .map(|k| {
+                    let raw = (x[model.pch[t][k]] - x[model.pdis[t][k]]) * base;
+                    let (lo, hi) = self.ess[k].bounds(soe[t][k]);
+                    let p = raw.clamp(lo, hi);
+                    clamped = clamped.max((p - raw).abs());
+                    p
+                })
+                .collect();
             soe.push((0..m).map(|k| self.ess[k].next_soe(soe[t][k], p[k])).collect());
             let blk = &model.blocks[t];
             let sum_p: f64 = p.iter().sum();
@@ -326,8 +341,8 @@ impl DayAhead {
             gap = gap.max(blk.relaxation_gap(f, x));
             verr = verr.max(blk.voltage_error(x, &sol.vm_pu));
             hours.push(HourCheck {
-                cost: day.c_r * sol.slack_p_mw + day.c_e[t] * sum_p,
-                worst_violation_pu: ac::worst_violation(&sol.vm_pu, self.vmin, self.vmax),
+                cost: hour_cost(day.c_r, sol.slack_p_mw, day.c_e[t], &p),
+                worst_violation_pu: self.limits.worst_violation(&sol.vm_pu),
                 vm_pu: sol.vm_pu.clone(),
                 slack_p_mw: sol.slack_p_mw,
             });
@@ -344,6 +359,7 @@ impl DayAhead {
             relaxation_gap: gap,
             voltage_error_pu: verr,
             simultaneous: 0,
+            clamped_mw: clamped,
             rounds: 0,
             iterations: 0,
             solve_time: Duration::ZERO,

@@ -12,6 +12,7 @@ use crate::conic::{Builder, Conic, Outcome, RowId};
 use crate::distflow::{add_block, Block, Feeder};
 use crate::error::{Result, SolverError};
 use sa2co_sim::powerflow::Injections;
+use sa2co_sim::scenario::Limits;
 use sa2co_sim::Network;
 use std::time::{Duration, Instant};
 
@@ -193,8 +194,7 @@ struct Candidate {
 pub struct SafeDispatch {
     feeder: Feeder,
     ess_bus: Vec<usize>,
-    vmin: f64,
-    vmax: f64,
+    limits: Limits,
     /// Built on first use: [cost, projection, least-violation cost, least-violation projection].
     steps: [Option<Step>; 4],
     ac: AcCheck,
@@ -216,7 +216,7 @@ impl SafeDispatch {
         let feeder = Feeder::new(net)?;
         let ess_bus = ess_buses.iter().enumerate().map(|(k, &id)| Feeder::bus(net, id, &format!("#{k}"))).collect::<Result<Vec<_>>>()?;
         let n = net.n_bus();
-        Ok(SafeDispatch { feeder, ess_bus, vmin, vmax, steps: [None, None, None, None], ac: AcCheck::new(net)?, lo: vec![0.0; n], hi: vec![0.0; n], delta: vec![0.0; n] })
+        Ok(SafeDispatch { feeder, ess_bus, limits: Limits { vmin_pu: vmin, vmax_pu: vmax }, steps: [None, None, None, None], ac: AcCheck::new(net)?, lo: vec![0.0; n], hi: vec![0.0; n], delta: vec![0.0; n] })
     }
 
     pub fn n_ess(&self) -> usize {
@@ -232,15 +232,15 @@ impl SafeDispatch {
             // Within the bounds and AC-safe, the proposal is its own projection: no model needed.
             let p: Vec<f64> = proposal.iter().enumerate().map(|(k, &p)| p.clamp(hour.ess_lo_mw[k], hour.ess_hi_mw[k])).collect();
             let sol = self.ac.run(hour.injections, &self.ess_bus, &p)?;
-            if ac::worst_violation(&sol.vm_pu, self.vmin, self.vmax) == 0.0 {
+            if self.limits.worst_violation(&sol.vm_pu) == 0.0 {
                 let cand = Candidate { vm_pu: sol.vm_pu.clone(), slack_p_mw: sol.slack_p_mw, p_ess_mw: p, worst: 0.0, relaxation_gap: 0.0, voltage_error_pu: 0.0 };
                 return Ok(self.finish(Status::Optimal, cand, hour, objective, 0, 0, start));
             }
         }
         let idle = self.ac.run(hour.injections, &[], &[])?;
         self.delta = self.feeder.loss_correction(hour.injections, &idle.vm_pu);
-        self.lo.fill(self.vmin + VOLTAGE_MARGIN_PU);
-        self.hi.fill(self.vmax - VOLTAGE_MARGIN_PU);
+        self.lo.fill(self.limits.vmin_pu + VOLTAGE_MARGIN_PU);
+        self.hi.fill(self.limits.vmax_pu - VOLTAGE_MARGIN_PU);
         let (mut rounds, mut iterations) = (0, 0);
         let mut best: Option<Candidate> = None;
         let mut infeasible = false;
@@ -255,7 +255,7 @@ impl SafeDispatch {
             if cand.worst == 0.0 {
                 return Ok(self.finish(Status::Optimal, cand, hour, objective, rounds, iterations, start));
             }
-            ac::tighten(&cand.vm_pu, self.vmin, self.vmax, &mut self.lo, &mut self.hi);
+            ac::tighten(&cand.vm_pu, &self.limits, &mut self.lo, &mut self.hi);
             if best.as_ref().is_none_or(|b| cand.worst < b.worst) {
                 best = Some(cand);
             }
@@ -321,7 +321,7 @@ impl SafeDispatch {
         let sol = self.ac.run(hour.injections, &self.ess_bus, &p_ess_mw)?;
         let x = step.conic.x();
         let cand = Candidate {
-            worst: ac::worst_violation(&sol.vm_pu, self.vmin, self.vmax),
+            worst: self.limits.worst_violation(&sol.vm_pu),
             relaxation_gap: step.block.relaxation_gap(&self.feeder, x),
             voltage_error_pu: step.block.voltage_error(x, &sol.vm_pu),
             vm_pu: sol.vm_pu.clone(),

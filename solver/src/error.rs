@@ -17,6 +17,9 @@ pub enum SolverError {
     Solver { what: &'static str, status: String },
     #[error("AC check: {0}")]
     PowerFlow(#[from] SimError),
+    /// The environment refused a step or its power flow failed while executing a schedule.
+    #[error("environment: {0}")]
+    Environment(SimError),
 }
 
 pub type Result<T, E = SolverError> = std::result::Result<T, E>;

@@ -4,6 +4,8 @@
 //!   agent's proposal; the guard and in-process training call it every step.
 //! * [`DayAhead`]: the perfect-foresight "Optimization" baseline, one convex problem per day.
 //! * [`opf::single_period_opf`]: the report behind `sa2co opf`.
+//! * [`period::perfect_foresight`]: the day-ahead baseline over a whole period, executed
+//!   through the environment (`sa2co opt`).
 //!
 //! Power flow is the Baran–Wu DistFlow model with its second-order-cone relaxation, the upper
 //! voltage limit applied to the lossless voltage so reverse flows cannot make the relaxation
@@ -25,8 +27,9 @@ pub mod dispatch;
 mod distflow;
 pub mod error;
 pub mod opf;
+pub mod period;
 
-pub use ac::{worst_violation, MAX_ROUNDS, VOLTAGE_MARGIN_PU};
+pub use ac::{MAX_ROUNDS, VOLTAGE_MARGIN_PU};
 pub use dayahead::{DayAhead, DayInput, DaySchedule, HourCheck};
 pub use dispatch::{Dispatch, HourInput, Objective, SafeDispatch, Status};
 pub use error::{Result, SolverError};

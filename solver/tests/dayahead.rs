@@ -54,11 +54,13 @@ fn assert_physical(net: &Network, inj: &[Injections], ess: &[EssParams], soe0: &
     assert_eq!(d.soe[0], soe0);
     assert_eq!(d.hours.len(), 24);
     assert_eq!(d.soe_end(), &d.soe[24][..]);
+    assert!(d.clamped_mw < 1e-6, "clamp {}", d.clamped_mw);
     for (t, hour) in d.hours.iter().enumerate() {
         for (k, e) in ess.iter().enumerate() {
             let (p, s) = (d.p_ess_mw[t][k], d.soe[t][k]);
             let (lo, hi) = e.bounds(s);
-            assert!(p >= lo - 1e-7 && p <= hi + 1e-7, "hour {t} {}: {p} MW outside [{lo}, {hi}] at SoE {s}", e.name);
+            // Exactly: the environment refuses anything beyond eq. 5–6 by more than 1e-9 MW.
+            assert!(p >= lo && p <= hi, "hour {t} {}: {p} MW outside [{lo}, {hi}] at SoE {s}", e.name);
             assert!((d.soe[t + 1][k] - e.next_soe(s, p)).abs() < 1e-12);
             assert!((e.soe_min..=e.soe_max).contains(&d.soe[t + 1][k]));
         }
@@ -101,6 +103,29 @@ fn day_ahead_beats_idle_and_greedy_and_keeps_every_limit() {
     let d2 = da.solve_day(&DayInput { injections: &inj, c_e: &c_e, c_r: C_R, soe_init: d.soe_end() }).unwrap();
     assert_eq!(d2.status, Status::Optimal);
     assert_physical(&net, &inj, &ess, d.soe_end(), &d2);
+}
+
+#[test]
+fn day_ahead_charging_stops_at_the_lower_voltage_limit() {
+    let net = net("case33bw.m");
+    let ess = ieee33_ess();
+    // One cheap hour with a heavy load: charging 1 MWh there costs C_R = 50 and saves
+    // 0.95² × (100 + 50) ≈ 135 at any other hour, so every ESS wants to charge flat out at 03:00.
+    // The other hours are lighter (at 0.6 the idle feeder itself sits just below 0.95).
+    let inj: Vec<Injections> = (0..24).map(|t| Injections::from_loads(&net, if t == 3 { 0.6 } else { 0.4 })).collect();
+    let c_e: Vec<f64> = (0..24).map(|t| if t == 3 { 0.0 } else { 100.0 }).collect();
+    let full: Vec<f64> = ess.iter().map(|e| e.p_max_mw).collect();
+    // Premise: flat out breaks V_min at that load.
+    assert!(violation(&ac(&net, &inj[3], &ess, &full)) > 0.0);
+    let soe0 = vec![0.1; 4];
+    let mut da = DayAhead::new(&net, &ess, VMIN, VMAX, 24).unwrap();
+    let d = da.solve_day(&DayInput { injections: &inj, c_e: &c_e, c_r: C_R, soe_init: &soe0 }).unwrap();
+    assert_eq!(d.status, Status::Optimal);
+    assert_physical(&net, &inj, &ess, &soe0, &d);
+    let s = ac(&net, &inj[3], &ess, &d.p_ess_mw[3]);
+    let (bus, v) = s.min_vm();
+    assert!((VMIN..VMIN + 1e-4).contains(&v), "hour 3: binding bus {} at {v}", net.buses[bus].id);
+    assert!(d.p_ess_mw[3].iter().sum::<f64>() > 0.1, "it charged {:?}", d.p_ess_mw[3]);
 }
 
 #[test]
