@@ -30,6 +30,26 @@ impl FromStr for Inject {
     }
 }
 
+/// `BUS=PMAX_MW`: an ESS at a bus (1-based) whose power may lie anywhere in ±PMAX.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EssAt {
+    pub bus: usize,
+    pub p_max_mw: f64,
+}
+
+impl FromStr for EssAt {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (bus, p) = s.split_once('=').ok_or_else(|| format!("'{s}': expected BUS=PMAX_MW"))?;
+        let bus: usize = bus.trim().parse().map_err(|_| format!("'{s}': bus '{bus}' is not a bus number"))?;
+        let p_max_mw: f64 = p.trim().parse().map_err(|_| format!("'{s}': PMAX '{p}' is not a number"))?;
+        if !(p_max_mw.is_finite() && p_max_mw >= 0.0) {
+            return Err(format!("'{s}': PMAX must be a finite non-negative MW value"));
+        }
+        Ok(EssAt { bus, p_max_mw })
+    }
+}
+
 /// Adds injections to a network's base case, refusing unknown buses.
 pub fn apply_injections(net: &sa2co_sim::Network, inj: &mut sa2co_sim::powerflow::Injections, list: &[Inject]) -> anyhow::Result<()> {
     for x in list {
@@ -50,5 +70,10 @@ mod tests {
         assert!("x=1".parse::<Inject>().unwrap_err().contains("bus 'x'"));
         assert!("3=a".parse::<Inject>().unwrap_err().contains("P 'a'"));
         assert!("3".parse::<Inject>().is_err());
+        assert_eq!("18=0.2".parse::<EssAt>().unwrap(), EssAt { bus: 18, p_max_mw: 0.2 });
+        assert!("18=-0.2".parse::<EssAt>().unwrap_err().contains("non-negative"));
+        assert!("18=0.2,1".parse::<EssAt>().unwrap_err().contains("PMAX '0.2,1'"));
+        assert!("b=0.2".parse::<EssAt>().unwrap_err().contains("bus 'b'"));
+        assert!("18".parse::<EssAt>().is_err());
     }
 }

@@ -114,8 +114,10 @@ pub struct UncontrolledArgs {
     sc: ScenarioArgs,
 }
 
+/// A period's header (scenario, dates, limits, filled cells) around a command's result; `opt`
+/// uses it too.
 #[derive(Serialize)]
-struct PeriodReport<T: Serialize> {
+pub(crate) struct PeriodReport<T: Serialize> {
     scenario: String,
     period: String,
     first_day: String,
@@ -125,10 +127,10 @@ struct PeriodReport<T: Serialize> {
     /// Empty cells filled by interpolation in this period's data window.
     filled: Vec<String>,
     #[serde(flatten)]
-    result: T,
+    pub(crate) result: T,
 }
 
-fn report<T: Serialize>(sc: &Scenario, env: &Env, which: PeriodName, result: T) -> PeriodReport<T> {
+pub(crate) fn report<T: Serialize>(sc: &Scenario, env: &Env, which: PeriodName, result: T) -> PeriodReport<T> {
     let p = sc.period(which);
     PeriodReport {
         scenario: sc.name.clone(),
@@ -142,7 +144,7 @@ fn report<T: Serialize>(sc: &Scenario, env: &Env, which: PeriodName, result: T) 
     }
 }
 
-fn print_header<T: Serialize>(r: &PeriodReport<T>) {
+pub(crate) fn print_header<T: Serialize>(r: &PeriodReport<T>) {
     println!("{} / {} period {} .. {} (limits {:.3} .. {:.3} p.u.)", r.scenario, r.period, r.first_day, r.last_day, r.vmin_pu, r.vmax_pu);
     for f in &r.filled {
         println!("  filled by linear interpolation: {f}");
