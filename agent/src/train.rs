@@ -31,6 +31,7 @@ use sa2co_sim::atomic;
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::{PeriodName, Scenario};
 use serde::{Deserialize, Serialize};
+use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -117,6 +118,8 @@ impl<'a> Trainer<'a> {
         let (obs_dim, act_dim) = (env.layout().len(), sc.ess.len());
         let risk = sa2co_guard::risk::high_risk_buses(sc)?;
         let risk_id = risk.iter().map(|&i| sc.network.buses[i].id).collect();
+        // The initial weights come from libtorch's generator: seed it, so a run depends on its seed alone.
+        tch::manual_seed(cfg.seed as i64);
         let security = (cfg.algo == Algo::Sa2co).then(|| SecurityTrainer::new(sc.network.n_bus(), risk, risk_id, cfg.security));
         let mut t = Trainer {
             sac: Sac::new(obs_dim, act_dim, cfg.sac, tch::Device::Cpu)?,
@@ -145,17 +148,21 @@ impl<'a> Trainer<'a> {
         self.progress.episodes_done
     }
 
-    /// Trains until `cfg.episodes`, calling `on_episode` after each.
-    pub fn run(&mut self, mut on_episode: impl FnMut(&EpisodeMetrics)) -> Result<()> {
+    /// Trains until `cfg.episodes`, calling `on_episode` after each; `Break` checkpoints and
+    /// stops there, so `--resume` goes on from that episode.
+    pub fn run(&mut self, mut on_episode: impl FnMut(&EpisodeMetrics) -> ControlFlow<()>) -> Result<()> {
         while self.progress.episodes_done < self.cfg.episodes {
             let m = self.episode()?;
-            on_episode(&m);
+            let flow = on_episode(&m);
             self.metrics.push(m);
             self.progress.episodes_done += 1;
             self.write_metrics()?;
             let e = self.progress.episodes_done;
-            if e % self.cfg.checkpoint_every == 0 || e == self.cfg.episodes {
+            if e % self.cfg.checkpoint_every == 0 || e == self.cfg.episodes || flow.is_break() {
                 self.checkpoint()?;
+            }
+            if flow.is_break() {
+                return Ok(());
             }
         }
         self.sac.save_policy(&self.out.join("policy"))?;

@@ -1,5 +1,5 @@
-//! `--resume` continues a run exactly: one run of 3 episodes against a run stopped after 2 and
-//! resumed from its checkpoint (a second process would see only the run folder; so does the
+//! `--resume` continues a run exactly: one run of 3 episodes against the same run stopped after 2
+//! (as a kill after that checkpoint would leave it) and resumed from its checkpoint (a second process would see only the run folder; so does the
 //! second `Trainer` here). Small networks keep it quick; the code path is the full SA2CO loop
 //! (exact power-flow judge, security-network training, optimiser overrides).
 
@@ -7,6 +7,7 @@ use sa2co_agent::sac::SacConfig;
 use sa2co_agent::security::SecurityConfig;
 use sa2co_agent::train::{Algo, EpisodeMetrics, TrainConfig, Trainer};
 use sa2co_sim::Scenario;
+use std::ops::ControlFlow;
 use std::path::Path;
 
 fn config(sc_path: &Path, episodes: usize) -> TrainConfig {
@@ -38,16 +39,16 @@ fn resumed_run_equals_uninterrupted_run() {
     let (whole, parts) = (tmp.path().join("whole"), tmp.path().join("parts"));
 
     let mut t = Trainer::new(&sc, config(&sc_path, 3), &whole, false).unwrap();
-    t.run(|_| {}).unwrap();
+    t.run(|_| ControlFlow::Continue(())).unwrap();
     let reference: Vec<String> = t.metrics.iter().map(deterministic).collect();
 
-    let mut t = Trainer::new(&sc, config(&sc_path, 2), &parts, false).unwrap();
-    t.run(|_| {}).unwrap();
+    let mut t = Trainer::new(&sc, config(&sc_path, 3), &parts, false).unwrap();
+    t.run(|m| if m.episode == 2 { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }).unwrap();
     drop(t);
+    assert!(!parts.join("policy").exists(), "the stopped run did not finish");
     let mut t = Trainer::new(&sc, config(&sc_path, 3), &parts, true).unwrap();
     assert_eq!(t.episodes_done(), 2);
-    t.cfg.episodes = 3;
-    t.run(|_| {}).unwrap();
+    t.run(|_| ControlFlow::Continue(())).unwrap();
     let resumed: Vec<String> = t.metrics.iter().map(deterministic).collect();
 
     assert_eq!(resumed, reference);

@@ -2,6 +2,7 @@
 
 use anyhow::Context;
 use clap::Parser;
+use sa2co_guard::chain::Assessor;
 use sa2co_guard::process::{serve, GuardArgs};
 use sa2co_ipc::RunId;
 use sa2co_sim::{PeriodName, Scenario};
@@ -9,7 +10,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 #[derive(Parser)]
-#[command(name = "sa2co-guard", about = "Assesses every proposal of a co-simulated run with the exact AC power flow")]
+#[command(name = "sa2co-guard", about = "Assesses every proposal of a co-simulated run, with the exact AC power flow or a frozen security network")]
 struct Args {
     #[arg(long)]
     run: RunId,
@@ -23,6 +24,11 @@ struct Args {
     /// From each state's send time; no solver answer by then → hold.
     #[arg(long, default_value_t = 1_000_000)]
     solver_deadline_us: u64,
+    /// Judge proposals with the frozen security-assessment network in DIR (security.json,
+    /// security.safetensors, as `sa2co train` writes into <out>/security/) instead of the exact
+    /// AC power flow; the optimiser's commands are still checked exactly.
+    #[arg(long, value_name = "DIR")]
+    security: Option<PathBuf>,
     #[arg(long)]
     spin: bool,
 }
@@ -31,6 +37,7 @@ fn main() -> anyhow::Result<()> {
     let a = Args::parse();
     anyhow::ensure!(a.agent_deadline_us < a.solver_deadline_us, "--agent-deadline-us ({}) must be below --solver-deadline-us ({})", a.agent_deadline_us, a.solver_deadline_us);
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let assessor = Assessor::load(a.security.as_deref(), &sc).context("--security")?;
     let args = GuardArgs {
         run: a.run,
         period: a.period,
@@ -38,6 +45,6 @@ fn main() -> anyhow::Result<()> {
         solver_deadline: Duration::from_micros(a.solver_deadline_us),
         spin: a.spin,
     };
-    serve(args, &sc)?;
+    serve(args, &sc, assessor)?;
     Ok(())
 }

@@ -1,8 +1,9 @@
 //! The guard process: for each state, waits for the agent's proposal until the agent deadline,
-//! decides with [`Guard::decide`] (asking the solver process until the solver deadline), sends
-//! the command marked assessed, and steps its replica.
+//! decides with the [`Assessor`] and [`Guard::decide_with`] (asking the solver process until the
+//! solver deadline), sends the command marked assessed, and steps its replica.
 
 use crate::assess::{Guard, Optimiser, SolveInput};
+use crate::chain::Assessor;
 use anyhow::{Context, Result};
 use iceoryx2::port::client::Client;
 use iceoryx2::port::subscriber::Subscriber;
@@ -129,7 +130,7 @@ fn proposal_for(sub: &Subscriber<Ipc, [f64], ProposalHeader>, run: RunId, t: u64
 }
 
 /// Serves until SIGTERM/SIGINT. Returns the number of commands sent.
-pub fn serve(a: GuardArgs, sc: &Scenario) -> Result<u64> {
+pub fn serve(a: GuardArgs, sc: &Scenario, mut assessor: Assessor) -> Result<u64> {
     let stop = Shutdown::install()?;
     let mut guard = Guard::new(sc, a.period)?;
     let n_ess = sc.ess.len();
@@ -187,7 +188,7 @@ pub fn serve(a: GuardArgs, sc: &Scenario) -> Result<u64> {
         solver.step = t;
         solver.deadline_ns = state_sent + solver_ns;
         solver.trace = trace;
-        let d = guard.decide(p.as_deref(), &mut solver);
+        let d = assessor.decide(&mut guard, p.as_deref(), &mut solver);
         trace = solver.trace;
         let header = CommandHeader {
             meta: Meta::new(a.run.0, t),

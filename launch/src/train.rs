@@ -6,7 +6,10 @@ use sa2co_agent::sac::SacConfig;
 use sa2co_agent::security::SecurityConfig;
 use sa2co_agent::train::{Algo, TrainConfig, Trainer};
 use sa2co_sim::Scenario;
+use std::ops::ControlFlow;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
@@ -70,6 +73,9 @@ pub fn train(a: TrainArgs) -> Result<()> {
     let bar = ProgressBar::new(a.episodes as u64);
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} ep  {msg}  [{elapsed_precise} < {eta_precise}]")?);
     bar.set_position(t.episodes_done() as u64);
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
     t.run(|m| {
         bar.set_message(format!(
             "reward {:.1}  cost {:.1} £/day  override {:.1}%  unsafe exec {}  guard {}  {:.0} steps/s",
@@ -85,6 +91,12 @@ pub fn train(a: TrainArgs) -> Result<()> {
             m.steps_per_s
         ));
         bar.inc(1);
+        if stop.load(Ordering::SeqCst) {
+            bar.println("Ctrl-C: checkpointed after this episode; continue with --resume");
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
     })?;
     bar.finish();
     println!("run folder: {} (metrics.csv, policy/, security/, checkpoint/)", out.display());
