@@ -75,7 +75,7 @@ fn status_name(s: Status) -> &'static str {
 pub fn perfect_foresight(env: &mut Env, mut on_day: impl FnMut(usize, &DayRecord)) -> Result<PeriodRun> {
     let env_err = SolverError::Environment;
     let hours = env.hours();
-    if hours % HOURS_PER_DAY != 0 {
+    if !hours.is_multiple_of(HOURS_PER_DAY) {
         return Err(SolverError::Input(format!("the period has {hours} hours, not a whole number of days")));
     }
     // The idle pass is both the uncontrolled baseline and the perfect forecast: each hour's

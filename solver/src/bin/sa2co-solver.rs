@@ -26,8 +26,11 @@ struct Args {
     spin: bool,
 }
 
+/// One request's hour: base injections, ESS lower and upper bounds, and the proposal to project.
+type RequestHour<'a> = (Injections, &'a [f64], &'a [f64], Option<&'a [f64]>);
+
 /// Splits a request's slice, naming what does not add up.
-fn hour_of<'a>(h: &SolveRequestHeader, v: &'a [f64]) -> Result<(Injections, &'a [f64], &'a [f64], Option<&'a [f64]>), String> {
+fn hour_of<'a>(h: &SolveRequestHeader, v: &'a [f64]) -> Result<RequestHour<'a>, String> {
     let (nb, ne) = (h.n_bus as usize, h.n_ess as usize);
     let project = match h.objective {
         OBJECTIVE_COST => false,
