@@ -1,7 +1,12 @@
 //! Timing of the calls the guard, training and the baseline make: one safe-dispatch step (data
 //! update, SOCP solve, AC check) on ieee33 and on case118zh, the same step with the problem
 //! rebuilt from scratch for comparison, and one 24-hour day-ahead solve on ieee33.
+//!
+//! The steps are timed twice: wall time, and the CPU time of the benchmark thread (`*_cpu`
+//! groups). This machine is shared (a training run holds one of its two cores), and CPU time is
+//! what a step costs when it has a core to itself.
 
+use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{criterion_group, criterion_main, Criterion};
 use sa2co_sim::ess::EssParams;
 use sa2co_sim::powerflow::Injections;
@@ -30,7 +35,40 @@ fn zh118_ess() -> Vec<EssParams> {
     ess(&[77, 74, 71, 111, 113, 54, 51, 108, 48].map(|b| (b, 0.4, 1.6)))
 }
 
-fn bench_step(c: &mut Criterion, label: &str, net: &Network, ess: &[EssParams], load: f64) {
+/// CPU time consumed by the calling thread.
+struct ThreadCpu(WallTime);
+
+fn thread_cpu() -> Duration {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime only writes the timespec it is given.
+    assert_eq!(unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) }, 0);
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+impl Measurement for ThreadCpu {
+    type Intermediate = Duration;
+    type Value = Duration;
+    fn start(&self) -> Duration {
+        thread_cpu()
+    }
+    fn end(&self, start: Duration) -> Duration {
+        thread_cpu() - start
+    }
+    fn add(&self, a: &Duration, b: &Duration) -> Duration {
+        *a + *b
+    }
+    fn zero(&self) -> Duration {
+        Duration::ZERO
+    }
+    fn to_f64(&self, v: &Duration) -> f64 {
+        v.as_nanos() as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        self.0.formatter()
+    }
+}
+
+fn bench_step<M: Measurement>(c: &mut Criterion<M>, label: &str, net: &Network, ess: &[EssParams], load: f64, rebuilt: bool) {
     let buses: Vec<usize> = ess.iter().map(|e| e.bus).collect();
     let (lo, hi): (Vec<f64>, Vec<f64>) = ess.iter().map(|e| e.bounds(0.5)).unzip();
     let inj = Injections::from_loads(net, load);
@@ -43,15 +81,22 @@ fn bench_step(c: &mut Criterion, label: &str, net: &Network, ess: &[EssParams], 
     // An unsafe proposal (everything charging) that must be projected.
     let proposal = hi.clone();
     g.bench_function("project", |b| b.iter(|| black_box(sd.solve(black_box(&hour), Objective::Project { proposal: &proposal }).unwrap())));
-    g.bench_function("cost_rebuilt", |b| {
-        b.iter(|| black_box(SafeDispatch::new(net, &buses, 0.95, 1.05).unwrap().solve(black_box(&hour), Objective::Cost).unwrap()))
-    });
+    if rebuilt {
+        g.bench_function("cost_rebuilt", |b| {
+            b.iter(|| black_box(SafeDispatch::new(net, &buses, 0.95, 1.05).unwrap().solve(black_box(&hour), Objective::Cost).unwrap()))
+        });
+    }
     g.finish();
 }
 
 fn steps(c: &mut Criterion) {
-    bench_step(c, "step_ieee33", &net("case33bw.m"), &ieee33_ess(), 0.6);
-    bench_step(c, "step_zh118", &net("case118zh.m"), &zh118_ess(), 0.5);
+    bench_step(c, "step_ieee33", &net("case33bw.m"), &ieee33_ess(), 0.6, true);
+    bench_step(c, "step_zh118", &net("case118zh.m"), &zh118_ess(), 0.5, true);
+}
+
+fn steps_cpu(c: &mut Criterion<ThreadCpu>) {
+    bench_step(c, "step_ieee33_cpu", &net("case33bw.m"), &ieee33_ess(), 0.6, false);
+    bench_step(c, "step_zh118_cpu", &net("case118zh.m"), &zh118_ess(), 0.5, false);
 }
 
 fn day(c: &mut Criterion) {
@@ -71,4 +116,9 @@ fn day(c: &mut Criterion) {
 }
 
 criterion_group!(benches, steps, day);
-criterion_main!(benches);
+criterion_group! {
+    name = cpu;
+    config = Criterion::default().with_measurement(ThreadCpu(WallTime));
+    targets = steps_cpu
+}
+criterion_main!(benches, cpu);
