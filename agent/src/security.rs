@@ -41,6 +41,9 @@ impl Default for SecurityConfig {
     }
 }
 
+/// Held-out samples needed before the network may freeze: 2000 samples × the high-risk buses.
+pub const MIN_HOLDOUT: usize = 2000;
+
 /// V = 1 − OUT_SCALE · y: the network predicts voltage drops of order 0.1 p.u. as numbers of order 1.
 const OUT_SCALE: f64 = 0.1;
 
@@ -154,7 +157,7 @@ impl SecurityTrainer {
         (self.recent.len() == self.cfg.window).then(|| self.recent.iter().sum::<f64>() / self.recent.len() as f64)
     }
 
-    /// Per-sample errors on the held-out set: (RMSE over all, largest |error| at any bus).
+    /// Errors on the held-out set: (RMSE over every sample and bus, largest |error|), p.u.
     pub fn holdout_errors(&self) -> Option<(f64, f64)> {
         if self.holdout.is_empty() || self.scaler.is_none() {
             return None;
@@ -162,14 +165,20 @@ impl SecurityTrainer {
         let rows: Vec<&(Vec<f64>, Vec<f64>)> = self.holdout.iter().collect();
         let (x, y) = self.tensors(&rows);
         let pred = tch::no_grad(|| self.net.forward(&x));
-        let rmse = Self::rmse(&pred, &y).double_value(&[]);
+        // Over every (sample, bus): the number `sa2co guard-eval` reports, stricter than eq. 16's
+        // mean of per-sample RMSEs.
+        let rmse = (&pred - &y).square().mean(Kind::Float).sqrt().double_value(&[]) * OUT_SCALE;
         let worst = (pred - y).abs().max().double_value(&[]) * OUT_SCALE;
         Some((rmse, worst))
     }
 
-    /// True once training and held-out RMSE are both below the threshold.
+    /// True once training and held-out RMSE are both below the threshold, the held-out one
+    /// measured on enough samples ([`MIN_HOLDOUT`]) to be trusted.
     pub fn converged(&self) -> bool {
         let t = self.cfg.freeze_rmse_pu;
+        if self.holdout.len() < MIN_HOLDOUT {
+            return false;
+        }
         matches!((self.running_rmse(), self.holdout_errors()), (Some(r), Some((h, _))) if r < t && h < t)
     }
 
