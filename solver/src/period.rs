@@ -29,6 +29,9 @@ pub struct DayRecord {
     /// Hours of the day with a bus outside the limits, by the environment's power flow.
     pub unsafe_hours: usize,
     pub solve_ms: f64,
+    /// Model solves (AC tightening, mode fixing) and interior-point iterations over them.
+    pub rounds: usize,
+    pub iterations: u32,
     pub relaxation_gap: f64,
     pub clamped_mw: f64,
     pub soe_end: Vec<f64>,
@@ -115,6 +118,8 @@ pub fn perfect_foresight(env: &mut Env, mut on_day: impl FnMut(usize, &DayRecord
             uncontrolled_cost_gbp: idle_cost[h].iter().sum(),
             unsafe_hours,
             solve_ms: s.solve_time.as_secs_f64() * 1e3,
+            rounds: s.rounds,
+            iterations: s.iterations,
             relaxation_gap: s.relaxation_gap,
             clamped_mw: s.clamped_mw,
             soe_end: env.soe().to_vec(),
