@@ -106,13 +106,15 @@ pub struct Trainer<'a> {
     replay: PrioritizedReplay,
     security: Option<SecurityTrainer>,
     frozen: Option<SecurityNet>,
+    device: tch::Device,
     progress: Progress,
     pub metrics: Vec<EpisodeMetrics>,
 }
 
 impl<'a> Trainer<'a> {
-    /// A new run in `out`, or the continuation of the one there when `resume`.
-    pub fn new(sc: &'a Scenario, cfg: TrainConfig, out: &Path, resume: bool) -> Result<Self> {
+    /// A new run in `out`, or the continuation of the one there when `resume`. SAC's networks
+    /// live on `device`; the security network is small enough to stay on the CPU.
+    pub fn new(sc: &'a Scenario, cfg: TrainConfig, out: &Path, resume: bool, device: tch::Device) -> Result<Self> {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         let env = sa2co_sim::Env::new(sc, PeriodName::Train)?;
         let (obs_dim, act_dim) = (env.layout().len(), sc.ess.len());
@@ -122,7 +124,8 @@ impl<'a> Trainer<'a> {
         tch::manual_seed(cfg.seed as i64);
         let security = (cfg.algo == Algo::Sa2co).then(|| SecurityTrainer::new(sc.network.n_bus(), risk, risk_id, cfg.security));
         let mut t = Trainer {
-            sac: Sac::new(obs_dim, act_dim, cfg.sac, tch::Device::Cpu)?,
+            sac: Sac::new(obs_dim, act_dim, cfg.sac, device)?,
+            device,
             replay: PrioritizedReplay::new(cfg.sac.buffer, obs_dim, act_dim, cfg.sac.per_alpha),
             cfg,
             sc,
@@ -337,7 +340,7 @@ impl<'a> Trainer<'a> {
         }
         let path = ck.join("progress.json");
         self.progress = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("no checkpoint: {}", path.display()))?)?;
-        self.sac = Sac::load(&ck.join("sac"), tch::Device::Cpu)?;
+        self.sac = Sac::load(&ck.join("sac"), self.device)?;
         self.replay = PrioritizedReplay::load(&ck.join("replay.safetensors"))?;
         if self.progress.frozen_at_step.is_some() {
             self.frozen = Some(SecurityNet::load(&self.out.join("security"))?);

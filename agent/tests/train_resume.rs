@@ -38,15 +38,15 @@ fn resumed_run_equals_uninterrupted_run() {
     let tmp = tempfile::tempdir().unwrap();
     let (whole, parts) = (tmp.path().join("whole"), tmp.path().join("parts"));
 
-    let mut t = Trainer::new(&sc, config(&sc_path, 3), &whole, false).unwrap();
+    let mut t = Trainer::new(&sc, config(&sc_path, 3), &whole, false, tch::Device::Cpu).unwrap();
     t.run(|_| ControlFlow::Continue(())).unwrap();
     let reference: Vec<String> = t.metrics.iter().map(deterministic).collect();
 
-    let mut t = Trainer::new(&sc, config(&sc_path, 3), &parts, false).unwrap();
+    let mut t = Trainer::new(&sc, config(&sc_path, 3), &parts, false, tch::Device::Cpu).unwrap();
     t.run(|m| if m.episode == 2 { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }).unwrap();
     drop(t);
     assert!(!parts.join("policy").exists(), "the stopped run did not finish");
-    let mut t = Trainer::new(&sc, config(&sc_path, 3), &parts, true).unwrap();
+    let mut t = Trainer::new(&sc, config(&sc_path, 3), &parts, true, tch::Device::Cpu).unwrap();
     assert_eq!(t.episodes_done(), 2);
     t.run(|_| ControlFlow::Continue(())).unwrap();
     let resumed: Vec<String> = t.metrics.iter().map(deterministic).collect();

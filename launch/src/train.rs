@@ -41,7 +41,7 @@ pub struct TrainArgs {
     /// libtorch threads (one is as fast as two for this size, and leaves a core free).
     #[arg(long, default_value_t = 1)]
     threads: i32,
-    /// Only `cpu` is built into this binary's training loop for now.
+    /// cpu, or cuda (the first GPU libtorch sees) for SAC's networks.
     #[arg(long, default_value = "cpu")]
     device: String,
     /// Run the four processes instead of function calls (see `sa2co run`).
@@ -51,7 +51,12 @@ pub struct TrainArgs {
 
 pub fn train(a: TrainArgs) -> Result<()> {
     anyhow::ensure!(!a.cosim, "--cosim training is not available yet: train in-process (the default) and run the policy with `sa2co run --agent DIR`");
-    anyhow::ensure!(a.device == "cpu", "--device {}: only cpu is supported by the training loop so far", a.device);
+    let device = match a.device.as_str() {
+        "cpu" => tch::Device::Cpu,
+        "cuda" if tch::Cuda::is_available() => tch::Device::Cuda(0),
+        "cuda" => anyhow::bail!("--device cuda: libtorch sees no CUDA device on this machine"),
+        d => anyhow::bail!("--device {d}: expected cpu or cuda"),
+    };
     anyhow::ensure!(a.episodes > 0 && a.checkpoint_every > 0, "--episodes and --checkpoint-every must be positive");
     tch::set_num_threads(a.threads);
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
@@ -66,7 +71,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         sac: SacConfig { hidden: a.hidden, warmup: a.warmup, ..SacConfig::default() },
         security: SecurityConfig::default(),
     };
-    let mut t = Trainer::new(&sc, cfg, &out, a.resume)?;
+    let mut t = Trainer::new(&sc, cfg, &out, a.resume, device)?;
     if a.resume {
         t.cfg.episodes = a.episodes;
     }
