@@ -230,10 +230,14 @@ impl Sac {
         let critic_loss = 0.5 * ((&w * (&q1 - &target).square()).mean(Kind::Float) + (&w * (&q2 - &target).square()).mean(Kind::Float));
         self.critic_opt.backward_step(&critic_loss);
 
+        // The actor's loss flows through the critics; their weight gradients would be thrown
+        // away (the next critic step zeroes them), so they are not computed at all.
+        self.critic_vs.freeze();
         let (a_pi, logp) = self.sample(&obs);
         let q_pi = Self::q(&self.q1, &obs, &a_pi).min_other(&Self::q(&self.q2, &obs, &a_pi));
         let actor_loss = (&w * (&alpha * &logp - q_pi)).mean(Kind::Float);
         self.actor_opt.backward_step(&actor_loss);
+        self.critic_vs.unfreeze();
 
         let alpha_loss = -(&self.log_alpha * (logp.detach() + self.target_entropy)).mean(Kind::Float);
         self.alpha_opt.backward_step(&alpha_loss);
