@@ -115,11 +115,7 @@ impl SecurityNet {
         for (k, l) in self.layers.iter().enumerate() {
             self.h.clear();
             for o in 0..l.n_out {
-                let row = &l.w[o * l.n_in..(o + 1) * l.n_in];
-                let mut acc = l.b[o];
-                for (w, x) in row.iter().zip(&self.x) {
-                    acc += w * x;
-                }
+                let acc = l.b[o] + dot(&l.w[o * l.n_in..(o + 1) * l.n_in], &self.x);
                 // ReLU that lets NaN through (f32::max would turn it into 0 and hide a broken network).
                 self.h.push(if k == last || acc.is_nan() || acc > 0.0 { acc } else { 0.0 });
             }
@@ -139,6 +135,20 @@ impl SecurityNet {
         let (min, max) = scratch.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
         NetVerdict { safe: flagged == 0, flagged, min_pred_pu: min, max_pred_pu: max }
     }
+}
+
+/// Eight independent partial sums, so the compiler can keep them in one SIMD register (a single
+/// running sum is a dependency chain it may not reorder).
+fn dot(w: &[f32], x: &[f32]) -> f32 {
+    let mut lanes = [0.0f32; 8];
+    let (wc, xc) = (w.chunks_exact(8), x.chunks_exact(8));
+    let tail: f32 = wc.remainder().iter().zip(xc.remainder()).map(|(a, b)| a * b).sum();
+    for (a, b) in wc.zip(xc) {
+        for k in 0..8 {
+            lanes[k] += a[k] * b[k];
+        }
+    }
+    lanes.iter().sum::<f32>() + tail
 }
 
 #[cfg(test)]
