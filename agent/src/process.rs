@@ -11,9 +11,6 @@ use sa2co_ipc::{now_ns, topic, Meta, Trace};
 use sa2co_sim::env::ObsLayout;
 use sa2co_sim::scenario::PRICE_HORIZON;
 
-/// Starting room for a proposal slice (ESS count); grows if a network has more.
-const INITIAL_MAX_ESS: usize = 16;
-
 /// How an agent process is started; `sa2co swap` passes the same to any agent binary.
 #[derive(Debug, Clone, Copy)]
 pub struct AgentArgs {
@@ -36,7 +33,8 @@ pub fn serve(a: AgentArgs, policy: &mut dyn Policy) -> Result<u64, Error> {
     let states = open_topic::<topic::State>(&node, a.run)?;
     let sub = states.subscriber_builder().create().map_err(service::context("subscribing to the state"))?;
     let proposals = open_topic::<topic::Proposal>(&node, a.run)?;
-    let publisher = service::publisher::<topic::Proposal>(&proposals, INITIAL_MAX_ESS)?;
+    // Sized by the first state (the ESS count is the network's), since publishers do not grow.
+    let mut publisher = None;
     let inbox = Inbox::new(&service::open_wake(&node, a.run, Role::Agent)?, a.spin)?;
     let guard = Doorbell::new(&service::open_wake(&node, a.run, Role::Guard)?, a.spin)?;
     let life = service::open_lifecycle(&node, a.run)?;
@@ -56,7 +54,10 @@ pub fn serve(a: AgentArgs, policy: &mut dyn Policy) -> Result<u64, Error> {
         policy.act(&Observation { step: h.meta.step, obs: &r.obs[..layout.len()], layout }, &mut out);
         let trace = Trace { state_sent_ns: h.meta.sent_ns, agent_recv_ns: r.recv_ns, ..Default::default() };
         let header = ProposalHeader { meta: Meta::new(a.run.0, h.meta.step), generation: a.generation, _reserved: 0, trace };
-        service::send(&publisher, header, &[&out])?;
+        if publisher.is_none() {
+            publisher = Some(service::publisher::<topic::Proposal>(&proposals, layout.n_ess)?);
+        }
+        service::send(publisher.as_ref().expect("created above"), header, &[&out])?;
         guard.ring()?;
         last = Some(h.meta.step);
         sent += 1;

@@ -118,11 +118,19 @@ fn state_for(sub: &Subscriber<Ipc, [f64], StateHeader>, run: RunId, t: u64) -> R
     Ok(None)
 }
 
-/// A proposal for step `t` from any agent (during a swap two may answer; the first counts).
-fn proposal_for(sub: &Subscriber<Ipc, [f64], ProposalHeader>, run: RunId, t: u64) -> Result<Option<(ProposalHeader, Vec<f64>, u64)>, Error> {
+/// A proposal for step `t` sent by `deadline_ns`. One sent later is late even when it is
+/// already waiting when the guard looks (the guard is woken by proposals, not states), so
+/// whether a step falls back depends on the agent alone. During a swap two agents may answer:
+/// the first counts, but once a newer generation has proposed, older ones are ignored, so the
+/// handover happens once and does not depend on how soon the old agent is stopped.
+fn proposal_for(sub: &Subscriber<Ipc, [f64], ProposalHeader>, run: RunId, t: u64, deadline_ns: u64, newest_generation: &mut u32) -> Result<Option<(ProposalHeader, Vec<f64>, u64)>, Error> {
     while let Some(s) = sub.receive().map_err(service::context("receiving a proposal"))? {
         let h = *s.user_header();
-        if h.meta.is_for(run.0) && h.meta.step == t {
+        if !h.meta.is_for(run.0) || h.generation < *newest_generation {
+            continue;
+        }
+        *newest_generation = h.generation;
+        if h.meta.step == t && h.meta.sent_ns <= deadline_ns {
             return Ok(Some((h, s.payload().to_vec(), now_ns())));
         }
     }
@@ -170,6 +178,7 @@ pub fn serve(a: GuardArgs, sc: &Scenario, mut assessor: Assessor) -> Result<u64>
     // one wake-up here, not two. Without a proposal the guard finds the state within a tick,
     // well before the agent deadline, and then waits for that deadline exactly.
     let tick = (agent_ns / 4).clamp(TICK_MIN_NS, MAX_BLOCK.as_nanos() as u64);
+    let mut newest_generation = 0;
     let mut t = 0;
     loop {
         let Some(st) = inbox.until(Some(now_ns() + tick), &stop, || state_for(&state_sub, a.run, t))? else {
@@ -180,7 +189,8 @@ pub fn serve(a: GuardArgs, sc: &Scenario, mut assessor: Assessor) -> Result<u64>
         };
         guard.verify(&st.obs).with_context(|| format!("step {t}"))?;
         let state_sent = st.header.meta.sent_ns;
-        let proposal = inbox.until(Some(state_sent + agent_ns), &stop, || proposal_for(&proposal_sub, a.run, t))?;
+        let agent_deadline = state_sent + agent_ns;
+        let proposal = inbox.until(Some(agent_deadline), &stop, || proposal_for(&proposal_sub, a.run, t, agent_deadline, &mut newest_generation))?;
         let (generation, mut trace, p) = match proposal {
             Some((h, p, recv)) => (h.generation, Trace { proposal_sent_ns: h.meta.sent_ns, guard_recv_ns: recv, ..h.trace }, Some(p)),
             None => (NO_GENERATION, Trace { state_sent_ns: state_sent, ..Default::default() }, None),

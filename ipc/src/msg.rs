@@ -89,12 +89,13 @@ impl Source {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Reason {
     None = 0,
-    /// The exact AC power flow found every bus inside the limits.
+    /// The guard's assessment found every bus inside the limits.
     Safe = 1,
     NotFinite = 2,
     /// Outside the SoE-dependent power bounds of eq. 5–6, or the wrong number of ESS.
     OutOfBounds = 3,
-    /// The exact AC power flow put a bus outside the voltage limits.
+    /// The assessment put a bus outside the voltage limits: the exact AC power flow, or, with
+    /// `sa2co-guard --security`, the security network's prediction (within its margin).
     VoltageLimits = 4,
     /// The exact AC power flow did not converge.
     PowerFlowFailed = 5,
@@ -190,7 +191,8 @@ pub const NO_GENERATION: u32 = u32::MAX;
 #[type_name("sa2co.v1.CommandHeader")]
 pub struct CommandHeader {
     pub meta: Meta,
-    /// [`ASSESSED`] when the exact AC power flow of the guard checked this command.
+    /// [`ASSESSED`] when the guard assessed this command (the agent's by its assessor, the
+    /// optimiser's and the hold by the exact AC power flow).
     pub assessed: u32,
     /// Generation of the agent whose proposal was assessed, or [`NO_GENERATION`].
     pub generation: u32,

@@ -99,11 +99,15 @@ impl Role {
 /// A node for one process of a run. Signals are left to [`crate::wait::Shutdown`], so that
 /// every process shuts down through the same flag whether it links iceoryx2's handler or not.
 pub fn node(role: Role, run: RunId) -> Result<Node<Ipc>, Error> {
-    // iceoryx2 warns on every start that it found no config file; IOX2_LOG_LEVEL still overrides.
-    set_log_level_from_env_or(LogLevel::Error);
+    quiet();
     let name = format!("sa2co-{}-{run}", role.name());
     let name = NodeName::new(&name).map_err(context(format!("node name '{name}'")))?;
     NodeBuilder::new().name(&name).signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().map_err(context(format!("creating the iceoryx2 node of the {}", role.name())))
+}
+
+/// iceoryx2 warns on every start that it found no config file; IOX2_LOG_LEVEL still overrides.
+fn quiet() {
+    set_log_level_from_env_or(LogLevel::Error);
 }
 
 /// A publish–subscribe service of `[f64]` slices behind a header, and its quality of service.
@@ -208,11 +212,16 @@ pub fn open_topic<T: Topic>(node: &Node<Ipc>, run: RunId) -> Result<TopicFactory
 
 /// A publisher for slices of at most `max_len` values; a topic that must not lose messages
 /// holds the sender until the receiver has room.
+///
+/// Its memory is sized once (iceoryx2's static allocation). A subscriber maps a static segment
+/// when it connects, so what a publisher sent just before exiting still arrives; a segment that
+/// may grow is mapped only at the first receive, and is gone if its publisher left before that
+/// (the simulator's last telemetry, or a whole short run, would be lost).
 pub fn publisher<T: Topic>(f: &TopicFactory<T::Header>, max_len: usize) -> Result<Publisher<Ipc, [f64], T::Header>, Error> {
     let strategy = if T::SAFE_OVERFLOW { BackpressureStrategy::DiscardData } else { BackpressureStrategy::RetryUntilDelivered };
     f.publisher_builder()
         .initial_max_slice_len(max_len.max(1))
-        .allocation_strategy(AllocationStrategy::PowerOfTwo)
+        .allocation_strategy(AllocationStrategy::Static)
         .backpressure_strategy(strategy)
         .create()
         .map_err(context(format!("creating a publisher on {}", T::NAME)))
@@ -285,6 +294,20 @@ pub fn open_swap(node: &Node<Ipc>, run: RunId) -> Result<SwapFactory, Error> {
         .max_nodes(MAX_NODES)
         .open_or_create()
         .map_err(context(format!("opening service {name}")))
+}
+
+/// The nodes of processes that died without cleaning up: what they left in shared memory is
+/// removed by the next node created (iceoryx2's `cleanup-dead-nodes-on-creation`, on by
+/// default) or by [`cleanup_dead_nodes`], so count them before creating one.
+pub fn dead_nodes() -> Result<usize, Error> {
+    quiet();
+    let mut n = 0;
+    Node::<Ipc>::list(iceoryx2::config::Config::global_config(), |state| {
+        n += usize::from(matches!(state, NodeState::Dead(_)));
+        CallbackProgression::Continue
+    })
+    .map_err(context("listing the iceoryx2 nodes"))?;
+    Ok(n)
 }
 
 /// Removes what processes that died without cleaning up left in shared memory (their nodes,

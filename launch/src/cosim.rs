@@ -11,10 +11,12 @@ mod summary;
 
 use anyhow::{bail, ensure, Context, Result};
 use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use procs::{describe, sibling, spawn, Cores, Proc, Procs};
 use sa2co_agent::policy::{Observation, Spec};
-use sa2co_guard::{chain, LocalSolver};
+use sa2co_guard::chain::{self, Assessor};
+use sa2co_guard::LocalSolver;
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, open_topic, Ipc, Role, RunId};
 use sa2co_ipc::wait::Doorbell;
@@ -50,9 +52,14 @@ pub struct RunArgs {
     /// train or test.
     #[arg(long, default_value = "test")]
     period: PeriodName,
-    /// A policy (idle, rule[:MARGIN], random[:SEED]) or an agent binary speaking sa2co-ipc.
+    /// A policy (idle, rule[:MARGIN], random[:SEED]), a trained policy folder (`sa2co train`'s
+    /// <out>/policy) or an agent binary speaking sa2co-ipc.
     #[arg(long, default_value = "rule")]
     agent: AgentSpec,
+    /// What judges the agent's proposals: `exact` (AC power flow) or a frozen security-network
+    /// folder. Default: the `security/` folder beside a trained policy folder when there is one, else exact.
+    #[arg(long, value_name = "exact|DIR")]
+    guard: Option<GuardSpec>,
     /// Pin processes to cores, e.g. sim=0,agent=0,guard=0,solver=1 (default: not pinned).
     #[arg(long, default_value = "")]
     cores: Cores,
@@ -90,7 +97,7 @@ pub struct SwapArgs {
     /// The run id `sa2co run` printed.
     #[arg(long)]
     run: RunId,
-    /// A policy (idle, rule[:MARGIN], random[:SEED]) or an agent binary speaking sa2co-ipc.
+    /// A policy (idle, rule[:MARGIN], random[:SEED]), a trained policy folder or an agent binary speaking sa2co-ipc.
     #[arg(long)]
     agent: AgentSpec,
     /// Give up after this many seconds.
@@ -113,9 +120,14 @@ impl FromStr for AgentSpec {
         if p.is_file() {
             let exec = p.metadata().map(|m| m.permissions().mode() & 0o111 != 0).unwrap_or(false);
             if !exec {
-                return Err(format!("'{s}' is a file but not executable; agent checkpoints come with the learning issue"));
+                return Err(format!("'{s}' is a file but not executable (an agent is a policy name, a trained policy folder or an agent binary)"));
             }
             return p.canonicalize().map(AgentSpec::Binary).map_err(|e| format!("'{s}': {e}"));
+        }
+        if p.is_dir() {
+            // Absolute, so that `sa2co swap` run from another folder names the same checkpoint.
+            let abs = std::path::absolute(p).map_err(|e| format!("'{s}': {e}"))?.display().to_string();
+            return abs.parse::<Spec>().map(|spec| AgentSpec::Policy(spec, abs));
         }
         s.parse::<Spec>().map(|spec| AgentSpec::Policy(spec, s.to_string()))
     }
@@ -141,6 +153,53 @@ impl AgentSpec {
             }
             AgentSpec::Binary(p) => spawn(Role::Agent, generation, p, &args, core),
         }
+    }
+}
+
+/// `--guard`: what judges the agent's proposals.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GuardSpec {
+    /// The exact AC power flow.
+    Exact,
+    /// A frozen security-assessment network (a folder with `security.json`).
+    Network(PathBuf),
+}
+
+impl FromStr for GuardSpec {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "exact" {
+            return Ok(GuardSpec::Exact);
+        }
+        let p = Path::new(s);
+        if !p.join("security.json").is_file() {
+            return Err(format!("'{s}': expected 'exact' or a folder with a frozen security network (security.json, security.safetensors)"));
+        }
+        std::path::absolute(p).map(GuardSpec::Network).map_err(|e| format!("'{s}': {e}"))
+    }
+}
+
+impl GuardSpec {
+    /// Without `--guard`: the network frozen beside a trained policy (`sa2co train --out DIR`
+    /// writes `DIR/policy/` and `DIR/security/`), else the exact power flow.
+    fn default_for(agent: &AgentSpec) -> Self {
+        match agent {
+            AgentSpec::Policy(Spec::Checkpoint(dir), _) => {
+                dir.parent().map(|d| d.join("security")).filter(|d| d.join("security.json").is_file()).map_or(GuardSpec::Exact, GuardSpec::Network)
+            }
+            _ => GuardSpec::Exact,
+        }
+    }
+
+    fn dir(&self) -> Option<&Path> {
+        match self {
+            GuardSpec::Exact => None,
+            GuardSpec::Network(d) => Some(d),
+        }
+    }
+
+    fn name(&self) -> String {
+        self.dir().map_or("exact".to_string(), |d| d.display().to_string())
     }
 }
 
@@ -211,13 +270,16 @@ struct Outcome {
 }
 
 /// Starts the processes, runs the period, stops them; returns what the simulator reported.
-fn execute(a: &RunArgs, planned: usize, stop_flag: &AtomicBool) -> Result<Outcome> {
+fn execute(a: &RunArgs, guard: &GuardSpec, planned: usize, stop_flag: &AtomicBool) -> Result<Outcome> {
     let (agent_deadline_us, solver_deadline_us) = deadlines(a)?;
     let run = RunId::fresh();
+    let dead = service::dead_nodes()?;
     let node = service::node(Role::Launcher, run)?;
-    let (cleaned, failed) = service::cleanup_dead_nodes(&node);
-    if cleaned + failed > 0 {
-        eprintln!("sa2co: removed the stale iceoryx2 resources of {cleaned} dead processes ({failed} could not be removed)");
+    // Creating the node has cleaned up after the dead ones already, unless iceoryx2 is configured not to.
+    let (_, failed) = service::cleanup_dead_nodes(&node);
+    if dead > 0 {
+        let failed = if failed > 0 { format!(" ({failed} could not be removed)") } else { String::new() };
+        eprintln!("sa2co: removed the stale iceoryx2 resources of {dead} processes that did not end cleanly{failed}");
     }
     let held = Held::open(&node, run)?;
     let telemetry = held.telemetry.subscriber_builder().create().map_err(service::context("subscribing to telemetry"))?;
@@ -242,7 +304,10 @@ fn execute(a: &RunArgs, planned: usize, stop_flag: &AtomicBool) -> Result<Outcom
     }
     procs.0.push(spawn(Role::Sim, 0, &sibling("sa2co-sim")?, &common(&sim_args), a.cores.of(Role::Sim))?);
     procs.0.push(spawn(Role::Solver, 0, &sibling("sa2co-solver")?, &common(&[]), a.cores.of(Role::Solver))?);
-    let guard_args = ["--period".to_string(), a.period.to_string(), "--agent-deadline-us".into(), agent_deadline_us.to_string(), "--solver-deadline-us".into(), solver_deadline_us.to_string()];
+    let mut guard_args = vec!["--period".to_string(), a.period.to_string(), "--agent-deadline-us".into(), agent_deadline_us.to_string(), "--solver-deadline-us".into(), solver_deadline_us.to_string()];
+    if let Some(dir) = guard.dir() {
+        guard_args.extend(["--security".into(), dir.display().to_string()]);
+    }
     procs.0.push(spawn(Role::Guard, 0, &sibling("sa2co-guard")?, &common(&guard_args), a.cores.of(Role::Guard))?);
     procs.0.push(a.agent.spawn(run, 0, a.spin, a.cores.of(Role::Agent))?);
     let pids: Vec<String> = procs.0.iter().map(|p| format!("{}={}", p.role.name(), p.pid())).collect();
@@ -268,9 +333,14 @@ fn execute(a: &RunArgs, planned: usize, stop_flag: &AtomicBool) -> Result<Outcom
         }
         std::thread::sleep(POLL);
     }
+    // Connect to the simulator's telemetry publisher before it sends anything: once a publisher
+    // is gone, its samples reach only the subscribers that had connected to it, and a short
+    // lockstep run can start and end between two polls of a loaded launcher.
+    telemetry.update_connections().map_err(service::context("connecting to the simulator's telemetry"))?;
     let start = Lifecycle { meta: Meta::new(run.0, 0), kind: LIFE_START, role: Role::Launcher as u32, generation: 0, _reserved: 0 };
     life_pub.send_copy(start).map_err(service::context("sending start"))?;
     sim_bell.ring()?;
+    eprintln!("sa2co run {run}: all four ready after {:.1} s; started", t0.elapsed().as_secs_f64());
 
     let bar = indicatif::ProgressBar::new(planned as u64);
     bar.set_style(indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} steps, {per_sec} {msg}").expect("a valid template"));
@@ -333,6 +403,7 @@ fn execute(a: &RunArgs, planned: usize, stop_flag: &AtomicBool) -> Result<Outcom
             respond(&p.request, run, false, generation, &format!("the new agent was not ready after {READY_TIMEOUT:?}"));
         }
         let mut sim_exited = false;
+        let mut agent_died = false;
         let mut lost = None;
         procs.0.retain_mut(|p| {
             let Ok(Some(status)) = p.child.try_wait() else { return true };
@@ -340,14 +411,20 @@ fn execute(a: &RunArgs, planned: usize, stop_flag: &AtomicBool) -> Result<Outcom
                 // It leaves with success only after its last step (or when stopped below).
                 Role::Sim if status.success() => sim_exited = true,
                 Role::Agent => {
-                    bar.println(format!("{} exited ({}) after {} steps; the guard covers its steps", p.label(), describe(status), out.steps.len()));
+                    let what = if p.generation < generation { "was retired by the swap" } else { "the guard covers its steps" };
+                    bar.println(format!("{} exited ({}) after {} steps; {what}", p.label(), describe(status), out.steps.len()));
                     out.agent_exits.push(AgentExit { generation: p.generation, pid: p.pid(), status: describe(status), after_step: out.steps.len() });
+                    agent_died |= !status.success();
                 }
                 Role::Solver => bar.println(format!("{} exited ({}); the guard holds when it needs the optimiser", p.label(), describe(status))),
                 _ => lost = Some(format!("{} exited ({}) after {} of {planned} steps", p.label(), describe(status), out.steps.len())),
             }
             false
         });
+        if agent_died {
+            // Its ports stay in the services until removed; enough dead agents would use up their slots.
+            service::cleanup_dead_nodes(&node);
+        }
         if let Some(msg) = lost {
             bar.abandon();
             bail!(msg);
@@ -385,12 +462,12 @@ fn uncontrolled(sc: &Scenario, period: PeriodName, steps: usize) -> Result<RunSu
 }
 
 /// The dispatch loop through function calls, timed at the points where the processes send.
-fn in_process(sc: &Scenario, period: PeriodName, steps: usize, spec: Spec) -> Result<BTreeMap<&'static str, summary::Latency>> {
-    let mut policy = spec.build();
+fn in_process(sc: &Scenario, period: PeriodName, steps: usize, spec: &Spec, assessor: &mut Assessor) -> Result<BTreeMap<&'static str, summary::Latency>> {
+    let mut policy = spec.build()?;
     let layout = Env::new(sc, period)?.layout();
     let mut opt = LocalSolver::new(sc)?;
     let mut hops = Hops::default();
-    chain::run(sc, period, steps, &mut opt, &mut |step, obs, out| policy.act(&Observation { step, obs, layout }, out), &mut |s| summary::in_process_record(&mut hops, &s.stamps))?;
+    chain::run(sc, period, steps, assessor, &mut opt, &mut |step, obs, out| policy.act(&Observation { step, obs, layout }, out), &mut |s| summary::in_process_record(&mut hops, &s.stamps))?;
     Ok(hops.latencies())
 }
 
@@ -409,12 +486,18 @@ pub fn run(a: RunArgs) -> Result<()> {
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let planned = planned_steps(&a, &sc)?;
     if a.profile {
-        ensure!(matches!(a.agent, AgentSpec::Policy(..)), "--profile runs the same policy in one process too, so it needs a policy name, not a binary");
+        ensure!(matches!(a.agent, AgentSpec::Policy(..)), "--profile runs the same policy in one process too, so it needs a policy name or a trained policy folder, not an agent binary");
+    }
+    let guard = a.guard.clone().unwrap_or_else(|| GuardSpec::default_for(&a.agent));
+    // Loaded here too, so that a network for another grid is refused before anything starts.
+    let mut assessor = Assessor::load(guard.dir(), &sc).context("--guard")?;
+    if let Some(dir) = guard.dir() {
+        eprintln!("sa2co: proposals are judged by the security network in {}", dir.display());
     }
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
-    let out = execute(&a, planned, &stop)?;
+    let out = execute(&a, &guard, planned, &stop)?;
 
     let tot = summary::totals(&out.steps);
     let base = uncontrolled(&sc, a.period, out.steps.len())?;
@@ -424,7 +507,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         s.settle(&out.steps);
     }
     let in_process_us = match (&a.agent, a.profile) {
-        (AgentSpec::Policy(spec, _), true) => Some(in_process(&sc, a.period, out.steps.len(), *spec)?),
+        (AgentSpec::Policy(spec, _), true) => Some(in_process(&sc, a.period, out.steps.len(), spec, &mut assessor)?),
         _ => None,
     };
     let s = Summary {
@@ -432,6 +515,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         scenario: sc.name.clone(),
         period: a.period.to_string(),
         agent: a.agent.name(),
+        guard: guard.name(),
         mode: if a.realtime.is_some() { "realtime" } else { "lockstep" },
         realtime_ms: a.realtime,
         spin: a.spin,
@@ -475,7 +559,7 @@ pub fn run(a: RunArgs) -> Result<()> {
 
 fn print_summary(s: &Summary) {
     let mode = s.realtime_ms.map_or("lockstep".to_string(), |p| format!("real time, {p} ms per step"));
-    println!("sa2co run {}: {} / {}, {} steps ({:.1} days), agent {}, {mode}{}", s.run_id, s.scenario, s.period, s.steps, s.days, s.agent, if s.spin { ", spinning" } else { "" });
+    println!("sa2co run {}: {} / {}, {} steps ({:.1} days), agent {}, guard {}, {mode}{}", s.run_id, s.scenario, s.period, s.steps, s.days, s.agent, s.guard, if s.spin { ", spinning" } else { "" });
     println!("  cost {:.2} GBP/day; uncontrolled {:.2} GBP/day; improvement {:.2} %", s.cost_per_day, s.uncontrolled_cost_per_day, s.improvement_pct);
     let reasons: Vec<String> = s.fallback_reasons.iter().map(|(k, v)| format!("{k} {v}")).collect();
     println!("  commands: agent {}, optimiser {}, hold {}{}", s.commands.agent, s.commands.optimiser, s.commands.hold, if reasons.is_empty() { String::new() } else { format!(" (fallback: {})", reasons.join(", ")) });
@@ -514,5 +598,29 @@ pub fn swap(a: SwapArgs) -> Result<()> {
         }
         ensure!(t0.elapsed() < Duration::from_secs(a.timeout_s), "no answer from run {} within {} s", a.run, a.timeout_s);
         std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_guard_defaults_to_the_network_beside_a_checkpoint() {
+        let dir = tempfile::tempdir().unwrap();
+        let policy = dir.path().join("policy");
+        std::fs::create_dir_all(&policy).unwrap();
+        std::fs::write(policy.join("sac.json"), "{}").unwrap();
+        let agent: AgentSpec = policy.to_str().unwrap().parse().unwrap();
+        assert_eq!(agent.name(), policy.display().to_string(), "a folder goes to sa2co-agent as it is, made absolute");
+        assert_eq!(GuardSpec::default_for(&agent), GuardSpec::Exact);
+        let security = dir.path().join("security");
+        std::fs::create_dir_all(&security).unwrap();
+        std::fs::write(security.join("security.json"), "{}").unwrap();
+        assert_eq!(GuardSpec::default_for(&agent), GuardSpec::Network(security.clone()));
+        assert_eq!(GuardSpec::default_for(&"rule".parse().unwrap()), GuardSpec::Exact);
+        assert_eq!(security.to_str().unwrap().parse::<GuardSpec>().unwrap(), GuardSpec::Network(security));
+        assert_eq!("exact".parse::<GuardSpec>().unwrap(), GuardSpec::Exact);
+        assert!("nowhere".parse::<GuardSpec>().unwrap_err().contains("expected 'exact'"));
     }
 }

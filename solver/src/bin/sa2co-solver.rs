@@ -101,6 +101,8 @@ fn main() -> Result<()> {
             solve_ns: started.elapsed().as_nanos() as u64,
             trace,
         };
+        // Stamped last, as every message is: the guard's trace takes this as the reply time.
+        resp.user_header_mut().meta.sent_ns = now_ns();
         // A guard that gave up at its deadline has dropped the request; that is not an error here.
         if let Err(e) = resp.send() {
             eprintln!("sa2co-solver: step {}: the answer was not delivered: {e:?}", h.meta.step);

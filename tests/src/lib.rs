@@ -1,0 +1,293 @@
+//! Helpers for the end-to-end tests: the built binaries, runs of `sa2co`, their per-step traces,
+//! and the same policy run in one process through the libraries.
+//!
+//! How the binaries are found: `env!("CARGO_BIN_EXE_…")` exists only for a package's own
+//! binaries, and these belong to five other packages. So the first test to need them runs
+//! `cargo build --bins` for those packages, once per test binary, with this test's profile (read
+//! off the test executable's path, `<target>/<profile>/deps/…`) into its own target directory,
+//! `<target>/e2e/`. Its own, because a build with another feature set rebuilds shared library
+//! artifacts in place, under the feet of the `cargo test` that is running (its doctests then fail
+//! to link). Cargo has released its build lock by the time tests run. The first run pays for
+//! one more build of the workspace; later ones are incremental, and always fresh.
+
+use sa2co_agent::policy::{Observation, Spec};
+use sa2co_agent::sac::{Sac, SacConfig};
+use sa2co_guard::security_net::SecurityMeta;
+use safetensors::tensor::{Dtype, TensorView};
+use sa2co_guard::chain::{self, Assessor};
+use sa2co_guard::LocalSolver;
+use sa2co_sim::{Env, PeriodName, Scenario};
+use serde_json::Value;
+use std::collections::HashMap;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{channel, Receiver};
+use std::sync::OnceLock;
+use std::time::Duration;
+
+/// The packages whose binaries make a run.
+const PACKAGES: [&str; 5] = ["sa2co-launch", "sa2co-sim", "sa2co-agent", "sa2co-guard", "sa2co-solver"];
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ sits in the workspace").to_path_buf()
+}
+
+/// `<target>/e2e/<profile>/`, with every process binary built and fresh.
+pub fn bin_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let exe = std::env::current_exe().expect("the test executable's path");
+        let own = exe.parent().and_then(Path::parent).expect("tests run from <target>/<profile>/deps");
+        let dir_name = own.file_name().and_then(|n| n.to_str()).unwrap_or_else(|| panic!("cannot tell the profile from {}", own.display()));
+        let profile = if dir_name == "debug" { "dev" } else { dir_name };
+        let target = own.parent().expect("<target>/<profile>").join("e2e");
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.current_dir(workspace()).args(["build", "--bins", "--profile", profile, "--target-dir"]).arg(&target);
+        for p in PACKAGES {
+            cmd.args(["-p", p]);
+        }
+        let status = cmd.status().expect("running cargo build");
+        assert!(status.success(), "cargo build of the process binaries failed");
+        target.join(dir_name)
+    })
+}
+
+pub fn bin(name: &str) -> PathBuf {
+    bin_dir().join(name)
+}
+
+pub fn scenario_path() -> PathBuf {
+    workspace().join("scenarios/ieee33.toml")
+}
+
+/// One row of `--trace`: column name → text.
+pub type Row = HashMap<String, String>;
+
+fn read_trace(path: &Path) -> Vec<Row> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    let mut lines = text.lines();
+    let head: Vec<String> = lines.next().expect("a header").split(',').map(String::from).collect();
+    lines.map(|l| head.iter().cloned().zip(l.split(',').map(String::from)).collect()).collect()
+}
+
+/// Column `name` of a row as a number.
+pub fn num(r: &Row, name: &str) -> f64 {
+    r.get(name).unwrap_or_else(|| panic!("no column {name}")).parse().unwrap_or_else(|_| panic!("column {name}: {:?} is not a number", r[name]))
+}
+
+/// A finished run: its summary and its per-step trace.
+pub struct Finished {
+    pub summary: Value,
+    pub trace: Vec<Row>,
+    pub stderr: String,
+}
+
+/// A run in progress, with the run id and the process ids it announced.
+pub struct Running {
+    pub child: Child,
+    pub run_id: String,
+    pub pids: HashMap<String, u32>,
+    dir: tempfile::TempDir,
+    stderr: Receiver<String>,
+    /// The lines of stderr read so far.
+    log: Vec<String>,
+}
+
+/// Starts `sa2co run` on the IEEE 33-bus scenario with `args`, writing summary and trace.
+pub fn start(args: &[&str]) -> Running {
+    let dir = tempfile::tempdir().expect("a temporary directory");
+    let mut child = Command::new(bin("sa2co"))
+        .arg("run")
+        .arg("--scenario")
+        .arg(scenario_path())
+        .args(args)
+        .arg("--json")
+        .arg(dir.path().join("summary.json"))
+        .arg("--trace")
+        .arg(dir.path().join("trace.csv"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starting sa2co run");
+    let (tx, rx) = channel();
+    let pipe = child.stderr.take().expect("piped stderr");
+    std::thread::spawn(move || {
+        for line in BufReader::new(pipe).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let mut r = Running { child, run_id: String::new(), pids: HashMap::new(), dir, stderr: rx, log: Vec::new() };
+    // "sa2co run <id>: sim=<pid> solver=<pid> guard=<pid> agent=<pid>"
+    let line = r.line_where("sa2co run announces its processes", |l| l.starts_with("sa2co run ") && l.contains(" sim="));
+    let (head, pids) = line.split_once(": ").expect("id: pids");
+    r.run_id = head.trim_start_matches("sa2co run ").to_string();
+    r.pids = pids.split_whitespace().filter_map(|kv| kv.split_once('=')).map(|(k, v)| (k.to_string(), v.parse().expect("a pid"))).collect();
+    r
+}
+
+impl Running {
+    /// Reads stderr up to the first line that satisfies `want` (two minutes at most: the
+    /// processes load libtorch on a loaded machine).
+    fn line_where(&mut self, what: &str, want: impl Fn(&str) -> bool) -> String {
+        loop {
+            let l = self.stderr.recv_timeout(Duration::from_secs(120)).unwrap_or_else(|e| panic!("{what}: {e}; stderr so far:\n{}", self.log.join("\n")));
+            self.log.push(l.clone());
+            if want(&l) {
+                return l;
+            }
+        }
+    }
+
+    /// Waits until every process is ready and the simulator has been started; a test that acts
+    /// mid-run counts its time from here, not from the launch (start-up takes seconds).
+    pub fn wait_started(&mut self) {
+        let head = format!("sa2co run {}: ", self.run_id);
+        self.line_where("sa2co run says when it has started", |l| l.starts_with(&head) && l.ends_with("started"));
+    }
+
+    /// Waits for the run to end and asserts it succeeded.
+    pub fn finish(mut self) -> Finished {
+        let status = self.child.wait().expect("waiting for sa2co run");
+        let rest: Vec<String> = self.stderr.iter().collect();
+        let stderr = self.log.iter().chain(&rest).cloned().collect::<Vec<_>>().join("\n");
+        assert!(status.success(), "sa2co run failed ({status}):\n{stderr}");
+        let summary = std::fs::read_to_string(self.dir.path().join("summary.json")).expect("the summary");
+        Finished { summary: serde_json::from_str(&summary).expect("summary JSON"), trace: read_trace(&self.dir.path().join("trace.csv")), stderr }
+    }
+}
+
+/// A test that fails half-way does not leave its run going (the processes follow the launcher).
+impl Drop for Running {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// `sa2co run … ` to the end.
+pub fn run(args: &[&str]) -> Finished {
+    start(args).finish()
+}
+
+/// SIGKILL, as `kill -9`.
+pub fn kill9(pid: u32) {
+    // SAFETY: sends a signal; the pid is a child of a child we are still waiting for.
+    assert_eq!(unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) }, 0, "kill -9 {pid}");
+}
+
+/// One step of the in-process reference.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub source: &'static str,
+    pub cost_gbp: f64,
+    pub p_ess_mw: Vec<f64>,
+    pub soe: Vec<f64>,
+    pub violations: usize,
+}
+
+/// The same policy, guard (the exact power flow, or the security network in `security`) and
+/// optimiser through function calls.
+pub fn in_process(policy: &str, steps: usize, security: Option<&Path>) -> Vec<Step> {
+    let sc = Scenario::load(&scenario_path()).expect("the scenario");
+    let spec: Spec = policy.parse().expect("a policy");
+    let mut policy = spec.build().expect("building the policy");
+    let layout = Env::new(&sc, PeriodName::Test).expect("an environment").layout();
+    let mut assessor = Assessor::load(security, &sc).expect("the assessor");
+    let mut opt = LocalSolver::new(&sc).expect("the solver");
+    let mut out = Vec::new();
+    chain::run(&sc, PeriodName::Test, steps, &mut assessor, &mut opt, &mut |step, obs, p| policy.act(&Observation { step, obs, layout }, p), &mut |s| {
+        out.push(Step { source: s.decision.source.name(), cost_gbp: s.result.cost_gbp, p_ess_mw: s.decision.p_ess_mw.clone(), soe: s.soe.to_vec(), violations: s.result.violations })
+    })
+    .expect("the in-process run");
+    out
+}
+
+/// Asserts that a co-simulated trace is, bit for bit, the in-process run.
+pub fn assert_same(trace: &[Row], reference: &[Step]) {
+    assert_eq!(trace.len(), reference.len(), "number of steps");
+    for (i, (r, s)) in trace.iter().zip(reference).enumerate() {
+        assert_eq!(r["source"], s.source, "step {i}: provenance");
+        assert_eq!(num(r, "cost_gbp").to_bits(), s.cost_gbp.to_bits(), "step {i}: cost {} vs {}", r["cost_gbp"], s.cost_gbp);
+        for k in 0..s.soe.len() {
+            let (p, soe) = (num(r, &format!("p_ess_mw_{}", k + 1)), num(r, &format!("soe_{}", k + 1)));
+            assert_eq!(p.to_bits(), s.p_ess_mw[k].to_bits(), "step {i}: ESS {} power {p} vs {}", k + 1, s.p_ess_mw[k]);
+            assert_eq!(soe.to_bits(), s.soe[k].to_bits(), "step {i}: ESS {} SoE {soe} vs {}", k + 1, s.soe[k]);
+        }
+    }
+}
+
+/// Provenance counts of a summary: (agent, optimiser, hold).
+pub fn commands(summary: &Value) -> (u64, u64, u64) {
+    let c = &summary["commands"];
+    (c["agent"].as_u64().unwrap(), c["optimiser"].as_u64().unwrap(), c["hold"].as_u64().unwrap())
+}
+
+/// Runs `sa2co swap`, asserting it succeeded; returns its output.
+pub fn swap(run_id: &str, agent: &str) -> String {
+    let out = Command::new(bin("sa2co")).args(["swap", "--run", run_id, "--agent", agent]).output().expect("running sa2co swap");
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "sa2co swap failed: {text}");
+    text
+}
+
+/// Writes a frozen security network into `dir` that predicts, for every high-risk bus,
+/// V = 1 − 0.05 · (net load of the feeder, ESS charging included) / `threshold_mw`: with the
+/// limits at 0.95..1.05 p.u. and no margin, it flags exactly the proposals that put the net load
+/// above the threshold. A one-layer network, so the test knows its verdicts without training one.
+pub fn write_load_threshold_network(dir: &Path, threshold_mw: f64) {
+    let sc = Scenario::load(&scenario_path()).expect("the scenario");
+    let n_bus = sc.network.n_bus();
+    let risk_bus = vec![n_bus - 1];
+    let meta = SecurityMeta {
+        risk_bus_id: risk_bus.iter().map(|&i| sc.network.buses[i].id).collect(),
+        risk_bus,
+        in_mean: vec![0.0; 2 * n_bus],
+        in_std: vec![1.0; 2 * n_bus],
+        out_scale: 0.05 / threshold_mw,
+        margin_pu: 0.0,
+        rmse_pu: 0.0,
+        layers: 1,
+    };
+    // y = Σ −P_inj: loads and charging are negative injections.
+    let w: Vec<f32> = (0..2 * n_bus).map(|i| if i < n_bus { -1.0 } else { 0.0 }).collect();
+    let bytes = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let (wb, bb) = (bytes(&w), bytes(&[0.0]));
+    let tensors = [
+        ("l1.weight", TensorView::new(Dtype::F32, vec![1, 2 * n_bus], &wb).expect("a weight view")),
+        ("l1.bias", TensorView::new(Dtype::F32, vec![1], &bb).expect("a bias view")),
+    ];
+    std::fs::create_dir_all(dir).expect("the security folder");
+    safetensors::serialize_to_file(tensors, &None, &dir.join("security.safetensors")).expect("writing the weights");
+    std::fs::write(dir.join("security.json"), serde_json::to_string(&meta).expect("meta as JSON")).expect("writing security.json");
+}
+
+/// The feeder's net load (MW, ESS idle) in each of the first `steps` test-period hours.
+pub fn idle_net_load_mw(steps: usize) -> Vec<f64> {
+    let sc = Scenario::load(&scenario_path()).expect("the scenario");
+    let mut env = Env::new(&sc, PeriodName::Test).expect("an environment");
+    let idle = vec![0.0; sc.ess.len()];
+    (0..steps)
+        .map(|_| {
+            let load = -env.base_injections().p_mw.iter().sum::<f64>();
+            env.step(&idle).expect("an idle step");
+            load
+        })
+        .collect()
+}
+
+/// Writes an untrained SAC policy (small, fixed seed) into `dir`, as `sa2co train` writes
+/// `<out>/policy/`: a checkpoint folder whose verdicts nobody tuned.
+pub fn write_untrained_policy(dir: &Path) {
+    let sc = Scenario::load(&scenario_path()).expect("the scenario");
+    let layout = Env::new(&sc, PeriodName::Test).expect("an environment").layout();
+    tch::manual_seed(4);
+    let cfg = SacConfig { hidden: 32, ..SacConfig::default() };
+    let sac = Sac::new(layout.len(), layout.n_ess, cfg, tch::Device::Cpu).expect("a SAC agent");
+    sac.save_policy(dir).expect("writing the policy");
+}
