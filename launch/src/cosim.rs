@@ -53,9 +53,10 @@ pub struct RunArgs {
     #[arg(long, default_value = "test")]
     period: PeriodName,
     /// A policy (idle, rule[:MARGIN], random[:SEED]), a trained policy folder (`sa2co train`'s
-    /// <out>/policy) or an agent binary speaking sa2co-ipc.
-    #[arg(long, default_value = "rule")]
-    agent: AgentSpec,
+    /// <out>/policy) or an agent binary speaking sa2co-ipc. Default: the trained SA2CO policy
+    /// shipped for the scenario (`models/<scenario file stem>-sa2co/policy`), else `rule`.
+    #[arg(long)]
+    agent: Option<AgentSpec>,
     /// What judges the agent's proposals: `exact` (AC power flow) or a frozen security-network
     /// folder. Default: the `security/` folder beside a trained policy folder when there is one, else exact.
     #[arg(long, value_name = "exact|DIR")]
@@ -270,7 +271,7 @@ struct Outcome {
 }
 
 /// Starts the processes, runs the period, stops them; returns what the simulator reported.
-fn execute(a: &RunArgs, guard: &GuardSpec, planned: usize, stop_flag: &AtomicBool) -> Result<Outcome> {
+fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, stop_flag: &AtomicBool) -> Result<Outcome> {
     let (agent_deadline_us, solver_deadline_us) = deadlines(a)?;
     let run = RunId::fresh();
     let dead = service::dead_nodes()?;
@@ -309,7 +310,7 @@ fn execute(a: &RunArgs, guard: &GuardSpec, planned: usize, stop_flag: &AtomicBoo
         guard_args.extend(["--security".into(), dir.display().to_string()]);
     }
     procs.0.push(spawn(Role::Guard, 0, &sibling("sa2co-guard")?, &common(&guard_args), a.cores.of(Role::Guard))?);
-    procs.0.push(a.agent.spawn(run, 0, a.spin, a.cores.of(Role::Agent))?);
+    procs.0.push(agent.spawn(run, 0, a.spin, a.cores.of(Role::Agent))?);
     let pids: Vec<String> = procs.0.iter().map(|p| format!("{}={}", p.role.name(), p.pid())).collect();
     eprintln!("sa2co run {run}: {}", pids.join(" "));
 
@@ -482,13 +483,23 @@ fn planned_steps(a: &RunArgs, sc: &Scenario) -> Result<usize> {
     Ok(n)
 }
 
+/// The policy shipped in `models/` for a scenario file, if there is one.
+fn shipped_agent(scenario: &Path) -> Result<AgentSpec> {
+    let stem = scenario.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+    let dir = scenario.parent().unwrap_or(Path::new(".")).join("..").join("models").join(format!("{stem}-sa2co")).join("policy");
+    let spec = if dir.join("sac.json").is_file() { dir.to_string_lossy().into_owned() } else { "rule".to_owned() };
+    spec.parse().map_err(anyhow::Error::msg)
+}
+
 pub fn run(a: RunArgs) -> Result<()> {
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let a = RunArgs { agent: Some(a.agent.clone().map_or_else(|| shipped_agent(&a.scenario), Ok)?), ..a };
+    let agent = a.agent.as_ref().expect("resolved just above");
     let planned = planned_steps(&a, &sc)?;
     if a.profile {
-        ensure!(matches!(a.agent, AgentSpec::Policy(..)), "--profile runs the same policy in one process too, so it needs a policy name or a trained policy folder, not an agent binary");
+        ensure!(matches!(agent, AgentSpec::Policy(..)), "--profile runs the same policy in one process too, so it needs a policy name or a trained policy folder, not an agent binary");
     }
-    let guard = a.guard.clone().unwrap_or_else(|| GuardSpec::default_for(&a.agent));
+    let guard = a.guard.clone().unwrap_or_else(|| GuardSpec::default_for(agent));
     // Loaded here too, so that a network for another grid is refused before anything starts.
     let mut assessor = Assessor::load(guard.dir(), &sc).context("--guard")?;
     if let Some(dir) = guard.dir() {
@@ -497,7 +508,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
-    let out = execute(&a, &guard, planned, &stop)?;
+    let out = execute(&a, agent, &guard, planned, &stop)?;
 
     let tot = summary::totals(&out.steps);
     let base = uncontrolled(&sc, a.period, out.steps.len())?;
@@ -506,7 +517,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     for s in &mut swaps {
         s.settle(&out.steps);
     }
-    let in_process_us = match (&a.agent, a.profile) {
+    let in_process_us = match (agent, a.profile) {
         (AgentSpec::Policy(spec, _), true) => Some(in_process(&sc, a.period, out.steps.len(), spec, &mut assessor)?),
         _ => None,
     };
@@ -514,7 +525,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         run_id: out.run.to_string(),
         scenario: sc.name.clone(),
         period: a.period.to_string(),
-        agent: a.agent.name(),
+        agent: agent.name(),
         guard: guard.name(),
         mode: if a.realtime.is_some() { "realtime" } else { "lockstep" },
         realtime_ms: a.realtime,
