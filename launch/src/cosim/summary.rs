@@ -70,15 +70,16 @@ impl Hops {
 }
 
 /// The hops of the co-simulation, in chain order; the measured spans of each [`Trace`].
-/// `guard_solver_guard` includes the solve; `solver_compute` is the solve alone, so the
-/// difference is the request–response transport.
-pub const COSIM_HOPS: [(&str, fn(&Trace) -> Option<u64>); 8] = [
+/// `guard_solver_guard` is the request, the solve and the answer; the other three split it.
+pub const COSIM_HOPS: [(&str, fn(&Trace) -> Option<u64>); 10] = [
     ("state_to_agent", |t| Trace::span(t.state_sent_ns, t.agent_recv_ns)),
     ("agent_compute", |t| Trace::span(t.agent_recv_ns, t.proposal_sent_ns)),
     ("agent_to_guard", |t| Trace::span(t.proposal_sent_ns, t.guard_recv_ns)),
     ("guard_compute", |t| Trace::span(t.guard_recv_ns, t.command_sent_ns)),
     ("guard_solver_guard", |t| Trace::span(t.solver_sent_ns, t.guard_reply_ns)),
+    ("guard_to_solver", |t| Trace::span(t.solver_sent_ns, t.solver_recv_ns)),
     ("solver_compute", |t| Trace::span(t.solver_recv_ns, t.solver_reply_ns)),
+    ("solver_to_guard", |t| Trace::span(t.solver_reply_ns, t.guard_reply_ns)),
     ("guard_to_sim", |t| Trace::span(t.command_sent_ns, t.sim_recv_ns)),
     ("end_to_end", |t| Trace::span(t.state_sent_ns, t.sim_recv_ns)),
 ];
