@@ -98,6 +98,9 @@ pub struct Trained {
 
 impl Trained {
     pub fn load(dir: &Path) -> anyhow::Result<Self> {
+        // One observation at a time: a second libtorch thread only adds wake-ups (p99 14.7 ms
+        // with two threads, 0.18 ms with one, same actions).
+        tch::set_num_threads(1);
         Ok(Trained { sac: Sac::load(dir, tch::Device::Cpu)? })
     }
 }

@@ -75,6 +75,9 @@ impl SecurityNet {
             layers.push(Dense { w: w.2.clone(), b: b.2.clone(), n_in, n_out });
         }
         let n_in = meta.in_mean.len();
+        if meta.in_std.len() != n_in {
+            return Err(anyhow!("security network metadata has {} input means but {} standard deviations", n_in, meta.in_std.len()));
+        }
         if layers.first().map(|l| l.n_in) != Some(n_in) || layers.last().map(|l| l.n_out) != Some(meta.risk_bus.len()) {
             return Err(anyhow!("security network shape does not match its metadata ({} inputs, {} outputs)", n_in, meta.risk_bus.len()));
         }
