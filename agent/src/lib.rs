@@ -2,11 +2,11 @@
 
 pub mod optim;
 pub mod policy;
-pub mod security;
-pub mod train;
 pub mod process;
 pub mod replay;
 pub mod sac;
+pub mod security;
+pub mod train;
 
 /// Maps an action in [−1, 1] onto an ESS's power bounds [lo, hi] of eq. 5–6 (MW), affinely:
 /// −1 → lo, +1 → hi. Every action is then a feasible power, whatever the SoE, and the bounds

@@ -3,8 +3,8 @@
 //! killed or swapped at any moment; the guard covers the steps it misses.
 
 use crate::policy::{Observation, Policy};
-use sa2co_ipc::msg::{Lifecycle, ProposalHeader, StateHeader, LIFE_READY};
 use iceoryx2::port::subscriber::Subscriber;
+use sa2co_ipc::msg::{Lifecycle, ProposalHeader, StateHeader, LIFE_READY};
 use sa2co_ipc::service::{self, open_topic, Error, Ipc, Role, RunId};
 use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown};
 use sa2co_ipc::{now_ns, topic, Meta, Trace};

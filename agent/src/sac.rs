@@ -8,9 +8,9 @@
 
 use crate::optim::AdamW;
 use crate::replay::{Batch, PrioritizedReplay};
+use sa2co_sim::atomic;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use sa2co_sim::atomic;
 use tch::{nn, nn::Module, Device, Kind, Tensor};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -192,11 +192,7 @@ impl Sac {
         self.norm.apply(obs, &mut x);
         tch::no_grad(|| {
             let t = Tensor::from_slice(&x).to_device(self.device).unsqueeze(0);
-            let a = if deterministic {
-                self.actor.forward(&t).chunk(2, -1)[0].tanh()
-            } else {
-                self.sample(&t).0
-            };
+            let a = if deterministic { self.actor.forward(&t).chunk(2, -1)[0].tanh() } else { self.sample(&t).0 };
             Vec::<f64>::try_from(a.squeeze_dim(0).to_kind(Kind::Double).to_device(Device::Cpu)).expect("actor output is a flat vector")
         })
     }

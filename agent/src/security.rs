@@ -215,7 +215,16 @@ impl SecurityTrainer {
         let (rmse, _) = self.holdout_errors().ok_or_else(|| anyhow::anyhow!("the security network has not been trained yet"))?;
         let (mean, std) = self.scaler.clone().expect("trained implies scaled");
         let margin_pu = self.calibrate_margin(limits);
-        let meta = SecurityMeta { risk_bus: self.risk_bus.clone(), risk_bus_id: self.risk_bus_id.clone(), in_mean: mean, in_std: std, out_scale: OUT_SCALE, margin_pu, rmse_pu: rmse, layers: 3 };
+        let meta = SecurityMeta {
+            risk_bus: self.risk_bus.clone(),
+            risk_bus_id: self.risk_bus_id.clone(),
+            in_mean: mean,
+            in_std: std,
+            out_scale: OUT_SCALE,
+            margin_pu,
+            rmse_pu: rmse,
+            layers: 3,
+        };
         let mut tensors = Vec::new();
         for (name, t) in self.vs.variables() {
             let shape: Vec<usize> = t.size().iter().map(|&d| d as usize).collect();

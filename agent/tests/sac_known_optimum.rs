@@ -7,9 +7,9 @@
 //! must first be bought at 10, and at most 1 MWh fits.
 
 use rand::SeedableRng;
+use sa2co_agent::action_to_power;
 use sa2co_agent::replay::{Batch, PrioritizedReplay};
 use sa2co_agent::sac::{Sac, SacConfig};
-use sa2co_agent::action_to_power;
 use sa2co_sim::ess::EssParams;
 
 const PRICE: [f64; 4] = [10.0, 10.0, 50.0, 50.0];

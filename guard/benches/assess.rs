@@ -15,15 +15,21 @@ fn network(n_in: usize, risk: Vec<usize>) -> SecurityNet {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let mut dense = |name: &str, n_out: usize, n_in: usize| {
         let s = (1.0 / n_in as f32).sqrt();
-        vec![
-            (format!("{name}.weight"), vec![n_out, n_in], (0..n_out * n_in).map(|_| rng.gen_range(-s..s)).collect()),
-            (format!("{name}.bias"), vec![n_out], vec![0.0; n_out]),
-        ]
+        vec![(format!("{name}.weight"), vec![n_out, n_in], (0..n_out * n_in).map(|_| rng.gen_range(-s..s)).collect()), (format!("{name}.bias"), vec![n_out], vec![0.0; n_out])]
     };
     let mut t = dense("l1", HIDDEN, n_in);
     t.extend(dense("l2", HIDDEN, HIDDEN));
     t.extend(dense("l3", risk.len(), HIDDEN));
-    let meta = SecurityMeta { risk_bus_id: risk.iter().map(|b| b + 1).collect(), risk_bus: risk, in_mean: vec![0.0; n_in], in_std: vec![1.0; n_in], out_scale: 0.05, margin_pu: 0.005, rmse_pu: 0.0, layers: 3 };
+    let meta = SecurityMeta {
+        risk_bus_id: risk.iter().map(|b| b + 1).collect(),
+        risk_bus: risk,
+        in_mean: vec![0.0; n_in],
+        in_std: vec![1.0; n_in],
+        out_scale: 0.05,
+        margin_pu: 0.005,
+        rmse_pu: 0.0,
+        layers: 3,
+    };
     SecurityNet::from_tensors(meta, &t).unwrap()
 }
 

@@ -123,7 +123,13 @@ fn state_for(sub: &Subscriber<Ipc, [f64], StateHeader>, run: RunId, t: u64) -> R
 /// whether a step falls back depends on the agent alone. During a swap two agents may answer:
 /// the first counts, but once a newer generation has proposed, older ones are ignored, so the
 /// handover happens once and does not depend on how soon the old agent is stopped.
-fn proposal_for(sub: &Subscriber<Ipc, [f64], ProposalHeader>, run: RunId, t: u64, deadline_ns: u64, newest_generation: &mut u32) -> Result<Option<(ProposalHeader, Vec<f64>, u64)>, Error> {
+fn proposal_for(
+    sub: &Subscriber<Ipc, [f64], ProposalHeader>,
+    run: RunId,
+    t: u64,
+    deadline_ns: u64,
+    newest_generation: &mut u32,
+) -> Result<Option<(ProposalHeader, Vec<f64>, u64)>, Error> {
     while let Some(s) = sub.receive().map_err(service::context("receiving a proposal"))? {
         let h = *s.user_header();
         if !h.meta.is_for(run.0) || h.generation < *newest_generation {
@@ -150,11 +156,7 @@ pub fn serve(a: GuardArgs, sc: &Scenario, mut assessor: Assessor) -> Result<u64>
     let commands = open_topic::<topic::Command>(&node, a.run)?;
     let command_pub = service::publisher::<topic::Command>(&commands, n_ess)?;
     let solve = service::open_solve(&node, a.run)?;
-    let client = solve
-        .client_builder()
-        .initial_max_slice_len(2 * sc.network.n_bus() + 2 * n_ess)
-        .create()
-        .map_err(service::context("creating the solver client"))?;
+    let client = solve.client_builder().initial_max_slice_len(2 * sc.network.n_bus() + 2 * n_ess).create().map_err(service::context("creating the solver client"))?;
     let inbox = Inbox::new(&service::open_wake(&node, a.run, Role::Guard)?, a.spin)?;
     let sim = Doorbell::new(&service::open_wake(&node, a.run, Role::Sim)?, a.spin)?;
     let mut solver = RemoteSolver {

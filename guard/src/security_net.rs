@@ -92,7 +92,8 @@ impl SecurityNet {
     /// Loads `security.json` and `security.safetensors` from a folder.
     pub fn load(dir: &Path) -> Result<Self> {
         let mp = dir.join("security.json");
-        let meta: SecurityMeta = serde_json::from_str(&std::fs::read_to_string(&mp).with_context(|| format!("reading {}", mp.display()))?).with_context(|| format!("parsing {}", mp.display()))?;
+        let meta: SecurityMeta =
+            serde_json::from_str(&std::fs::read_to_string(&mp).with_context(|| format!("reading {}", mp.display()))?).with_context(|| format!("parsing {}", mp.display()))?;
         let wp = dir.join("security.safetensors");
         let bytes = std::fs::read(&wp).with_context(|| format!("reading {}", wp.display()))?;
         let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| anyhow!("{}: {e:?}", wp.display()))?;

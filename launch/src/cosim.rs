@@ -218,7 +218,12 @@ struct Held {
 impl Held {
     fn open(node: &Node<Ipc>, run: RunId) -> Result<Self> {
         Ok(Held {
-            _topics: (open_topic::<topic::State>(node, run)?, open_topic::<topic::Proposal>(node, run)?, open_topic::<topic::Command>(node, run)?, open_topic::<topic::Transition>(node, run)?),
+            _topics: (
+                open_topic::<topic::State>(node, run)?,
+                open_topic::<topic::Proposal>(node, run)?,
+                open_topic::<topic::Command>(node, run)?,
+                open_topic::<topic::Transition>(node, run)?,
+            ),
             telemetry: open_topic::<topic::Telemetry>(node, run)?,
             sim_wake: service::open_wake(node, run, Role::Sim)?,
             _other_wakes: [Role::Agent, Role::Guard, Role::Solver].into_iter().map(|r| service::open_wake(node, run, r)).collect::<Result<_, _>>()?,
@@ -305,7 +310,14 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
     }
     procs.0.push(spawn(Role::Sim, 0, &sibling("sa2co-sim")?, &common(&sim_args), a.cores.of(Role::Sim))?);
     procs.0.push(spawn(Role::Solver, 0, &sibling("sa2co-solver")?, &common(&[]), a.cores.of(Role::Solver))?);
-    let mut guard_args = vec!["--period".to_string(), a.period.to_string(), "--agent-deadline-us".into(), agent_deadline_us.to_string(), "--solver-deadline-us".into(), solver_deadline_us.to_string()];
+    let mut guard_args = vec![
+        "--period".to_string(),
+        a.period.to_string(),
+        "--agent-deadline-us".into(),
+        agent_deadline_us.to_string(),
+        "--solver-deadline-us".into(),
+        solver_deadline_us.to_string(),
+    ];
     if let Some(dir) = guard.dir() {
         guard_args.extend(["--security".into(), dir.display().to_string()]);
     }
@@ -390,7 +402,8 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
                         generation += 1;
                         bar.println(format!("swap: starting {} as agent generation {generation}", agent.name()));
                         procs.0.push(p);
-                        let record = SwapRecord { agent: agent.name(), to_generation: generation, requested_at_step: out.steps.len(), first_step_of_new_agent: None, fallback_steps: 0 };
+                        let record =
+                            SwapRecord { agent: agent.name(), to_generation: generation, requested_at_step: out.steps.len(), first_step_of_new_agent: None, fallback_steps: 0 };
                         pending = Some(PendingSwap { request: req, record, since: Instant::now() });
                     }
                 },
@@ -468,7 +481,9 @@ fn in_process(sc: &Scenario, period: PeriodName, steps: usize, spec: &Spec, asse
     let layout = Env::new(sc, period)?.layout();
     let mut opt = LocalSolver::new(sc)?;
     let mut hops = Hops::default();
-    chain::run(sc, period, steps, assessor, &mut opt, &mut |step, obs, out| policy.act(&Observation { step, obs, layout }, out), &mut |s| summary::in_process_record(&mut hops, &s.stamps))?;
+    chain::run(sc, period, steps, assessor, &mut opt, &mut |step, obs, out| policy.act(&Observation { step, obs, layout }, out), &mut |s| {
+        summary::in_process_record(&mut hops, &s.stamps)
+    })?;
     Ok(hops.latencies())
 }
 
@@ -497,7 +512,10 @@ pub fn run(a: RunArgs) -> Result<()> {
     let agent = a.agent.as_ref().expect("resolved just above");
     let planned = planned_steps(&a, &sc)?;
     if a.profile {
-        ensure!(matches!(agent, AgentSpec::Policy(..)), "--profile runs the same policy in one process too, so it needs a policy name or a trained policy folder, not an agent binary");
+        ensure!(
+            matches!(agent, AgentSpec::Policy(..)),
+            "--profile runs the same policy in one process too, so it needs a policy name or a trained policy folder, not an agent binary"
+        );
     }
     let guard = a.guard.clone().unwrap_or_else(|| GuardSpec::default_for(agent));
     // Loaded here too, so that a network for another grid is refused before anything starts.
@@ -570,10 +588,26 @@ pub fn run(a: RunArgs) -> Result<()> {
 
 fn print_summary(s: &Summary) {
     let mode = s.realtime_ms.map_or("lockstep".to_string(), |p| format!("real time, {p} ms per step"));
-    println!("sa2co run {}: {} / {}, {} steps ({:.1} days), agent {}, guard {}, {mode}{}", s.run_id, s.scenario, s.period, s.steps, s.days, s.agent, s.guard, if s.spin { ", spinning" } else { "" });
+    println!(
+        "sa2co run {}: {} / {}, {} steps ({:.1} days), agent {}, guard {}, {mode}{}",
+        s.run_id,
+        s.scenario,
+        s.period,
+        s.steps,
+        s.days,
+        s.agent,
+        s.guard,
+        if s.spin { ", spinning" } else { "" }
+    );
     println!("  cost {:.2} GBP/day; uncontrolled {:.2} GBP/day; improvement {:.2} %", s.cost_per_day, s.uncontrolled_cost_per_day, s.improvement_pct);
     let reasons: Vec<String> = s.fallback_reasons.iter().map(|(k, v)| format!("{k} {v}")).collect();
-    println!("  commands: agent {}, optimiser {}, hold {}{}", s.commands.agent, s.commands.optimiser, s.commands.hold, if reasons.is_empty() { String::new() } else { format!(" (fallback: {})", reasons.join(", ")) });
+    println!(
+        "  commands: agent {}, optimiser {}, hold {}{}",
+        s.commands.agent,
+        s.commands.optimiser,
+        s.commands.hold,
+        if reasons.is_empty() { String::new() } else { format!(" (fallback: {})", reasons.join(", ")) }
+    );
     println!("  unsafe executed {}; |V| {:.4} .. {:.4} p.u.; refused commands {}", s.unsafe_executed, s.min_vm_pu, s.max_vm_pu, s.refused_commands);
     for x in &s.agent_exits {
         println!("  agent generation {} (pid {}) ended by {} after {} steps", x.generation, x.pid, x.status, x.after_step);

@@ -154,7 +154,10 @@ pub fn opt(a: OptArgs) -> Result<()> {
     let s = &r.result;
     println!("  perfect-foresight day-ahead, {} days, SoE carried over from day to day; executed through the environment (exact AC power flow)", s.days);
     println!("  cost {:.2} GBP/day; uncontrolled {:.2} GBP/day; improvement {:.2} %", s.cost_per_day, s.uncontrolled_cost_per_day, s.improvement_pct);
-    println!("  days optimal {}, infeasible {}, unverified {}; {} hours with a bus outside limits (uncontrolled: {})", s.days_optimal, s.days_infeasible, s.days_unverified, s.unsafe_hours, s.uncontrolled_unsafe_hours);
+    println!(
+        "  days optimal {}, infeasible {}, unverified {}; {} hours with a bus outside limits (uncontrolled: {})",
+        s.days_optimal, s.days_infeasible, s.days_unverified, s.unsafe_hours, s.uncontrolled_unsafe_hours
+    );
     println!("  voltage range {:.4} .. {:.4} p.u.", s.min_vm_pu, s.max_vm_pu);
     println!("  solve time {:.2} s in all; per day median {:.1} ms, max {:.1} ms", s.solve_ms_total / 1e3, s.solve_ms_median, s.solve_ms_max);
     println!("  largest relaxation gap {:.1e} p.u.^2; largest clamp into eq. 5-6 {:.1e} MW", s.max_relaxation_gap, s.max_clamp_mw);

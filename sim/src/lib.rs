@@ -16,8 +16,8 @@ pub mod scenario;
 pub mod timeseries;
 pub mod ybus;
 
-pub use error::{Result, SimError};
 pub use env::Env;
+pub use error::{Result, SimError};
 pub use network::Network;
 pub use scenario::{PeriodName, Scenario};
 

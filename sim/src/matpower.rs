@@ -194,7 +194,8 @@ impl<'a> Parser<'a> {
                     if sbase_line.is_none() {
                         return Err(self.err(line, "ohm->p.u. conversion uses Sbase, which is not defined before it"));
                     }
-                    let kv = bus.get(row).map(|r| r.values[bus_col::BASE_KV]).ok_or_else(|| self.err(vline, format!("Vbase refers to bus row {} which does not exist", row + 1)))?;
+                    let kv =
+                        bus.get(row).map(|r| r.values[bus_col::BASE_KV]).ok_or_else(|| self.err(vline, format!("Vbase refers to bus row {} which does not exist", row + 1)))?;
                     if !(kv.is_finite() && kv > 0.0) {
                         return Err(self.err(vline, format!("Vbase: baseKV of bus row {} is {kv}, not a positive voltage", row + 1)));
                     }
@@ -203,9 +204,7 @@ impl<'a> Parser<'a> {
                         r.values[branch_col::BR_R] /= zbase;
                         r.values[branch_col::BR_X] /= zbase;
                     }
-                    conversions.push(format!(
-                        "line {line}: branch r, x converted from ohms to p.u. with Zbase = ({kv} kV)^2 / {base_mva} MVA = {zbase:.6} ohm"
-                    ));
+                    conversions.push(format!("line {line}: branch r, x converted from ohms to p.u. with Zbase = ({kv} kV)^2 / {base_mva} MVA = {zbase:.6} ohm"));
                 }
                 Stmt::BusKwToMw => {
                     for r in &mut bus {

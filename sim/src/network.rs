@@ -107,15 +107,7 @@ impl Network {
             if !(base_kv > 0.0) {
                 return Err(cerr(row.line, format!("bus {id} has baseKV {base_kv}; a positive voltage is required")));
             }
-            buses.push(Bus {
-                id,
-                kind,
-                pd_mw: v[bcol::PD],
-                qd_mvar: v[bcol::QD],
-                gs_mw: v[bcol::GS],
-                bs_mvar: v[bcol::BS],
-                base_kv,
-            });
+            buses.push(Bus { id, kind, pd_mw: v[bcol::PD], qd_mvar: v[bcol::QD], gs_mw: v[bcol::GS], bs_mvar: v[bcol::BS], base_kv });
         }
         let slacks: Vec<usize> = (0..buses.len()).filter(|&i| buses[i].kind == BusKind::Slack).collect();
         let slack = match slacks.as_slice() {
@@ -140,7 +132,10 @@ impl Network {
             };
             if v[gc::GEN_STATUS] > 0.0 {
                 if i != slack {
-                    return Err(SimError::Network { file: case.file.clone(), msg: format!("in-service generator at bus {bus}, which is not the slack; only the substation source is supported") });
+                    return Err(SimError::Network {
+                        file: case.file.clone(),
+                        msg: format!("in-service generator at bus {bus}, which is not the slack; only the substation source is supported"),
+                    });
                 }
                 // Pg and Qg at the slack are outputs of the power flow; only Vg is an input.
                 slack_vm = v[gc::VG];
@@ -166,16 +161,7 @@ impl Network {
                 return Err(cerr(row.line, format!("branch {}-{} has impedance r={r}, x={x}; r must be >= 0 and |z| > 0", buses[from].id, buses[to].id)));
             }
             let tap = if v[bc::TAP] == 0.0 { 1.0 } else { v[bc::TAP] };
-            branches.push(Branch {
-                from,
-                to,
-                r_pu: r,
-                x_pu: x,
-                b_pu: v[bc::BR_B],
-                tap,
-                shift_rad: v[bc::SHIFT].to_radians(),
-                in_service: v[bc::BR_STATUS] > 0.0,
-            });
+            branches.push(Branch { from, to, r_pu: r, x_pu: x, b_pu: v[bc::BR_B], tap, shift_rad: v[bc::SHIFT].to_radians(), in_service: v[bc::BR_STATUS] > 0.0 });
         }
         let mut net = Network {
             name: case.name.clone(),

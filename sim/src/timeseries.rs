@@ -166,7 +166,13 @@ impl GbSeries {
                                 filled.push(Filled { time: self.time(r), line, column: col.header(), value: v });
                                 v
                             }
-                            (true, _, _) => return Err(err(format!("line {line}: {} is empty at {} and so is a neighbouring hour; only isolated hours are interpolated", col.header(), self.time(r)))),
+                            (true, _, _) => {
+                                return Err(err(format!(
+                                    "line {line}: {} is empty at {} and so is a neighbouring hour; only isolated hours are interpolated",
+                                    col.header(),
+                                    self.time(r)
+                                )))
+                            }
                             (false, _, _) => return Err(err(format!("line {line}: {} is empty at {}; missing {} is not filled", col.header(), self.time(r), col.header()))),
                         }
                     }

@@ -1,6 +1,6 @@
 //! The MDP against the data file read independently, closed forms and the power balance.
 
-use sa2co_sim::env::{rollout, hour_cost};
+use sa2co_sim::env::{hour_cost, rollout};
 use sa2co_sim::{data_dir, Env, PeriodName, Scenario};
 use std::path::PathBuf;
 
@@ -62,7 +62,18 @@ fn every_step_balances_power_and_prices_it_by_eq1() {
     for t in 0..48 {
         // Charge in the night, discharge in the evening, within bounds.
         let b = env.bounds();
-        let a: Vec<f64> = b.iter().map(|&(lo, hi)| if t % 24 < 6 { hi } else if t % 24 >= 17 { lo } else { 0.0 }).collect();
+        let a: Vec<f64> = b
+            .iter()
+            .map(|&(lo, hi)| {
+                if t % 24 < 6 {
+                    hi
+                } else if t % 24 >= 17 {
+                    lo
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         let inj = env.base_injections();
         let net_base: f64 = inj.p_mw.iter().sum();
         let price = env.price();

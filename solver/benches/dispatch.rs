@@ -22,7 +22,17 @@ fn net(name: &str) -> Network {
 fn ess(spec: &[(usize, f64, f64)]) -> Vec<EssParams> {
     spec.iter()
         .enumerate()
-        .map(|(k, &(bus, p_max_mw, e_mwh))| EssParams { name: format!("ESS{}", k + 1), bus, p_max_mw, e_mwh, soe_min: 0.1, soe_max: 0.9, soe_init: 0.5, eta_ch: 0.95, eta_dis: 0.95 })
+        .map(|(k, &(bus, p_max_mw, e_mwh))| EssParams {
+            name: format!("ESS{}", k + 1),
+            bus,
+            p_max_mw,
+            e_mwh,
+            soe_min: 0.1,
+            soe_max: 0.9,
+            soe_init: 0.5,
+            eta_ch: 0.95,
+            eta_dis: 0.95,
+        })
         .collect()
 }
 
@@ -82,9 +92,7 @@ fn bench_step<M: Measurement>(c: &mut Criterion<M>, label: &str, net: &Network, 
     let proposal = hi.clone();
     g.bench_function("project", |b| b.iter(|| black_box(sd.solve(black_box(&hour), Objective::Project { proposal: &proposal }).unwrap())));
     if rebuilt {
-        g.bench_function("cost_rebuilt", |b| {
-            b.iter(|| black_box(SafeDispatch::new(net, &buses, 0.95, 1.05).unwrap().solve(black_box(&hour), Objective::Cost).unwrap()))
-        });
+        g.bench_function("cost_rebuilt", |b| b.iter(|| black_box(SafeDispatch::new(net, &buses, 0.95, 1.05).unwrap().solve(black_box(&hour), Objective::Cost).unwrap())));
     }
     g.finish();
 }

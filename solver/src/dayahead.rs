@@ -385,7 +385,6 @@ impl DayAhead {
         }
         fixed
     }
-
 }
 
 fn finish(mut s: DaySchedule, status: Status, simultaneous: Option<usize>, rounds: usize, iterations: u32, start: Instant) -> DaySchedule {

@@ -81,7 +81,10 @@ impl Feeder {
         for &j in &rad.order[1..] {
             let br = &net.branches[rad.parent_branch[j]];
             if br.tap != 1.0 || br.shift_rad != 0.0 {
-                return Err(err(format!("branch {}-{} is a transformer (tap {}, shift {} rad); DistFlow here models lines only", net.buses[br.from].id, net.buses[br.to].id, br.tap, br.shift_rad)));
+                return Err(err(format!(
+                    "branch {}-{} is a transformer (tap {}, shift {} rad); DistFlow here models lines only",
+                    net.buses[br.from].id, net.buses[br.to].id, br.tap, br.shift_rad
+                )));
             }
             b[br.from] += br.b_pu / 2.0;
             b[br.to] += br.b_pu / 2.0;
@@ -250,11 +253,7 @@ impl Block {
 
     /// Largest cone slack v_i·l_j − P_j² − Q_j² (p.u.²; zero when the relaxation is exact).
     pub fn relaxation_gap(&self, f: &Feeder, x: &[f64]) -> f64 {
-        f.lines
-            .iter()
-            .enumerate()
-            .map(|(j, ln)| x[self.v[ln.parent]] * x[self.l[j]] - x[self.p[j]].powi(2) - x[self.q[j]].powi(2))
-            .fold(0.0, f64::max)
+        f.lines.iter().enumerate().map(|(j, ln)| x[self.v[ln.parent]] * x[self.l[j]] - x[self.p[j]].powi(2) - x[self.q[j]].powi(2)).fold(0.0, f64::max)
     }
 
     /// Largest |√v − |V_ac|| over the buses: how far the model's voltages are from the truth.

@@ -40,7 +40,13 @@ fn greedy(ess: &[EssParams], c_e: &[f64], soe0: &[f64], n: usize) -> Vec<Vec<f64
                 .zip(soe.iter_mut())
                 .map(|(e, s)| {
                     let (lo, hi) = e.bounds(*s);
-                    let p = if rank < n { hi } else if rank >= c_e.len() - n { lo } else { 0.0 };
+                    let p = if rank < n {
+                        hi
+                    } else if rank >= c_e.len() - n {
+                        lo
+                    } else {
+                        0.0
+                    };
                     *s = e.next_soe(*s, p);
                     p
                 })

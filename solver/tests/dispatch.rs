@@ -20,11 +20,13 @@ fn grid(lo: &[f64], hi: &[f64], levels: usize) -> Vec<Vec<f64>> {
     for k in 0..lo.len() {
         out = out
             .into_iter()
-            .flat_map(|c| (0..levels).map(move |i| {
-                let mut c = c.clone();
-                c.push(lo[k] + (hi[k] - lo[k]) * i as f64 / (levels - 1) as f64);
-                c
-            }))
+            .flat_map(|c| {
+                (0..levels).map(move |i| {
+                    let mut c = c.clone();
+                    c.push(lo[k] + (hi[k] - lo[k]) * i as f64 / (levels - 1) as f64);
+                    c
+                })
+            })
             .collect();
     }
     out
@@ -105,7 +107,8 @@ fn lower_voltage_limit_binds_at_the_limit_and_nothing_safe_is_cheaper() {
         more[k] += 0.01;
         assert!(min_vm(&ac(&net, &inj, &ess, &more)) < VMIN, "ESS{} could charge more", k + 1);
     }
-    let best_grid = grid(&lo, &hi, 6).into_iter().filter(|c| violation(&ac(&net, &inj, &ess, c)) == 0.0).map(|c| cost(&net, &inj, &ess, &c, c_e, c_r)).fold(f64::INFINITY, f64::min);
+    let best_grid =
+        grid(&lo, &hi, 6).into_iter().filter(|c| violation(&ac(&net, &inj, &ess, c)) == 0.0).map(|c| cost(&net, &inj, &ess, &c, c_e, c_r)).fold(f64::INFINITY, f64::min);
     assert!(d.cost_per_h <= best_grid + 1e-9, "{} vs grid {best_grid}", d.cost_per_h);
 }
 
@@ -125,7 +128,8 @@ fn upper_voltage_limit_binds_under_reverse_flow() {
     let s = ac(&net, &inj, &ess, &d.p_ess_mw);
     assert!((VMAX - 1e-4..=VMAX).contains(&max_vm(&s)), "max |V| {}", max_vm(&s));
     assert!(d.relaxation_gap < 1e-6, "gap {}", d.relaxation_gap);
-    let best_grid = grid(&lo, &hi, 6).into_iter().filter(|c| violation(&ac(&net, &inj, &ess, c)) == 0.0).map(|c| cost(&net, &inj, &ess, &c, c_e, c_r)).fold(f64::INFINITY, f64::min);
+    let best_grid =
+        grid(&lo, &hi, 6).into_iter().filter(|c| violation(&ac(&net, &inj, &ess, c)) == 0.0).map(|c| cost(&net, &inj, &ess, &c, c_e, c_r)).fold(f64::INFINITY, f64::min);
     assert!(d.cost_per_h <= best_grid + 1e-9, "{} vs grid {best_grid}", d.cost_per_h);
 }
 

@@ -12,11 +12,11 @@
 
 use sa2co_agent::policy::{Observation, Spec};
 use sa2co_agent::sac::{Sac, SacConfig};
-use sa2co_guard::security_net::SecurityMeta;
-use safetensors::tensor::{Dtype, TensorView};
 use sa2co_guard::chain::{self, Assessor};
+use sa2co_guard::security_net::SecurityMeta;
 use sa2co_guard::LocalSolver;
 use sa2co_sim::{Env, PeriodName, Scenario};
+use safetensors::tensor::{Dtype, TensorView};
 use serde_json::Value;
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
@@ -202,7 +202,13 @@ pub fn in_process(policy: &str, steps: usize, security: Option<&Path>) -> Vec<St
     let mut opt = LocalSolver::new(&sc).expect("the solver");
     let mut out = Vec::new();
     chain::run(&sc, PeriodName::Test, steps, &mut assessor, &mut opt, &mut |step, obs, p| policy.act(&Observation { step, obs, layout }, p), &mut |s| {
-        out.push(Step { source: s.decision.source.name(), cost_gbp: s.result.cost_gbp, p_ess_mw: s.decision.p_ess_mw.clone(), soe: s.soe.to_vec(), violations: s.result.violations })
+        out.push(Step {
+            source: s.decision.source.name(),
+            cost_gbp: s.result.cost_gbp,
+            p_ess_mw: s.decision.p_ess_mw.clone(),
+            soe: s.soe.to_vec(),
+            violations: s.result.violations,
+        })
     })
     .expect("the in-process run");
     out
@@ -258,10 +264,8 @@ pub fn write_load_threshold_network(dir: &Path, threshold_mw: f64) {
     let w: Vec<f32> = (0..2 * n_bus).map(|i| if i < n_bus { -1.0 } else { 0.0 }).collect();
     let bytes = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
     let (wb, bb) = (bytes(&w), bytes(&[0.0]));
-    let tensors = [
-        ("l1.weight", TensorView::new(Dtype::F32, vec![1, 2 * n_bus], &wb).expect("a weight view")),
-        ("l1.bias", TensorView::new(Dtype::F32, vec![1], &bb).expect("a bias view")),
-    ];
+    let tensors =
+        [("l1.weight", TensorView::new(Dtype::F32, vec![1, 2 * n_bus], &wb).expect("a weight view")), ("l1.bias", TensorView::new(Dtype::F32, vec![1], &bb).expect("a bias view"))];
     std::fs::create_dir_all(dir).expect("the security folder");
     safetensors::serialize_to_file(tensors, &None, &dir.join("security.safetensors")).expect("writing the weights");
     std::fs::write(dir.join("security.json"), serde_json::to_string(&meta).expect("meta as JSON")).expect("writing security.json");

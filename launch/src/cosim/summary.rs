@@ -62,10 +62,7 @@ impl Hops {
 
     pub fn latencies(&self) -> BTreeMap<&'static str, Latency> {
         let us = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 1e3;
-        self.0
-            .iter()
-            .map(|(k, h)| (*k, Latency { count: h.len(), p50: us(h, 0.5), p90: us(h, 0.9), p99: us(h, 0.99), p999: us(h, 0.999), max: h.max() as f64 / 1e3 }))
-            .collect()
+        self.0.iter().map(|(k, h)| (*k, Latency { count: h.len(), p50: us(h, 0.5), p90: us(h, 0.9), p99: us(h, 0.99), p999: us(h, 0.999), max: h.max() as f64 / 1e3 })).collect()
     }
 }
 
@@ -229,7 +226,20 @@ pub fn trace_csv(steps: &[StepRec]) -> String {
         let h = &s.h;
         let src = s.source().map_or("unknown", Source::name);
         let generation = if h.generation == sa2co_ipc::msg::NO_GENERATION { String::new() } else { h.generation.to_string() };
-        write!(out, "{},{},{src},{},{},{generation},{},{},{},{},{}", h.meta.step, h.hour, name(h.reason), name(h.hold_reason), h.cost_gbp, h.reward, h.violations, h.min_vm_pu, h.max_vm_pu).unwrap();
+        write!(
+            out,
+            "{},{},{src},{},{},{generation},{},{},{},{},{}",
+            h.meta.step,
+            h.hour,
+            name(h.reason),
+            name(h.hold_reason),
+            h.cost_gbp,
+            h.reward,
+            h.violations,
+            h.min_vm_pu,
+            h.max_vm_pu
+        )
+        .unwrap();
         for v in s.p_ess_mw.iter().chain(&s.soe) {
             write!(out, ",{v}").unwrap();
         }

@@ -62,7 +62,13 @@ struct Received {
 }
 
 /// The guard's command for step `t`, refusing (and counting) anything else on the topic.
-fn command_for(sub: &iceoryx2::port::subscriber::Subscriber<Ipc, [f64], CommandHeader>, run: RunId, t: u64, n_ess: usize, refused: &mut u32) -> Result<Option<Received>, service::Error> {
+fn command_for(
+    sub: &iceoryx2::port::subscriber::Subscriber<Ipc, [f64], CommandHeader>,
+    run: RunId,
+    t: u64,
+    n_ess: usize,
+    refused: &mut u32,
+) -> Result<Option<Received>, service::Error> {
     while let Some(s) = sub.receive().map_err(service::context("receiving a command"))? {
         let h = *s.user_header();
         let why = if !h.meta.is_for(run.0) {
@@ -155,7 +161,8 @@ fn run(a: Args) -> Res<()> {
         env.observe(&mut next);
         let done = u32::from(t + 1 == steps as u64);
         let source = cmd.header.source;
-        let th = TransitionHeader { meta: Meta::new(a.run.0, t), reward: r.reward, cost_gbp: r.cost_gbp, n_obs: n_obs as u32, n_ess: n_ess as u32, done, source: u32::from(source) };
+        let th =
+            TransitionHeader { meta: Meta::new(a.run.0, t), reward: r.reward, cost_gbp: r.cost_gbp, n_obs: n_obs as u32, n_ess: n_ess as u32, done, source: u32::from(source) };
         service::send(&transition_pub, th, &[&obs, &cmd.p, &next]).map_err(e)?;
         let trace = Trace { command_sent_ns: cmd.header.meta.sent_ns, sim_recv_ns: cmd.recv_ns, ..cmd.header.trace };
         let tel = TelemetryHeader {

@@ -30,10 +30,7 @@ pub struct Injections {
 impl Injections {
     /// The case's own loads, scaled: the base case of `runpf` when `scale` is 1.
     pub fn from_loads(net: &Network, scale: f64) -> Self {
-        Injections {
-            p_mw: net.buses.iter().map(|b| -b.pd_mw * scale).collect(),
-            q_mvar: net.buses.iter().map(|b| -b.qd_mvar * scale).collect(),
-        }
+        Injections { p_mw: net.buses.iter().map(|b| -b.pd_mw * scale).collect(), q_mvar: net.buses.iter().map(|b| -b.qd_mvar * scale).collect() }
     }
 
     /// Adds generation at an internal bus index.

@@ -33,10 +33,10 @@ pub struct RadialSweep {
 
 impl RadialSweep {
     pub fn new(net: &Network) -> Result<Self> {
-        let rad = net.radial.as_ref().ok_or_else(|| SimError::PowerFlow {
-            method: "sweep",
-            msg: format!("{} is not radial (in-service branches do not form a tree); use the Newton solver", net.name),
-        })?;
+        let rad = net
+            .radial
+            .as_ref()
+            .ok_or_else(|| SimError::PowerFlow { method: "sweep", msg: format!("{} is not radial (in-service branches do not form a tree); use the Newton solver", net.name) })?;
         let n = net.n_bus();
         let mut z = vec![Complex64::new(0.0, 0.0); n];
         let mut ysh: Vec<Complex64> = net.buses.iter().map(|b| Complex64::new(b.gs_mw, b.bs_mvar) / net.base_mva).collect();
