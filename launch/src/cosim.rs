@@ -508,8 +508,10 @@ fn shipped_agent(scenario: &Path) -> Result<AgentSpec> {
 
 pub fn run(a: RunArgs) -> Result<()> {
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
-    let a = RunArgs { agent: Some(a.agent.clone().map_or_else(|| shipped_agent(&a.scenario), Ok)?), ..a };
-    let agent = a.agent.as_ref().expect("resolved just above");
+    let agent = &match &a.agent {
+        Some(spec) => spec.clone(),
+        None => shipped_agent(&a.scenario)?,
+    };
     let planned = planned_steps(&a, &sc)?;
     if a.profile {
         ensure!(
