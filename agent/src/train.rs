@@ -180,7 +180,6 @@ impl<'a> Trainer<'a> {
         let mut guard = Guard::new(sc, PeriodName::Train)?;
         let mut opt = LocalSolver::new(sc).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
         let limits = sc.limits;
-        let penalty = sc.reward.violation_penalty;
         let n = sc.ess.len();
         let (mut obs, mut next_obs) = (Vec::new(), Vec::new());
         let (mut a, mut p) = (vec![0.0; n], vec![0.0; n]);
@@ -247,7 +246,7 @@ impl<'a> Trainer<'a> {
             m.unsafe_executed += usize::from(r.violations > 0);
             cost += r.cost_gbp;
             let bad = if self.cfg.algo == Algo::Sac { r.violations } else { bad };
-            let reward = -(r.cost_gbp / sc.reward.cost_scale_gbp + penalty * bad as f64);
+            let reward = guard.env().reward(r.hour, r.cost_gbp, bad);
             m.reward += reward;
             guard.env().observe(&mut next_obs);
             let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();

@@ -3,7 +3,7 @@
 
 use crate::error::{Result, SimError};
 use crate::powerflow::{Injections, PowerFlowSolver, RadialSweep, Solution};
-use crate::scenario::{PeriodName, Profile, Scenario, PRICE_HORIZON};
+use crate::scenario::{PeriodName, Profile, RewardBaseline, Scenario, PRICE_HORIZON};
 
 /// Cost of one hour, eq. 1: C_r·P_r + Σ_k C_e·P_ESS(k), powers in MW held for one hour → £.
 pub fn hour_cost(c_r: f64, p_r_mw: f64, c_e: f64, p_ess_mw: &[f64]) -> f64 {
@@ -96,6 +96,8 @@ pub struct Env<'a> {
     soe: Vec<f64>,
     p_last: Vec<f64>,
     p_r_last: f64,
+    /// Cost of each hour of the period with every ESS idle, £ (zeros unless the reward's baseline is idle).
+    idle_cost: Vec<f64>,
 }
 
 impl<'a> Env<'a> {
@@ -117,7 +119,17 @@ impl<'a> Env<'a> {
             soe: Vec::new(),
             p_last: Vec::new(),
             p_r_last: 0.0,
+            idle_cost: Vec::new(),
         };
+        let idle = vec![0.0; sc.ess.len()];
+        for t in 0..env.hours() {
+            env.t = t;
+            let c = match sc.reward.baseline {
+                RewardBaseline::None => 0.0,
+                RewardBaseline::Idle => hour_cost(sc.tariff.grid_price_gbp_per_mwh, env.power_flow(&idle)?.slack_p_mw, env.profile.price[t], &idle),
+            };
+            env.idle_cost.push(c);
+        }
         env.reset()?;
         Ok(env)
     }
@@ -157,6 +169,14 @@ impl<'a> Env<'a> {
     }
     pub fn price(&self) -> f64 {
         self.profile.price[self.t]
+    }
+
+    /// Eq. 14 for hour `hour` of the period: r = −((cost − baseline) / C_W + penalty × `violations`),
+    /// the baseline being zero or the idle feeder's cost of that hour (see [`RewardBaseline`]).
+    /// Training calls it with the violations of the agent's proposal rather than the executed command.
+    pub fn reward(&self, hour: usize, cost_gbp: f64, violations: usize) -> f64 {
+        let r = &self.sc.reward;
+        -((cost_gbp - self.idle_cost[hour]) / r.cost_scale_gbp + r.violation_penalty * violations as f64)
     }
 
     /// Back to the first hour of the period with every ESS at its initial SoE.
@@ -276,8 +296,7 @@ impl<'a> Env<'a> {
         let c_e = self.profile.price[self.t];
         let cost = hour_cost(self.sc.tariff.grid_price_gbp_per_mwh, p_r, c_e, p_ess_mw);
         let violations = self.sc.limits.violations(&self.sol.vm_pu);
-        let delta = self.sc.reward.violation_penalty * violations as f64;
-        let reward = -(cost / self.sc.reward.cost_scale_gbp + delta);
+        let reward = self.reward(self.t, cost, violations);
         for (k, e) in self.sc.ess.iter().enumerate() {
             self.soe[k] = e.next_soe(self.soe[k], p_ess_mw[k]);
         }

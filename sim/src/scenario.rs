@@ -80,6 +80,22 @@ pub struct RewardParams {
     pub cost_scale_gbp: f64,
     /// δ of eq. 14 per bus outside its voltage limits.
     pub violation_penalty: f64,
+    /// What the cost term of eq. 14 is measured from.
+    #[serde(default)]
+    pub baseline: RewardBaseline,
+}
+
+/// The cost term of the reward: eq. 14's cost itself, or its excess over the same hour with
+/// every ESS idle. The idle cost depends on the hour's data alone, never on the policy, so both
+/// rewards rank every policy alike (their returns differ by the same amount for all); but the
+/// feeder's own cost is some 30 times what the ESS can change, and without it the critics fit
+/// values near zero instead of a large exogenous term the action barely moves.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RewardBaseline {
+    #[default]
+    None,
+    Idle,
 }
 
 /// How the security-assessment network picks its high-risk buses (see `sa2co_guard::risk`).

@@ -1,6 +1,7 @@
 //! The MDP against the data file read independently, closed forms and the power balance.
 
 use sa2co_sim::env::{hour_cost, rollout};
+use sa2co_sim::scenario::RewardBaseline;
 use sa2co_sim::{data_dir, Env, PeriodName, Scenario};
 use std::path::PathBuf;
 
@@ -115,13 +116,47 @@ fn violations_are_counted_and_penalised() {
     while env.hour() != 24 + 18 {
         env.step(&idle).unwrap();
     }
+    // The reward's baseline, by hand: the same hour's slack power with every ESS idle, at C_r (eq. 1 with no ESS term).
+    assert_eq!(sc.reward.baseline, RewardBaseline::Idle);
+    let idle_cost = sc.tariff.grid_price_gbp_per_mwh * env.power_flow(&idle).unwrap().slack_p_mw;
     let full: Vec<f64> = sc.ess.iter().map(|e| e.p_max_mw).collect();
     let s = env.step(&full).unwrap();
     let by_hand = env.voltages().iter().filter(|&&v| v < 0.95 || v > 1.05).count();
     assert!(by_hand > 0, "full charge at 18:00 should break V_min on the second training day");
     assert_eq!(s.violations, by_hand);
-    let expect = -(s.cost_gbp / sc.reward.cost_scale_gbp + sc.reward.violation_penalty * by_hand as f64);
+    let expect = -((s.cost_gbp - idle_cost) / sc.reward.cost_scale_gbp + sc.reward.violation_penalty * by_hand as f64);
     assert!((s.reward - expect).abs() < 1e-12);
+}
+
+#[test]
+fn against_the_idle_baseline_the_idle_feeder_earns_only_its_penalties() {
+    let sc = ieee33();
+    let mut env = Env::new(&sc, PeriodName::Train).unwrap();
+    let idle = vec![0.0; 4];
+    let mut plain = sc.clone();
+    plain.reward.baseline = RewardBaseline::None;
+    let mut env_plain = Env::new(&plain, PeriodName::Train).unwrap();
+    let mut offsets = Vec::new();
+    while !env.done() {
+        let s = env.step(&idle).unwrap();
+        assert_eq!(s.reward, -(s.violations as f64) * sc.reward.violation_penalty, "hour {}", s.hour);
+        offsets.push(s.reward - env_plain.step(&idle).unwrap().reward);
+    }
+    // For any other command the two rewards differ by the same hourly amount: the idle cost / C_W.
+    let (mut a, mut b) = (Env::new(&sc, PeriodName::Train).unwrap(), Env::new(&plain, PeriodName::Train).unwrap());
+    let mut rng = 7u64;
+    while !a.done() {
+        let p: Vec<f64> = a
+            .bounds()
+            .iter()
+            .map(|&(lo, hi)| {
+                rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                lo + (hi - lo) * ((rng >> 11) as f64 / (1u64 << 53) as f64)
+            })
+            .collect();
+        let (sa, sb) = (a.step(&p).unwrap(), b.step(&p).unwrap());
+        assert!((sa.reward - sb.reward - offsets[sa.hour]).abs() < 1e-12, "hour {}", sa.hour);
+    }
 }
 
 #[test]
