@@ -4,6 +4,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
+use sa2co_agent::policy::Trained;
 use sa2co_agent::replay::{Batch, PrioritizedReplay};
 use sa2co_agent::sac::{Sac, SacConfig};
 
@@ -32,6 +33,12 @@ fn update(c: &mut Criterion) {
     c.bench_function("sac_update/b64_h512", |b| b.iter(|| sac.train_step(&mut replay, 0.4, &mut rng, &mut batch)));
     let obs = vec![0.5; OBS];
     c.bench_function("sac_act/h512", |b| b.iter(|| sac.act(&obs, true)));
+    // What deployment runs: the same actor in plain Rust (sa2co_guard::mlp).
+    let dir = tempfile::tempdir().unwrap();
+    sac.save_policy(dir.path()).unwrap();
+    let mut plain = Trained::load(dir.path()).unwrap();
+    let mut a = vec![0.0; ACT];
+    c.bench_function("sac_act_plain/h512", |b| b.iter(|| plain.mean_action(&obs, &mut a)));
 }
 
 criterion_group! {

@@ -3,9 +3,10 @@
 //! this same code, so both give the same commands for the same observations.
 
 use crate::action_to_power;
-use crate::sac::Sac;
+use crate::sac::{ObsNorm, Sac};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use sa2co_guard::mlp::Mlp;
 use sa2co_sim::env::ObsLayout;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
@@ -87,26 +88,36 @@ impl Spec {
     }
 }
 
-/// A trained SAC actor, acting with its mean action (no exploration noise at deployment).
+/// A trained SAC actor, acting with its mean action (no exploration noise at deployment),
+/// evaluated in plain Rust: the same numbers as libtorch's forward pass, without its dispatch.
 pub struct Trained {
-    sac: Sac,
+    norm: ObsNorm,
+    actor: Mlp,
+    x: Vec<f32>,
 }
 
 impl Trained {
     pub fn load(dir: &Path) -> anyhow::Result<Self> {
-        // One observation at a time: a second libtorch thread only adds wake-ups (p99 14.7 ms
-        // with two threads, 0.18 ms with one, same actions).
-        tch::set_num_threads(1);
-        Ok(Trained { sac: Sac::load(dir, tch::Device::Cpu)? })
+        let sac = Sac::load(dir, tch::Device::Cpu)?;
+        Ok(Trained { actor: sac.actor_mlp()?, norm: sac.norm, x: Vec::new() })
+    }
+
+    /// The mean action in [−1, 1] for a raw observation.
+    pub fn mean_action(&mut self, obs: &[f64], out: &mut [f64]) {
+        self.norm.apply(obs, &mut self.x);
+        let y = self.actor.forward(self.x.iter().copied());
+        for (a, &m) in out.iter_mut().zip(y) {
+            *a = f64::from(m.tanh());
+        }
     }
 }
 
 impl Policy for Trained {
     fn act(&mut self, o: &Observation, out: &mut [f64]) {
-        let a = self.sac.act(o.obs, true);
+        self.mean_action(o.obs, out);
         let (lo, hi) = o.bounds();
         for (k, p) in out.iter_mut().enumerate() {
-            *p = action_to_power(a[k], lo[k], hi[k]);
+            *p = action_to_power(*p, lo[k], hi[k]);
         }
     }
 }

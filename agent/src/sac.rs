@@ -8,6 +8,7 @@
 
 use crate::optim::AdamW;
 use crate::replay::{Batch, PrioritizedReplay};
+use sa2co_guard::mlp::Mlp;
 use sa2co_sim::atomic;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -197,8 +198,16 @@ impl Sac {
         })
     }
 
-    fn q(net: &nn::Sequential, obs: &Tensor, act: &Tensor) -> Tensor {
-        net.forward(&Tensor::cat(&[obs, act], -1))
+    /// The actor as a plain-Rust network (how deployment runs it, see [`sa2co_guard::mlp`]):
+    /// its first `act_dim` outputs are the Gaussian's mean, whose tanh is the deterministic action.
+    pub fn actor_mlp(&self) -> anyhow::Result<Mlp> {
+        let mut named = Vec::new();
+        for (name, t) in self.actor_vs.variables() {
+            let shape = t.size().iter().map(|&d| d as usize).collect();
+            let values = Vec::<f32>::try_from(t.to_device(Device::Cpu).to_kind(Kind::Float).flatten(0, -1))?;
+            named.push((name, shape, values));
+        }
+        Mlp::from_tensors("actor.", 3, &named)
     }
 
     /// One gradient step on critics, actor and temperature from a prioritised batch (observations
@@ -217,11 +226,13 @@ impl Sac {
 
         let target = tch::no_grad(|| {
             let (a2, logp2) = self.sample(&next);
-            let qt = Self::q(&self.q1_t, &next, &a2).min_other(&Self::q(&self.q2_t, &next, &a2)) - &alpha * logp2;
+            let x2 = Tensor::cat(&[&next, &a2], -1);
+            let qt = self.q1_t.forward(&x2).min_other(&self.q2_t.forward(&x2)) - &alpha * logp2;
             &rew + self.cfg.gamma * (1.0 - &done) * qt
         });
-        let q1 = Self::q(&self.q1, &obs, &act);
-        let q2 = Self::q(&self.q2, &obs, &act);
+        let x = Tensor::cat(&[&obs, &act], -1);
+        let q1 = self.q1.forward(&x);
+        let q2 = self.q2.forward(&x);
         let td = (&q1 - &target).detach();
         let critic_loss = 0.5 * ((&w * (&q1 - &target).square()).mean(Kind::Float) + (&w * (&q2 - &target).square()).mean(Kind::Float));
         self.critic_opt.backward_step(&critic_loss);
@@ -230,7 +241,8 @@ impl Sac {
         // away (the next critic step zeroes them), so they are not computed at all.
         self.critic_vs.freeze();
         let (a_pi, logp) = self.sample(&obs);
-        let q_pi = Self::q(&self.q1, &obs, &a_pi).min_other(&Self::q(&self.q2, &obs, &a_pi));
+        let x_pi = Tensor::cat(&[&obs, &a_pi], -1);
+        let q_pi = self.q1.forward(&x_pi).min_other(&self.q2.forward(&x_pi));
         let actor_loss = (&w * (&alpha * &logp - q_pi)).mean(Kind::Float);
         self.actor_opt.backward_step(&actor_loss);
         self.critic_vs.unfreeze();

@@ -8,6 +8,7 @@
 
 use rand::SeedableRng;
 use sa2co_agent::action_to_power;
+use sa2co_agent::policy::Trained;
 use sa2co_agent::replay::{Batch, PrioritizedReplay};
 use sa2co_agent::sac::{Sac, SacConfig};
 use sa2co_sim::ess::EssParams;
@@ -81,5 +82,28 @@ fn checkpoint_round_trip_gives_the_same_policy() {
     let back = Sac::load(dir.path(), tch::Device::Cpu).unwrap();
     for t in 0..4 {
         assert_eq!(sac.act(&obs(t, 0.3), true), back.act(&obs(t, 0.3), true));
+    }
+}
+
+#[test]
+fn the_plain_rust_actor_acts_as_libtorch_does() {
+    tch::manual_seed(9);
+    let mut sac = Sac::new(5, 2, SacConfig::default(), tch::Device::Cpu).unwrap();
+    for t in 0..4 {
+        sac.norm.update(&obs(t, 0.1 * t as f64));
+    }
+    let dir = tempfile::tempdir().unwrap();
+    sac.save_policy(dir.path()).unwrap();
+    let mut plain = Trained::load(dir.path()).unwrap();
+    let mut a = [0.0; 2];
+    for t in 0..4 {
+        for soe in [0.0, 0.45, 1.0] {
+            let o = obs(t, soe);
+            plain.mean_action(&o, &mut a);
+            let want = sac.act(&o, true);
+            for k in 0..2 {
+                assert!((a[k] - want[k]).abs() < 1e-5, "t {t} SoE {soe}: plain {a:?}, libtorch {want:?}");
+            }
+        }
     }
 }

@@ -8,6 +8,7 @@
 pub mod assess;
 pub mod chain;
 pub mod judge;
+pub mod mlp;
 pub mod process;
 pub mod risk;
 pub mod security_net;

@@ -9,6 +9,7 @@
 //! margin is calibrated on held-out exact power flows (`sa2co_agent::security`) as the smallest
 //! one under which no unsafe held-out sample passes.
 
+use crate::mlp::{Mlp, NamedTensors};
 use anyhow::{anyhow, Context, Result};
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::scenario::Limits;
@@ -32,21 +33,10 @@ pub struct SecurityMeta {
     pub layers: usize,
 }
 
-/// A dense layer, weights row-major [out × in].
-#[derive(Debug, Clone)]
-struct Dense {
-    w: Vec<f32>,
-    b: Vec<f32>,
-    n_in: usize,
-    n_out: usize,
-}
-
 #[derive(Debug, Clone)]
 pub struct SecurityNet {
     pub meta: SecurityMeta,
-    layers: Vec<Dense>,
-    x: Vec<f32>,
-    h: Vec<f32>,
+    net: Mlp,
 }
 
 /// Outcome of one assessment.
@@ -62,31 +52,16 @@ pub struct NetVerdict {
 
 impl SecurityNet {
     /// Builds from weights given as (name, shape, values) with names `l{k}.weight`, `l{k}.bias`.
-    pub fn from_tensors(meta: SecurityMeta, tensors: &[(String, Vec<usize>, Vec<f32>)]) -> Result<Self> {
-        let mut layers = Vec::new();
-        for k in 1..=meta.layers {
-            let find = |n: String| tensors.iter().find(|t| t.0 == n).ok_or_else(|| anyhow!("security network lacks tensor {n}"));
-            let w = find(format!("l{k}.weight"))?;
-            let b = find(format!("l{k}.bias"))?;
-            let [n_out, n_in] = w.1[..] else { return Err(anyhow!("l{k}.weight has shape {:?}, expected 2-D", w.1)) };
-            if b.2.len() != n_out {
-                return Err(anyhow!("l{k}.bias has {} values, expected {n_out}", b.2.len()));
-            }
-            layers.push(Dense { w: w.2.clone(), b: b.2.clone(), n_in, n_out });
-        }
+    pub fn from_tensors(meta: SecurityMeta, tensors: &NamedTensors) -> Result<Self> {
+        let net = Mlp::from_tensors("", meta.layers, tensors)?;
         let n_in = meta.in_mean.len();
         if meta.in_std.len() != n_in {
             return Err(anyhow!("security network metadata has {} input means but {} standard deviations", n_in, meta.in_std.len()));
         }
-        if layers.first().map(|l| l.n_in) != Some(n_in) || layers.last().map(|l| l.n_out) != Some(meta.risk_bus.len()) {
+        if net.n_in() != n_in || net.n_out() != meta.risk_bus.len() {
             return Err(anyhow!("security network shape does not match its metadata ({} inputs, {} outputs)", n_in, meta.risk_bus.len()));
         }
-        for pair in layers.windows(2) {
-            if pair[0].n_out != pair[1].n_in {
-                return Err(anyhow!("security network layers do not chain: {} outputs into {} inputs", pair[0].n_out, pair[1].n_in));
-            }
-        }
-        Ok(SecurityNet { meta, layers, x: Vec::new(), h: Vec::new() })
+        Ok(SecurityNet { meta, net })
     }
 
     /// Loads `security.json` and `security.safetensors` from a folder.
@@ -95,38 +70,16 @@ impl SecurityNet {
         let meta: SecurityMeta =
             serde_json::from_str(&std::fs::read_to_string(&mp).with_context(|| format!("reading {}", mp.display()))?).with_context(|| format!("parsing {}", mp.display()))?;
         let wp = dir.join("security.safetensors");
-        let bytes = std::fs::read(&wp).with_context(|| format!("reading {}", wp.display()))?;
-        let st = safetensors::SafeTensors::deserialize(&bytes).map_err(|e| anyhow!("{}: {e:?}", wp.display()))?;
-        let mut tensors = Vec::new();
-        for (name, view) in st.tensors() {
-            if view.dtype() != safetensors::Dtype::F32 {
-                return Err(anyhow!("{}: tensor {name} is {:?}, expected F32", wp.display(), view.dtype()));
-            }
-            let vals = view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-            tensors.push((name.to_string(), view.shape().to_vec(), vals));
-        }
-        Self::from_tensors(meta, &tensors).with_context(|| format!("loading {}", wp.display()))
+        Self::from_tensors(meta, &Mlp::read_safetensors(&wp)?).with_context(|| format!("loading {}", wp.display()))
     }
 
     /// Predicted |V| of the high-risk buses for these bus injections.
     pub fn predict(&mut self, inj: &Injections, out: &mut Vec<f64>) {
         let m = &self.meta;
-        self.x.clear();
-        for (i, &v) in inj.p_mw.iter().chain(&inj.q_mvar).enumerate() {
-            self.x.push(((v - m.in_mean[i]) / m.in_std[i]) as f32);
-        }
-        let last = self.layers.len() - 1;
-        for (k, l) in self.layers.iter().enumerate() {
-            self.h.clear();
-            for o in 0..l.n_out {
-                let acc = l.b[o] + dot(&l.w[o * l.n_in..(o + 1) * l.n_in], &self.x);
-                // ReLU that lets NaN through (f32::max would turn it into 0 and hide a broken network).
-                self.h.push(if k == last || acc.is_nan() || acc > 0.0 { acc } else { 0.0 });
-            }
-            std::mem::swap(&mut self.x, &mut self.h);
-        }
+        let x = inj.p_mw.iter().chain(&inj.q_mvar).enumerate().map(|(i, &v)| ((v - m.in_mean[i]) / m.in_std[i]) as f32);
+        let y = self.net.forward(x);
         out.clear();
-        out.extend(self.x.iter().map(|&y| 1.0 - m.out_scale * f64::from(y)));
+        out.extend(y.iter().map(|&y| 1.0 - m.out_scale * f64::from(y)));
     }
 
     /// The switching rule: unsafe when any predicted voltage is within the margin of a limit
@@ -139,20 +92,6 @@ impl SecurityNet {
         let (min, max) = scratch.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
         NetVerdict { safe: flagged == 0, flagged, min_pred_pu: min, max_pred_pu: max }
     }
-}
-
-/// Eight independent partial sums, so the compiler can keep them in one SIMD register (a single
-/// running sum is a dependency chain it may not reorder).
-fn dot(w: &[f32], x: &[f32]) -> f32 {
-    let mut lanes = [0.0f32; 8];
-    let (wc, xc) = (w.chunks_exact(8), x.chunks_exact(8));
-    let tail: f32 = wc.remainder().iter().zip(xc.remainder()).map(|(a, b)| a * b).sum();
-    for (a, b) in wc.zip(xc) {
-        for k in 0..8 {
-            lanes[k] += a[k] * b[k];
-        }
-    }
-    lanes.iter().sum::<f32>() + tail
 }
 
 #[cfg(test)]
