@@ -1,11 +1,9 @@
 //! sa2co-agent: what proposes ESS powers. SAC with prioritised replay ([`sac`], [`replay`]).
 
-pub mod optim;
 pub mod policy;
 pub mod process;
 pub mod replay;
 pub mod sac;
-pub mod security;
 pub mod train;
 
 /// Maps an action in [−1, 1] onto an ESS's power bounds [lo, hi] of eq. 5–6 (MW), affinely:

@@ -6,9 +6,9 @@
 //! stored in checkpoints); actions live in [−1, 1]^K and are mapped onto ESS powers by
 //! [`crate::action_to_power`].
 
-use crate::optim::AdamW;
 use crate::replay::{Batch, PrioritizedReplay};
 use sa2co_guard::mlp::Mlp;
+use sa2co_guard::optim::AdamW;
 use sa2co_sim::atomic;
 use serde::{Deserialize, Serialize};
 use std::path::Path;

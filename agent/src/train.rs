@@ -13,22 +13,25 @@
 //! would never learn that its proposal was unsafe. Plain SAC, unguarded, is penalised for the
 //! violations of what it executed, which is its proposal.
 //!
-//! Every episode reseeds libtorch and the sampler from (seed, episode), and checkpoints are
+//! The agent's side is a [`Learner`], the assessor's an [`Assessor`] (for SA2CO the
+//! [`Learning`] one): the co-simulation (`sa2co train --cosim`) runs the same two in the agent
+//! and guard processes, with the same seeds, so both give the same run.
+//!
+//! Every episode reseeds libtorch and the samplers from (seed, episode), and checkpoints are
 //! taken at episode ends with the whole training state, so `--resume` repeats an uninterrupted
 //! run exactly.
 
 use crate::replay::{Batch, PrioritizedReplay};
 use crate::sac::{Sac, SacConfig, UpdateStats};
-use crate::security::{SecurityConfig, SecurityTrainer};
 use crate::{action_to_power, power_to_action};
 use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sa2co_guard::security_net::SecurityNet;
+use sa2co_guard::chain::{Assessor, Learning, LearningProgress};
+use sa2co_guard::security::SecurityConfig;
 use sa2co_guard::{Guard, LocalSolver};
 use sa2co_ipc::{Reason, Source};
 use sa2co_sim::atomic;
-use sa2co_sim::powerflow::Injections;
 use sa2co_sim::{PeriodName, Scenario};
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
@@ -66,6 +69,36 @@ pub struct TrainConfig {
     pub security: SecurityConfig,
 }
 
+impl TrainConfig {
+    /// `config.json` of a run folder.
+    pub fn load(dir: &Path) -> Result<Self> {
+        let path = dir.join(CONFIG);
+        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+    }
+
+    /// What judges proposals while this algorithm trains; SA2CO's network freezes into `out/security/`.
+    pub fn assessor(&self, sc: &Scenario, out: &Path) -> Result<Assessor> {
+        Ok(match self.algo {
+            Algo::Sa2co => Assessor::Learning(Box::new(Learning::new(sc, self.security, &out.join(SECURITY), self.seed)?)),
+            Algo::AcpfSac | Algo::Sac => Assessor::Exact,
+        })
+    }
+}
+
+/// The run folder's layout, shared by in-process and co-simulated training.
+pub const CONFIG: &str = "config.json";
+pub const METRICS: &str = "metrics.csv";
+pub const POLICY: &str = "policy";
+pub const SECURITY: &str = "security";
+pub const CHECKPOINT: &str = "checkpoint";
+/// Inside a checkpoint: the learner's part, the assessor's part, and where the run stands.
+pub const CK_SAC: &str = "sac";
+pub const CK_REPLAY: &str = "replay.safetensors";
+pub const CK_SECURITY: &str = "security_state.safetensors";
+pub const CK_GUARD: &str = "guard.json";
+pub const CK_PROGRESS: &str = "progress.json";
+
 /// One row of `metrics.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeMetrics {
@@ -90,24 +123,233 @@ pub struct EpisodeMetrics {
     pub wall_s: f64,
 }
 
+impl EpisodeMetrics {
+    pub fn new(episode: usize) -> Self {
+        EpisodeMetrics {
+            episode,
+            reward: 0.0,
+            cost_per_day: 0.0,
+            unsafe_proposals: 0,
+            overrides: 0,
+            holds: 0,
+            infeasible: 0,
+            unsafe_executed: 0,
+            guard_rmse: None,
+            guard_frozen: false,
+            alpha: 0.0,
+            critic_loss: 0.0,
+            steps_per_s: 0.0,
+            wall_s: 0.0,
+        }
+    }
+
+    /// Counts one executed step: its reward, cost, and where its command came from.
+    pub fn record(&mut self, reward: f64, cost_gbp: f64, reason: Reason, source: Source, hold_reason: Reason, violations: usize) {
+        self.reward += reward;
+        self.cost_per_day += cost_gbp;
+        self.unsafe_proposals += usize::from(reason != Reason::Safe);
+        match source {
+            Source::Agent => {}
+            Source::Optimiser => self.overrides += 1,
+            Source::Hold => {
+                self.holds += 1;
+                self.infeasible += usize::from(hold_reason == Reason::SolverInfeasible);
+            }
+        }
+        self.unsafe_executed += usize::from(violations > 0);
+    }
+
+    /// Closes the episode: the summed cost becomes £/day; the assessor's and learner's state and the timing.
+    pub fn finish(&mut self, hours: usize, assessor: Option<&Assessor>, last: &UpdateStats, wall_s: f64) {
+        self.cost_per_day /= hours as f64 / 24.0;
+        if let Some(a) = assessor {
+            (self.guard_rmse, self.guard_frozen) = guard_state(a);
+        }
+        self.alpha = last.alpha;
+        self.critic_loss = last.critic_loss;
+        self.wall_s = wall_s;
+        self.steps_per_s = hours as f64 / wall_s;
+    }
+}
+
+/// (RMSE, frozen) of SA2CO's security network: running while it trains, held-out once frozen.
+pub fn guard_state(a: &Assessor) -> (Option<f64>, bool) {
+    match a {
+        Assessor::Learning(l) => (l.running_rmse(), false),
+        Assessor::Network { net, .. } => (Some(net.meta.rmse_pu), true),
+        Assessor::Exact => (None, false),
+    }
+}
+
 /// Where training stands, written with every checkpoint.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct Progress {
-    episodes_done: usize,
-    env_steps: u64,
-    frozen_at_step: Option<u64>,
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct Progress {
+    pub episodes_done: usize,
+    pub env_steps: u64,
+}
+
+/// The agent's side of training: SAC, its replay, and its random streams.
+pub struct Learner {
+    pub sac: Sac,
+    replay: PrioritizedReplay,
+    cfg: SacConfig,
+    seed: u64,
+    rng: ChaCha8Rng,
+    pub env_steps: u64,
+    total_steps: u64,
+    batch: Batch,
+    pub last: UpdateStats,
+    device: tch::Device,
+}
+
+impl Learner {
+    /// Initial weights come from libtorch's generator, seeded here from `seed` alone.
+    pub fn new(obs_dim: usize, act_dim: usize, cfg: SacConfig, seed: u64, total_steps: u64, device: tch::Device) -> Result<Self> {
+        tch::manual_seed(seed as i64);
+        Ok(Learner {
+            sac: Sac::new(obs_dim, act_dim, cfg, device)?,
+            replay: PrioritizedReplay::new(cfg.buffer, obs_dim, act_dim, cfg.per_alpha),
+            cfg,
+            seed,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            env_steps: 0,
+            total_steps,
+            batch: Batch::default(),
+            last: UpdateStats::default(),
+            device,
+        })
+    }
+
+    /// Reseeds libtorch (the policy's draws) and the sampler from (seed, episode).
+    pub fn begin_episode(&mut self, episode: u64) {
+        tch::manual_seed((self.seed.wrapping_mul(10_007) + episode) as i64);
+        self.rng = ChaCha8Rng::seed_from_u64(self.seed.wrapping_mul(1_000_003).wrapping_add(episode));
+    }
+
+    /// An exploring action in [−1, 1]^K for a raw observation (uniform during the warm-up).
+    pub fn propose(&mut self, obs: &[f64]) -> Vec<f64> {
+        self.sac.norm.update(obs);
+        if (self.env_steps as usize) < self.cfg.warmup {
+            (0..self.sac.act_dim).map(|_| self.rng.gen_range(-1.0..1.0)).collect()
+        } else {
+            self.sac.act(obs, false)
+        }
+    }
+
+    /// What the replay stores for a guarded step: the proposal itself, so the agent learns what
+    /// its own action did; a non-finite proposal as the executed command instead.
+    pub fn stored_action(a: &[f64], executed: &[f64], bounds: &[(f64, f64)]) -> Vec<f64> {
+        a.iter().zip(executed).zip(bounds).map(|((&x, &pe), &(lo, hi))| if x.is_finite() { x } else { power_to_action(pe, lo, hi) }).collect()
+    }
+
+    /// Stores a transition and takes one SAC update once the replay holds enough.
+    pub fn learn(&mut self, obs: &[f64], action: &[f64], reward: f64, next_obs: &[f64], done: bool) {
+        let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        self.replay.push(&f(obs), &f(action), reward as f32, &f(next_obs), done);
+        self.env_steps += 1;
+        if self.replay.len() >= self.cfg.warmup.max(self.cfg.batch) {
+            let frac = self.env_steps as f64 / self.total_steps as f64;
+            let beta = self.cfg.per_beta0 + (1.0 - self.cfg.per_beta0) * frac.min(1.0);
+            self.last = self.sac.train_step(&mut self.replay, beta, &mut self.rng, &mut self.batch);
+        }
+    }
+
+    /// The learner's part of a checkpoint.
+    pub fn save(&self, ck: &Path) -> Result<()> {
+        self.sac.save(&ck.join(CK_SAC))?;
+        self.replay.save(&ck.join(CK_REPLAY))
+    }
+
+    pub fn restore(&mut self, ck: &Path, env_steps: u64) -> Result<()> {
+        self.sac = Sac::load(&ck.join(CK_SAC), self.device)?;
+        self.replay = PrioritizedReplay::load(&ck.join(CK_REPLAY))?;
+        self.env_steps = env_steps;
+        Ok(())
+    }
+}
+
+/// The assessor's part of a checkpoint: where a learning assessor stands and its trainer's state.
+pub fn save_assessor(a: &Assessor, frozen_at_step: Option<u64>, ck: &Path) -> Result<()> {
+    let steps = match a {
+        Assessor::Learning(l) => {
+            l.save_state(&ck.join(CK_SECURITY))?;
+            l.steps
+        }
+        _ => 0,
+    };
+    atomic::write_bytes(&ck.join(CK_GUARD), serde_json::to_string_pretty(&LearningProgress { steps, frozen_at_step })?.as_bytes())?;
+    Ok(())
+}
+
+/// Restores what [`save_assessor`] wrote; a network frozen before the checkpoint is loaded from `out/security/`.
+pub fn restore_assessor(a: &mut Assessor, sc: &Scenario, out: &Path, ck: &Path) -> Result<Option<u64>> {
+    let path = ck.join(CK_GUARD);
+    let p: LearningProgress = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)?;
+    if p.frozen_at_step.is_some() {
+        *a = Assessor::load(Some(&out.join(SECURITY)), sc)?;
+    } else if let Assessor::Learning(l) = a {
+        l.load_state(&ck.join(CK_SECURITY), p.steps)?;
+    }
+    Ok(p.frozen_at_step)
+}
+
+/// Writes a checkpoint through `write(tmp)` into `checkpoint.tmp/`, then swaps it in for
+/// `checkpoint/`, so a crash at any moment leaves one whole checkpoint.
+pub fn swap_in_checkpoint(out: &Path, progress: &Progress, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let tmp = out.join("checkpoint.tmp");
+    let old = out.join("checkpoint.old");
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp)?;
+    write(&tmp)?;
+    atomic::write_bytes(&tmp.join(CK_PROGRESS), serde_json::to_string_pretty(progress)?.as_bytes())?;
+    let ck = out.join(CHECKPOINT);
+    let _ = std::fs::remove_dir_all(&old);
+    if ck.exists() {
+        std::fs::rename(&ck, &old)?;
+    }
+    std::fs::rename(&tmp, &ck)?;
+    let _ = std::fs::remove_dir_all(&old);
+    Ok(())
+}
+
+/// The checkpoint to resume from (`checkpoint.old/` after a crash between the two renames) and its progress.
+pub fn latest_checkpoint(out: &Path) -> Result<(PathBuf, Progress)> {
+    let mut ck = out.join(CHECKPOINT);
+    if !ck.exists() && out.join("checkpoint.old").exists() {
+        ck = out.join("checkpoint.old");
+    }
+    let path = ck.join(CK_PROGRESS);
+    let progress = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("no checkpoint: {}", path.display()))?)?;
+    Ok((ck, progress))
+}
+
+/// `metrics.csv`, written whole and atomically.
+pub fn write_metrics(out: &Path, metrics: &[EpisodeMetrics]) -> Result<()> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for m in metrics {
+        w.serialize(m)?;
+    }
+    atomic::write_bytes(&out.join(METRICS), &w.into_inner()?)?;
+    Ok(())
+}
+
+/// The first `episodes` rows of a run's `metrics.csv`.
+pub fn read_metrics(out: &Path, episodes: usize) -> Result<Vec<EpisodeMetrics>> {
+    let path = out.join(METRICS);
+    let mut rdr = csv::Reader::from_path(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut m = rdr.deserialize().collect::<Result<Vec<EpisodeMetrics>, _>>().with_context(|| format!("parsing {}", path.display()))?;
+    m.truncate(episodes);
+    Ok(m)
 }
 
 pub struct Trainer<'a> {
     pub cfg: TrainConfig,
     sc: &'a Scenario,
     out: PathBuf,
-    sac: Sac,
-    replay: PrioritizedReplay,
-    security: Option<SecurityTrainer>,
-    frozen: Option<SecurityNet>,
-    device: tch::Device,
+    learner: Learner,
+    assessor: Assessor,
     progress: Progress,
+    frozen_at_step: Option<u64>,
     pub metrics: Vec<EpisodeMetrics>,
 }
 
@@ -118,33 +360,16 @@ impl<'a> Trainer<'a> {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         let env = sa2co_sim::Env::new(sc, PeriodName::Train)?;
         let (obs_dim, act_dim) = (env.layout().len(), sc.ess.len());
-        let risk = sa2co_guard::risk::high_risk_buses(sc)?;
-        let risk_id = risk.iter().map(|&i| sc.network.buses[i].id).collect();
-        // The initial weights come from libtorch's generator: seed it, so a run depends on its seed alone.
-        tch::manual_seed(cfg.seed as i64);
-        let security = (cfg.algo == Algo::Sa2co).then(|| SecurityTrainer::new(sc.network.n_bus(), risk, risk_id, cfg.security));
-        let mut t = Trainer {
-            sac: Sac::new(obs_dim, act_dim, cfg.sac, device)?,
-            device,
-            replay: PrioritizedReplay::new(cfg.sac.buffer, obs_dim, act_dim, cfg.sac.per_alpha),
-            cfg,
-            sc,
-            out: out.to_owned(),
-            security,
-            frozen: None,
-            progress: Progress { episodes_done: 0, env_steps: 0, frozen_at_step: None },
-            metrics: Vec::new(),
-        };
+        let total_steps = (cfg.episodes * env.hours()) as u64;
+        let assessor = cfg.assessor(sc, out)?;
+        let learner = Learner::new(obs_dim, act_dim, cfg.sac, cfg.seed, total_steps, device)?;
+        let mut t = Trainer { learner, assessor, cfg, sc, out: out.to_owned(), progress: Progress { episodes_done: 0, env_steps: 0 }, frozen_at_step: None, metrics: Vec::new() };
         if resume {
             t.restore().with_context(|| format!("resuming from {}", out.display()))?;
         } else {
-            atomic::write_bytes(&out.join("config.json"), serde_json::to_string_pretty(&t.cfg)?.as_bytes())?;
+            atomic::write_bytes(&out.join(CONFIG), serde_json::to_string_pretty(&t.cfg)?.as_bytes())?;
         }
         Ok(t)
-    }
-
-    fn ckpt(&self) -> PathBuf {
-        self.out.join("checkpoint")
     }
 
     pub fn episodes_done(&self) -> usize {
@@ -159,197 +384,71 @@ impl<'a> Trainer<'a> {
             let flow = on_episode(&m);
             self.metrics.push(m);
             self.progress.episodes_done += 1;
-            self.write_metrics()?;
+            write_metrics(&self.out, &self.metrics)?;
             let e = self.progress.episodes_done;
             if e % self.cfg.checkpoint_every == 0 || e == self.cfg.episodes || flow.is_break() {
-                self.checkpoint()?;
+                swap_in_checkpoint(&self.out, &self.progress, |ck| {
+                    self.learner.save(ck)?;
+                    save_assessor(&self.assessor, self.frozen_at_step, ck)
+                })?;
             }
             if flow.is_break() {
                 return Ok(());
             }
         }
-        self.sac.save_policy(&self.out.join("policy"))?;
+        self.learner.sac.save_policy(&self.out.join(POLICY))?;
         Ok(())
     }
 
     fn episode(&mut self) -> Result<EpisodeMetrics> {
         let e = self.progress.episodes_done as u64;
-        tch::manual_seed((self.cfg.seed.wrapping_mul(10_007) + e) as i64);
-        let mut rng = ChaCha8Rng::seed_from_u64(self.cfg.seed.wrapping_mul(1_000_003).wrapping_add(e));
+        self.learner.begin_episode(e);
+        if let Assessor::Learning(l) = &mut self.assessor {
+            l.begin_episode(e);
+        }
         let sc = self.sc;
         let mut guard = Guard::new(sc, PeriodName::Train)?;
         let mut opt = LocalSolver::new(sc).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
-        let limits = sc.limits;
-        let n = sc.ess.len();
         let (mut obs, mut next_obs) = (Vec::new(), Vec::new());
-        let (mut a, mut p) = (vec![0.0; n], vec![0.0; n]);
-        let mut inj = Injections { p_mw: Vec::new(), q_mvar: Vec::new() };
-        let mut pred = Vec::new();
-        let mut batch = Batch::default();
-        let mut m = EpisodeMetrics {
-            episode: e as usize + 1,
-            reward: 0.0,
-            cost_per_day: 0.0,
-            unsafe_proposals: 0,
-            overrides: 0,
-            holds: 0,
-            infeasible: 0,
-            unsafe_executed: 0,
-            guard_rmse: None,
-            guard_frozen: self.frozen.is_some(),
-            alpha: 0.0,
-            critic_loss: 0.0,
-            steps_per_s: 0.0,
-            wall_s: 0.0,
-        };
-        let mut last = UpdateStats::default();
-        let mut cost = 0.0;
+        let mut p = vec![0.0; sc.ess.len()];
+        let mut m = EpisodeMetrics::new(e as usize + 1);
         let t0 = Instant::now();
-        let total_steps = (self.cfg.episodes * guard.env().hours()) as f64;
         while !guard.env().done() {
             guard.env().observe(&mut obs);
-            self.sac.norm.update(&obs);
             let bounds = guard.env().bounds();
-            if (self.progress.env_steps as usize) < self.cfg.sac.warmup {
-                a.iter_mut().for_each(|x| *x = rng.gen_range(-1.0..1.0));
-            } else {
-                a.copy_from_slice(&self.sac.act(&obs, false));
+            let a = self.learner.propose(&obs);
+            for (k, pk) in p.iter_mut().enumerate() {
+                *pk = action_to_power(a[k], bounds[k].0, bounds[k].1);
             }
-            for k in 0..n {
-                p[k] = action_to_power(a[k], bounds[k].0, bounds[k].1);
-            }
-            // Assess the proposal: (verdict, δ's bus count).
             let (verdict, bad) = match self.cfg.algo {
                 Algo::Sac => (Reason::Safe, 0),
-                _ if guard.admissible(&p) != Reason::Safe => (guard.admissible(&p), sc.network.n_bus()),
-                Algo::AcpfSac => self.exact(&mut guard, &p, &mut inj, &mut rng),
-                Algo::Sa2co => match &mut self.frozen {
-                    Some(net) => {
-                        guard.env().injections_into(&p, &mut inj);
-                        let v = net.assess(&inj, &limits, &mut pred);
-                        (if v.safe { Reason::Safe } else { Reason::VoltageLimits }, v.flagged)
-                    }
-                    None => self.exact(&mut guard, &p, &mut inj, &mut rng),
-                },
+                _ => self.assessor.judge(&mut guard, &p),
             };
-            let d = guard.decide_with(Some(&p), verdict, &mut opt);
-            m.unsafe_proposals += usize::from(verdict != Reason::Safe);
-            match d.source {
-                Source::Agent => {}
-                Source::Optimiser => m.overrides += 1,
-                Source::Hold => {
-                    m.holds += 1;
-                    m.infeasible += usize::from(d.hold_reason == Reason::SolverInfeasible);
-                }
+            if self.frozen_at_step.is_none() && matches!(self.assessor, Assessor::Network { .. }) {
+                self.frozen_at_step = Some(self.progress.env_steps);
             }
+            let d = guard.decide_with(Some(&p), verdict, &mut opt);
             let r = guard.commit(&d.p_ess_mw)?;
-            m.unsafe_executed += usize::from(r.violations > 0);
-            cost += r.cost_gbp;
+            // Plain SAC, unguarded, is penalised for what it executed, which is its proposal.
             let bad = if self.cfg.algo == Algo::Sac { r.violations } else { bad };
             let reward = guard.env().reward(r.hour, r.cost_gbp, bad);
-            m.reward += reward;
+            m.record(reward, r.cost_gbp, verdict, d.source, d.hold_reason, r.violations);
             guard.env().observe(&mut next_obs);
-            let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-            let stored: Vec<f32> = if self.cfg.algo == Algo::Sac {
-                f(&a)
-            } else {
-                // Store the proposal, as an action in [−1, 1] (non-finite proposals as the executed command).
-                a.iter().zip(&d.p_ess_mw).zip(&bounds).map(|((&x, &pe), &(lo, hi))| if x.is_finite() { x as f32 } else { power_to_action(pe, lo, hi) as f32 }).collect()
-            };
-            self.replay.push(&f(&obs), &stored, reward as f32, &f(&next_obs), r.done);
+            let stored = if self.cfg.algo == Algo::Sac { a } else { Learner::stored_action(&a, &d.p_ess_mw, &bounds) };
+            self.learner.learn(&obs, &stored, reward, &next_obs, r.done);
             self.progress.env_steps += 1;
-            if self.replay.len() >= self.cfg.sac.warmup.max(self.cfg.sac.batch) {
-                let frac = self.progress.env_steps as f64 / total_steps;
-                let beta = self.cfg.sac.per_beta0 + (1.0 - self.cfg.sac.per_beta0) * frac.min(1.0);
-                last = self.sac.train_step(&mut self.replay, beta, &mut rng, &mut batch);
-            }
         }
-        if let Some(sec) = &self.security {
-            m.guard_rmse = sec.running_rmse();
-        }
-        if let (Some(net), true) = (&self.frozen, self.security.is_none()) {
-            m.guard_rmse = Some(net.meta.rmse_pu);
-        }
-        m.guard_frozen = self.frozen.is_some();
-        let hours = guard.env().hours();
-        m.cost_per_day = cost / (hours as f64 / 24.0);
-        m.alpha = last.alpha;
-        m.critic_loss = last.critic_loss;
-        m.wall_s = t0.elapsed().as_secs_f64();
-        m.steps_per_s = hours as f64 / m.wall_s;
+        let guarded = (self.cfg.algo == Algo::Sa2co).then_some(&self.assessor);
+        m.finish(guard.env().hours(), guarded, &self.learner.last, t0.elapsed().as_secs_f64());
         Ok(m)
     }
 
-    /// Exact assessment of a proposal; while the security network is training it learns from it
-    /// and is frozen as soon as it is good enough.
-    fn exact(&mut self, guard: &mut Guard, p: &[f64], inj: &mut Injections, rng: &mut ChaCha8Rng) -> (Reason, usize) {
-        let verdict = guard.check(p);
-        let vm = &guard.env().solution().vm_pu;
-        let bad = if verdict == Reason::PowerFlowFailed { vm.len() } else { self.sc.limits.violations(vm) };
-        if let (Some(sec), Reason::Safe | Reason::VoltageLimits) = (&mut self.security, verdict) {
-            guard.env().injections_into(p, inj);
-            sec.observe(inj, &guard.env().solution().vm_pu);
-            sec.train_step(rng);
-            // The held-out check is a pass over thousands of samples: every 4 simulated days is enough.
-            if self.progress.env_steps % 96 == 0 && sec.converged() {
-                let dir = self.out.join("security");
-                self.frozen = Some(sec.save_frozen(&dir, &self.sc.limits).expect("writing the frozen security network"));
-                self.progress.frozen_at_step = Some(self.progress.env_steps);
-                self.security = None;
-            }
-        }
-        (verdict, bad)
-    }
-
-    fn write_metrics(&self) -> Result<()> {
-        let mut w = csv::Writer::from_writer(Vec::new());
-        for m in &self.metrics {
-            w.serialize(m)?;
-        }
-        atomic::write_bytes(&self.out.join("metrics.csv"), &w.into_inner()?)?;
-        Ok(())
-    }
-
-    /// Writes the whole state into `checkpoint.tmp/`, then swaps it in for `checkpoint/`.
-    fn checkpoint(&self) -> Result<()> {
-        let tmp = self.out.join("checkpoint.tmp");
-        let old = self.out.join("checkpoint.old");
-        let _ = std::fs::remove_dir_all(&tmp);
-        std::fs::create_dir_all(&tmp)?;
-        self.sac.save(&tmp.join("sac"))?;
-        self.replay.save(&tmp.join("replay.safetensors"))?;
-        if let Some(sec) = &self.security {
-            sec.save_state(&tmp.join("security_state.safetensors"))?;
-        }
-        atomic::write_bytes(&tmp.join("progress.json"), serde_json::to_string_pretty(&self.progress)?.as_bytes())?;
-        let ck = self.ckpt();
-        let _ = std::fs::remove_dir_all(&old);
-        if ck.exists() {
-            std::fs::rename(&ck, &old)?;
-        }
-        std::fs::rename(&tmp, &ck)?;
-        let _ = std::fs::remove_dir_all(&old);
-        Ok(())
-    }
-
     fn restore(&mut self) -> Result<()> {
-        let mut ck = self.ckpt();
-        if !ck.exists() && self.out.join("checkpoint.old").exists() {
-            ck = self.out.join("checkpoint.old"); // a crash between the two renames
-        }
-        let path = ck.join("progress.json");
-        self.progress = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("no checkpoint: {}", path.display()))?)?;
-        self.sac = Sac::load(&ck.join("sac"), self.device)?;
-        self.replay = PrioritizedReplay::load(&ck.join("replay.safetensors"))?;
-        if self.progress.frozen_at_step.is_some() {
-            self.frozen = Some(SecurityNet::load(&self.out.join("security"))?);
-            self.security = None;
-        } else if let Some(sec) = &mut self.security {
-            sec.load_state(&ck.join("security_state.safetensors"))?;
-        }
-        let mut rdr = csv::Reader::from_path(self.out.join("metrics.csv"))?;
-        self.metrics = rdr.deserialize().collect::<Result<Vec<EpisodeMetrics>, _>>()?;
-        self.metrics.truncate(self.progress.episodes_done);
+        let (ck, progress) = latest_checkpoint(&self.out)?;
+        self.progress = progress;
+        self.learner.restore(&ck, progress.env_steps)?;
+        self.frozen_at_step = restore_assessor(&mut self.assessor, self.sc, &self.out, &ck)?;
+        self.metrics = read_metrics(&self.out, progress.episodes_done)?;
         Ok(())
     }
 }

@@ -4,8 +4,8 @@
 //! (exact power-flow judge, security-network training, optimiser overrides).
 
 use sa2co_agent::sac::SacConfig;
-use sa2co_agent::security::SecurityConfig;
 use sa2co_agent::train::{Algo, EpisodeMetrics, TrainConfig, Trainer};
+use sa2co_guard::security::SecurityConfig;
 use sa2co_sim::Scenario;
 use std::ops::ControlFlow;
 use std::path::Path;

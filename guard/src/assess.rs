@@ -112,6 +112,17 @@ impl<'a> Guard<'a> {
         }
     }
 
+    /// [`check`](Self::check), with the number of buses outside the limits (every bus when the
+    /// command is not admissible or its power flow fails).
+    pub fn check_counted(&mut self, p: &[f64]) -> (Reason, usize) {
+        let r = self.check(p);
+        let n_bus = self.env.scenario().network.n_bus();
+        match r {
+            Reason::Safe | Reason::VoltageLimits => (r, self.limits.violations(&self.env.solution().vm_pu)),
+            _ => (r, n_bus),
+        }
+    }
+
     /// The checks that come before any voltage assessment: one finite power per ESS, inside
     /// its bounds. `Safe` means the command may go on to be assessed.
     pub fn admissible(&self, p: &[f64]) -> Reason {

@@ -9,8 +9,10 @@ pub mod assess;
 pub mod chain;
 pub mod judge;
 pub mod mlp;
+pub mod optim;
 pub mod process;
 pub mod risk;
+pub mod security;
 pub mod security_net;
 
 pub use assess::{Decision, Guard, LocalSolver, Optimiser, SolveInput};

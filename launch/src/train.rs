@@ -3,8 +3,8 @@
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use sa2co_agent::sac::SacConfig;
-use sa2co_agent::security::SecurityConfig;
 use sa2co_agent::train::{Algo, TrainConfig, Trainer};
+use sa2co_guard::security::SecurityConfig;
 use sa2co_sim::Scenario;
 use std::ops::ControlFlow;
 use std::path::PathBuf;
