@@ -27,7 +27,8 @@ use crate::{action_to_power, power_to_action};
 use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sa2co_guard::chain::{Assessor, Learning, LearningProgress};
+use sa2co_guard::chain::Assessor;
+use sa2co_guard::learning::{restore_assessor, save_assessor, Learning, SECURITY};
 use sa2co_guard::security::SecurityConfig;
 use sa2co_guard::{Guard, LocalSolver};
 use sa2co_ipc::{Reason, Source};
@@ -90,13 +91,10 @@ impl TrainConfig {
 pub const CONFIG: &str = "config.json";
 pub const METRICS: &str = "metrics.csv";
 pub const POLICY: &str = "policy";
-pub const SECURITY: &str = "security";
 pub const CHECKPOINT: &str = "checkpoint";
-/// Inside a checkpoint: the learner's part, the assessor's part, and where the run stands.
+/// Inside a checkpoint: the learner's part and where the run stands (the assessor's part: [`sa2co_guard::learning`]).
 pub const CK_SAC: &str = "sac";
 pub const CK_REPLAY: &str = "replay.safetensors";
-pub const CK_SECURITY: &str = "security_state.safetensors";
-pub const CK_GUARD: &str = "guard.json";
 pub const CK_PROGRESS: &str = "progress.json";
 
 /// One row of `metrics.csv`.
@@ -159,25 +157,15 @@ impl EpisodeMetrics {
         self.unsafe_executed += usize::from(violations > 0);
     }
 
-    /// Closes the episode: the summed cost becomes £/day; the assessor's and learner's state and the timing.
-    pub fn finish(&mut self, hours: usize, assessor: Option<&Assessor>, last: &UpdateStats, wall_s: f64) {
+    /// Closes the episode: the summed cost becomes £/day; the security network's (RMSE, frozen),
+    /// the learner's last update and the timing.
+    pub fn finish(&mut self, hours: usize, security: (Option<f64>, bool), last: &UpdateStats, wall_s: f64) {
         self.cost_per_day /= hours as f64 / 24.0;
-        if let Some(a) = assessor {
-            (self.guard_rmse, self.guard_frozen) = guard_state(a);
-        }
+        (self.guard_rmse, self.guard_frozen) = security;
         self.alpha = last.alpha;
         self.critic_loss = last.critic_loss;
         self.wall_s = wall_s;
         self.steps_per_s = hours as f64 / wall_s;
-    }
-}
-
-/// (RMSE, frozen) of SA2CO's security network: running while it trains, held-out once frozen.
-pub fn guard_state(a: &Assessor) -> (Option<f64>, bool) {
-    match a {
-        Assessor::Learning(l) => (l.running_rmse(), false),
-        Assessor::Network { net, .. } => (Some(net.meta.rmse_pu), true),
-        Assessor::Exact => (None, false),
     }
 }
 
@@ -266,31 +254,6 @@ impl Learner {
         self.env_steps = env_steps;
         Ok(())
     }
-}
-
-/// The assessor's part of a checkpoint: where a learning assessor stands and its trainer's state.
-pub fn save_assessor(a: &Assessor, frozen_at_step: Option<u64>, ck: &Path) -> Result<()> {
-    let steps = match a {
-        Assessor::Learning(l) => {
-            l.save_state(&ck.join(CK_SECURITY))?;
-            l.steps
-        }
-        _ => 0,
-    };
-    atomic::write_bytes(&ck.join(CK_GUARD), serde_json::to_string_pretty(&LearningProgress { steps, frozen_at_step })?.as_bytes())?;
-    Ok(())
-}
-
-/// Restores what [`save_assessor`] wrote; a network frozen before the checkpoint is loaded from `out/security/`.
-pub fn restore_assessor(a: &mut Assessor, sc: &Scenario, out: &Path, ck: &Path) -> Result<Option<u64>> {
-    let path = ck.join(CK_GUARD);
-    let p: LearningProgress = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)?;
-    if p.frozen_at_step.is_some() {
-        *a = Assessor::load(Some(&out.join(SECURITY)), sc)?;
-    } else if let Assessor::Learning(l) = a {
-        l.load_state(&ck.join(CK_SECURITY), p.steps)?;
-    }
-    Ok(p.frozen_at_step)
 }
 
 /// Writes a checkpoint through `write(tmp)` into `checkpoint.tmp/`, then swaps it in for
@@ -438,8 +401,7 @@ impl<'a> Trainer<'a> {
             self.learner.learn(&obs, &stored, reward, &next_obs, r.done);
             self.progress.env_steps += 1;
         }
-        let guarded = (self.cfg.algo == Algo::Sa2co).then_some(&self.assessor);
-        m.finish(guard.env().hours(), guarded, &self.learner.last, t0.elapsed().as_secs_f64());
+        m.finish(guard.env().hours(), self.assessor.security_state(), &self.learner.last, t0.elapsed().as_secs_f64());
         Ok(m)
     }
 

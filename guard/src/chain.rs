@@ -2,15 +2,13 @@
 //! environment, same guard, same assessor, same optimiser; the processes add only the transport.
 
 use crate::assess::{Decision, Guard, Optimiser};
-use crate::security::{SecurityConfig, SecurityTrainer};
+pub use crate::learning::Learning;
 use crate::security_net::SecurityNet;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use sa2co_ipc::{now_ns, Reason};
 use sa2co_sim::env::StepResult;
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::{Env, PeriodName, Result, Scenario};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// What judges the agent's proposal before the switching rule ([`Guard::decide_with`]): the
 /// exact AC power flow, SA2CO's frozen security-assessment network, or, while SA2CO trains, the
@@ -31,7 +29,7 @@ impl Assessor {
         Ok(Self::network(SecurityNet::load(dir)?, sc).map_err(|e| anyhow::anyhow!("the security network in {}: {e}", dir.display()))?)
     }
 
-    fn network(net: SecurityNet, sc: &Scenario) -> anyhow::Result<Self> {
+    pub(crate) fn network(net: SecurityNet, sc: &Scenario) -> anyhow::Result<Self> {
         let n_bus = sc.network.n_bus();
         let (inputs, worst) = (net.meta.in_mean.len(), net.meta.risk_bus.iter().max());
         anyhow::ensure!(
@@ -50,8 +48,8 @@ impl Assessor {
     /// admissible proposals (finite, within bounds), as in training: it was never taught anything else.
     pub fn judge(&mut self, guard: &mut Guard, p: &[f64]) -> (Reason, usize) {
         if let Assessor::Learning(l) = self {
-            let v = l.step(guard, p);
-            if let Some(net) = l.frozen.take() {
+            let v = l.judge(guard, p);
+            if let Some(net) = l.take_frozen() {
                 *self = Assessor::network(net, guard.env().scenario()).expect("a network trained on this scenario fits it");
             }
             return v;
@@ -67,6 +65,15 @@ impl Assessor {
         }
     }
 
+    /// (RMSE in p.u., frozen) of SA2CO's security network: running while it trains, held-out once frozen.
+    pub fn security_state(&self) -> (Option<f64>, bool) {
+        match self {
+            Assessor::Learning(l) => (l.running_rmse(), false),
+            Assessor::Network { net, .. } => (Some(net.meta.rmse_pu), true),
+            Assessor::Exact => (None, false),
+        }
+    }
+
     /// [`judge`](Self::judge)'s verdict alone.
     pub fn assess(&mut self, guard: &mut Guard, p: &[f64]) -> Reason {
         self.judge(guard, p).0
@@ -76,79 +83,6 @@ impl Assessor {
     pub fn decide(&mut self, guard: &mut Guard, proposal: Option<&[f64]>, opt: &mut dyn Optimiser) -> Decision {
         let reason = proposal.map_or(Reason::AgentLate, |p| self.assess(guard, p));
         guard.decide_with(proposal, reason, opt)
-    }
-}
-
-/// SA2CO's assessor while it trains (Algorithm 1 lines 8–13): the exact power flow judges each
-/// proposal and its voltages teach the security network; once the network is good enough
-/// ([`SecurityTrainer::converged`], checked every [`FREEZE_CHECK_STEPS`] steps) it is frozen into
-/// `dir` and judges from then on.
-pub struct Learning {
-    trainer: SecurityTrainer,
-    dir: PathBuf,
-    seed: u64,
-    rng: ChaCha8Rng,
-    inj: Injections,
-    /// Steps judged so far.
-    pub steps: u64,
-    /// Set once, when the network freezes; [`Assessor::judge`] then turns into [`Assessor::Network`].
-    frozen: Option<SecurityNet>,
-}
-
-/// The held-out check is a pass over thousands of samples: every 4 simulated days is enough.
-pub const FREEZE_CHECK_STEPS: u64 = 96;
-
-/// Where a learning assessor stands, kept in its checkpoint.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct LearningProgress {
-    pub steps: u64,
-    pub frozen_at_step: Option<u64>,
-}
-
-impl Learning {
-    /// A fresh network for the scenario's high-risk buses; its weights come from libtorch's
-    /// generator, seeded here from `seed` alone, so it is the same whatever runs beside it.
-    pub fn new(sc: &Scenario, cfg: SecurityConfig, dir: &Path, seed: u64) -> anyhow::Result<Self> {
-        let risk = crate::risk::high_risk_buses(sc)?;
-        let risk_id = risk.iter().map(|&i| sc.network.buses[i].id).collect();
-        tch::manual_seed(seed.wrapping_mul(7_919) as i64);
-        let trainer = SecurityTrainer::new(sc.network.n_bus(), risk, risk_id, cfg);
-        Ok(Learning { trainer, dir: dir.to_owned(), seed, rng: ChaCha8Rng::seed_from_u64(seed), inj: Injections { p_mw: Vec::new(), q_mvar: Vec::new() }, steps: 0, frozen: None })
-    }
-
-    /// Reseeds the minibatch sampler from (seed, episode), so a resumed run repeats an uninterrupted one.
-    pub fn begin_episode(&mut self, episode: u64) {
-        self.rng = ChaCha8Rng::seed_from_u64(self.seed.wrapping_mul(2_000_003).wrapping_add(episode));
-    }
-
-    pub fn running_rmse(&self) -> Option<f64> {
-        self.trainer.running_rmse()
-    }
-
-    /// Exact assessment and, when the power flow has voltages to teach, one training step.
-    fn step(&mut self, guard: &mut Guard, p: &[f64]) -> (Reason, usize) {
-        let at = self.steps;
-        self.steps += 1;
-        let (verdict, bad) = guard.check_counted(p);
-        if matches!(verdict, Reason::Safe | Reason::VoltageLimits) {
-            guard.env().injections_into(p, &mut self.inj);
-            self.trainer.observe(&self.inj, &guard.env().solution().vm_pu);
-            self.trainer.train_step(&mut self.rng);
-            if at % FREEZE_CHECK_STEPS == 0 && self.trainer.converged() {
-                let limits = guard.env().scenario().limits;
-                self.frozen = Some(self.trainer.save_frozen(&self.dir, &limits).expect("writing the frozen security network"));
-            }
-        }
-        (verdict, bad)
-    }
-
-    pub fn save_state(&self, path: &Path) -> anyhow::Result<()> {
-        self.trainer.save_state(path)
-    }
-
-    pub fn load_state(&mut self, path: &Path, steps: u64) -> anyhow::Result<()> {
-        self.steps = steps;
-        self.trainer.load_state(path)
     }
 }
 

@@ -8,6 +8,7 @@
 pub mod assess;
 pub mod chain;
 pub mod judge;
+pub mod learning;
 pub mod mlp;
 pub mod optim;
 pub mod process;

@@ -3,7 +3,9 @@
 use anyhow::Context;
 use clap::Parser;
 use sa2co_guard::chain::Assessor;
-use sa2co_guard::process::{serve, GuardArgs};
+use sa2co_guard::learning::{restore_assessor, Learning, SECURITY};
+use sa2co_guard::process::{serve, GuardArgs, Training};
+use sa2co_guard::security::SecurityConfig;
 use sa2co_ipc::RunId;
 use sa2co_sim::{PeriodName, Scenario};
 use std::path::PathBuf;
@@ -31,13 +33,49 @@ struct Args {
     security: Option<PathBuf>,
     #[arg(long)]
     spin: bool,
+    /// Training (`sa2co train --cosim`): the run folder, whose config.json says the algorithm,
+    /// seed and security-network settings. SA2CO's proposals are judged by the exact power flow
+    /// while the network learns from it, then by the network once it freezes into DIR/security.
+    #[arg(long, value_name = "DIR", conflicts_with = "security")]
+    learn: Option<PathBuf>,
+    /// Training: episodes already done (a resumed run).
+    #[arg(long, default_value_t = 0)]
+    first_episode: u64,
+    /// Training: the checkpoint folder to resume the assessor from.
+    #[arg(long, value_name = "CKDIR", requires = "learn")]
+    resume_from: Option<PathBuf>,
+}
+
+/// The parts of a run's config.json the guard needs (it is written by `sa2co train`).
+#[derive(serde::Deserialize)]
+struct TrainPart {
+    algo: String,
+    seed: u64,
+    security: SecurityConfig,
 }
 
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
     anyhow::ensure!(a.agent_deadline_us < a.solver_deadline_us, "--agent-deadline-us ({}) must be below --solver-deadline-us ({})", a.agent_deadline_us, a.solver_deadline_us);
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
-    let assessor = Assessor::load(a.security.as_deref(), &sc).context("--security")?;
+    let mut assessor = Assessor::load(a.security.as_deref(), &sc).context("--security")?;
+    let training = match &a.learn {
+        None => None,
+        Some(dir) => {
+            let path = dir.join("config.json");
+            let cfg: TrainPart = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)
+                .with_context(|| format!("parsing {}", path.display()))?;
+            if cfg.algo == "sa2co" {
+                assessor = Assessor::Learning(Box::new(Learning::new(&sc, cfg.security, &dir.join(SECURITY), cfg.seed)?));
+            }
+            let frozen_at_step = match &a.resume_from {
+                Some(ck) => restore_assessor(&mut assessor, &sc, dir, ck)?,
+                None => None,
+            };
+            let hours = sa2co_sim::Env::new(&sc, a.period)?.hours() as u64;
+            Some(Training { dir: dir.clone(), hours, first_episode: a.first_episode, frozen_at_step })
+        }
+    };
     let args = GuardArgs {
         run: a.run,
         period: a.period,
@@ -45,6 +83,6 @@ fn main() -> anyhow::Result<()> {
         solver_deadline: Duration::from_micros(a.solver_deadline_us),
         spin: a.spin,
     };
-    serve(args, &sc, assessor)?;
+    serve(args, &sc, assessor, training)?;
     Ok(())
 }

@@ -1,6 +1,10 @@
 //! The guard process: for each state, waits for the agent's proposal until the agent deadline,
 //! decides with the [`Assessor`] and [`Guard::decide_with`] (asking the solver process until the
 //! solver deadline), sends the command marked assessed, and steps its replica.
+//!
+//! While SA2CO trains (`sa2co train --cosim`) its assessor is the [`Learning`](crate::learning::Learning)
+//! one: the replica restarts at each episode, each episode's end is reported with the network's
+//! state, and the launcher's checkpoint requests are answered with the assessor's part.
 
 use crate::assess::{Guard, Optimiser, SolveInput};
 use crate::chain::Assessor;
@@ -24,6 +28,19 @@ pub struct GuardArgs {
     /// From the state's send time: no solver answer by then → hold.
     pub solver_deadline: Duration,
     pub spin: bool,
+}
+
+/// What the guard process does besides guarding while a policy trains.
+#[derive(Debug, Clone)]
+pub struct Training {
+    /// The run folder (checkpoints go into `checkpoint.tmp/` there).
+    pub dir: std::path::PathBuf,
+    /// Steps per episode.
+    pub hours: u64,
+    /// Episodes done before this process started (a resumed run).
+    pub first_episode: u64,
+    /// Step (counted over the whole run) at which the network froze, if it has.
+    pub frozen_at_step: Option<u64>,
 }
 
 /// Shortest interval at which the guard looks for a state nobody has proposed for.
@@ -144,7 +161,7 @@ fn proposal_for(
 }
 
 /// Serves until SIGTERM/SIGINT. Returns the number of commands sent.
-pub fn serve(a: GuardArgs, sc: &Scenario, mut assessor: Assessor) -> Result<u64> {
+pub fn serve(a: GuardArgs, sc: &Scenario, mut assessor: Assessor, mut training: Option<Training>) -> Result<u64> {
     let stop = Shutdown::install()?;
     let mut guard = Guard::new(sc, a.period)?;
     let n_ess = sc.ess.len();
@@ -172,7 +189,8 @@ pub fn serve(a: GuardArgs, sc: &Scenario, mut assessor: Assessor) -> Result<u64>
     };
     let life = service::open_lifecycle(&node, a.run)?;
     let life_pub = life.publisher_builder().create().map_err(service::context("creating the lifecycle publisher"))?;
-    let ready = Lifecycle { meta: Meta::new(a.run.0, 0), kind: LIFE_READY, role: Role::Guard as u32, generation: 0, _reserved: 0 };
+    let life_sub = life.subscriber_builder().create().map_err(service::context("subscribing to the lifecycle"))?;
+    let ready = Lifecycle::new(a.run.0, 0, LIFE_READY, Role::Guard, 0);
     life_pub.send_copy(ready).map_err(service::context("announcing readiness"))?;
 
     let (agent_ns, solver_ns) = (a.agent_deadline.as_nanos() as u64, a.solver_deadline.as_nanos() as u64);
@@ -182,13 +200,25 @@ pub fn serve(a: GuardArgs, sc: &Scenario, mut assessor: Assessor) -> Result<u64>
     let tick = (agent_ns / 4).clamp(TICK_MIN_NS, MAX_BLOCK.as_nanos() as u64);
     let mut newest_generation = 0;
     let mut t = 0;
+    let step0 = training.as_ref().map_or(0, |tr| tr.first_episode * tr.hours);
     loop {
-        let Some(st) = inbox.until(Some(now_ns() + tick), &stop, || state_for(&state_sub, a.run, t))? else {
+        let Some(st) = inbox.until(Some(now_ns() + tick), &stop, || {
+            if let Some(tr) = &training {
+                serve_checkpoints(&life_sub, &life_pub, a.run, tr, &assessor)?;
+            }
+            state_for(&state_sub, a.run, t)
+        })?
+        else {
             if stop.requested() {
                 break;
             }
             continue;
         };
+        if let (Some(tr), Assessor::Learning(l)) = (&training, &mut assessor) {
+            if t % tr.hours == 0 {
+                l.begin_episode(tr.first_episode + t / tr.hours);
+            }
+        }
         guard.verify(&st.obs).with_context(|| format!("step {t}"))?;
         let state_sent = st.header.meta.sent_ns;
         let agent_deadline = state_sent + agent_ns;
@@ -200,7 +230,13 @@ pub fn serve(a: GuardArgs, sc: &Scenario, mut assessor: Assessor) -> Result<u64>
         solver.step = t;
         solver.deadline_ns = state_sent + solver_ns;
         solver.trace = trace;
-        let d = assessor.decide(&mut guard, p.as_deref(), &mut solver);
+        let (reason, flagged) = p.as_deref().map_or((Reason::AgentLate, 0), |p| assessor.judge(&mut guard, p));
+        let d = guard.decide_with(p.as_deref(), reason, &mut solver);
+        if let Some(tr) = &mut training {
+            if tr.frozen_at_step.is_none() && matches!(assessor, Assessor::Network { .. }) {
+                tr.frozen_at_step = Some(step0 + t);
+            }
+        }
         trace = solver.trace;
         let header = CommandHeader {
             meta: Meta::new(a.run.0, t),
@@ -209,13 +245,37 @@ pub fn serve(a: GuardArgs, sc: &Scenario, mut assessor: Assessor) -> Result<u64>
             source: d.source as u8,
             reason: d.reason as u8,
             hold_reason: d.hold_reason as u8,
-            _reserved: [0; 5],
+            _reserved: 0,
+            flagged: flagged as u32,
             trace,
         };
         service::send(&command_pub, header, &[&d.p_ess_mw])?;
         sim.ring()?;
         guard.commit(&d.p_ess_mw).with_context(|| format!("stepping the replica at step {t}"))?;
         t += 1;
+        if let Some(tr) = &training {
+            if t % tr.hours == 0 {
+                let (rmse, frozen) = assessor.security_state();
+                let mut m = Lifecycle::new(a.run.0, t - 1, LIFE_EPISODE, Role::Guard, (tr.first_episode + t / tr.hours) as u32);
+                m.value = [rmse.unwrap_or(f64::NAN), f64::from(u8::from(frozen))];
+                life_pub.send_copy(m).map_err(service::context("reporting the episode"))?;
+                guard = Guard::new(sc, a.period)?;
+            }
+        }
     }
     Ok(t)
 }
+
+/// Answers the launcher's checkpoint requests with the assessor's part.
+fn serve_checkpoints(life_sub: &LifeSub, life_pub: &LifePub, run: RunId, tr: &Training, assessor: &Assessor) -> Result<(), Error> {
+    while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
+        if m.meta.is_for(run.0) && m.kind == LIFE_CHECKPOINT {
+            crate::learning::save_assessor(assessor, tr.frozen_at_step, &tr.dir.join("checkpoint.tmp")).map_err(|e| Error(format!("writing the guard's checkpoint: {e:#}")))?;
+            life_pub.send_copy(Lifecycle::new(run.0, m.meta.step, LIFE_CHECKPOINTED, Role::Guard, m.generation)).map_err(service::context("answering the checkpoint request"))?;
+        }
+    }
+    Ok(())
+}
+
+type LifeSub = iceoryx2::port::subscriber::Subscriber<Ipc, Lifecycle, ()>;
+type LifePub = iceoryx2::port::publisher::Publisher<Ipc, Lifecycle, ()>;

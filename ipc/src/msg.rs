@@ -2,18 +2,18 @@
 //! the slice layout of each is written on its header. Enumerations travel as plain integers
 //! (a bad discriminant read from shared memory must be an error, not undefined behaviour).
 //!
-//! The type names carry the protocol version (`sa2co.v1.*`), so an old and a new build cannot
+//! The type names carry the protocol version (`sa2co.v2.*`), so an old and a new build cannot
 //! open each other's services; [`Meta::protocol`] repeats it for outside implementations.
 
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped, together with the `sa2co.vN` type names, on any change of a header or slice layout.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// What every message starts with.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("sa2co.v1.Meta")]
+#[type_name("sa2co.v2.Meta")]
 pub struct Meta {
     pub protocol: u32,
     pub sender_pid: u32,
@@ -41,7 +41,7 @@ impl Meta {
 /// Each process copies the trace it received and fills its own fields.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("sa2co.v1.Trace")]
+#[type_name("sa2co.v2.Trace")]
 pub struct Trace {
     pub state_sent_ns: u64,
     pub agent_recv_ns: u64,
@@ -153,7 +153,7 @@ impl Reason {
 /// needs no layout to stay inside them.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("sa2co.v1.StateHeader")]
+#[type_name("sa2co.v2.StateHeader")]
 pub struct StateHeader {
     pub meta: Meta,
     /// Hour index within the period.
@@ -171,7 +171,7 @@ pub struct StateHeader {
 /// An agent's ESS powers for one step. Slice: `[P_ESS (n_ess)]`, MW, + = charging.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("sa2co.v1.ProposalHeader")]
+#[type_name("sa2co.v2.ProposalHeader")]
 pub struct ProposalHeader {
     pub meta: Meta,
     /// Which agent process: 0 for the first, +1 per swap.
@@ -188,7 +188,7 @@ pub const NO_GENERATION: u32 = u32::MAX;
 /// The command to execute, from the guard. Slice: `[P_ESS (n_ess)]`, MW.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("sa2co.v1.CommandHeader")]
+#[type_name("sa2co.v2.CommandHeader")]
 pub struct CommandHeader {
     pub meta: Meta,
     /// [`ASSESSED`] when the guard assessed this command (the agent's by its assessor, the
@@ -202,31 +202,37 @@ pub struct CommandHeader {
     pub reason: u8,
     /// [`Reason`]: for a hold command, why the optimiser's answer was not executed.
     pub hold_reason: u8,
-    pub _reserved: [u8; 5],
+    pub _reserved: u8,
+    /// Buses the assessor found (or, with the network, predicted) outside the limits for the
+    /// agent's proposal: δ's count in the training reward (every bus for an inadmissible proposal).
+    pub flagged: u32,
     pub trace: Trace,
 }
 
 /// For learning agents, after each step. Slice: `[obs (n_obs) | action (n_ess) | next obs (n_obs)]`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("sa2co.v1.TransitionHeader")]
+#[type_name("sa2co.v2.TransitionHeader")]
 pub struct TransitionHeader {
     pub meta: Meta,
-    /// Eq. 14.
+    /// Eq. 14 with δ counting the buses flagged for the agent's proposal ([`CommandHeader::flagged`]),
+    /// not those of the executed command: what a guarded learner must be taught.
     pub reward: f64,
     pub cost_gbp: f64,
     pub n_obs: u32,
     pub n_ess: u32,
-    /// 1 on the run's last step.
+    /// 1 on the last step of an episode (the end of the period).
     pub done: u32,
     /// [`Source`] of the executed action.
     pub source: u32,
+    pub flagged: u32,
+    pub _reserved: u32,
 }
 
 /// What one executed step did, from the simulator. Slice: `[P_ESS executed (n_ess) | SoE after (n_ess)]`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("sa2co.v1.TelemetryHeader")]
+#[type_name("sa2co.v2.TelemetryHeader")]
 pub struct TelemetryHeader {
     pub meta: Meta,
     pub hour: u64,
@@ -245,6 +251,8 @@ pub struct TelemetryHeader {
     pub _reserved: u8,
     /// 1 on the run's last step.
     pub done: u32,
+    /// As in the executed [`CommandHeader`].
+    pub flagged: u32,
     /// Messages on the command topic the simulator refused while waiting for this step's
     /// (not marked assessed, another run, another step or the wrong length).
     pub refused: u32,
@@ -261,7 +269,7 @@ pub const OBJECTIVE_PROJECT: u32 = 1;
 /// (generation − load) by internal bus index, ESS excluded, MW and Mvar.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("sa2co.v1.SolveRequestHeader")]
+#[type_name("sa2co.v2.SolveRequestHeader")]
 pub struct SolveRequestHeader {
     pub meta: Meta,
     /// Price at the ESS buses and grid price, £/MWh.
@@ -286,7 +294,7 @@ pub const SOLVE_FAILED: u32 = 3;
 /// Solver → guard. Slice: `[P_ESS (n_ess)]`, MW.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("sa2co.v1.SolveResponseHeader")]
+#[type_name("sa2co.v2.SolveResponseHeader")]
 pub struct SolveResponseHeader {
     pub meta: Meta,
     pub status: u32,
@@ -300,11 +308,22 @@ pub struct SolveResponseHeader {
 pub const LIFE_READY: u32 = 0;
 /// From the launcher to the simulator: every process is ready, begin.
 pub const LIFE_START: u32 = 1;
+/// Training, launcher → agent and guard: write your part of the checkpoint after `episode`
+/// episodes (in [`Lifecycle::generation`]), whose last step is `meta.step`, into the run folder's
+/// `checkpoint.tmp/`.
+pub const LIFE_CHECKPOINT: u32 = 2;
+/// Training, agent or guard → launcher: my part of the checkpoint is written.
+pub const LIFE_CHECKPOINTED: u32 = 3;
+/// Training, launcher → simulator: the checkpoint is in place, go on with the next episode.
+pub const LIFE_CONTINUE: u32 = 4;
+/// Training, agent or guard → launcher, after each episode (number in `generation`, from 1):
+/// the agent's `[α, critic loss]`, the guard's `[security RMSE (NaN before it trains), frozen 0/1]`.
+pub const LIFE_EPISODE: u32 = 5;
 
-/// Start-up and shut-down handshakes (a fixed-size payload, no slice).
+/// Start-up, checkpoint and shut-down handshakes (a fixed-size payload, no slice).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("sa2co.v1.Lifecycle")]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("sa2co.v2.Lifecycle")]
 pub struct Lifecycle {
     pub meta: Meta,
     pub kind: u32,
@@ -312,12 +331,19 @@ pub struct Lifecycle {
     pub role: u32,
     pub generation: u32,
     pub _reserved: u32,
+    pub value: [f64; 2],
+}
+
+impl Lifecycle {
+    pub fn new(run_id: u64, step: u64, kind: u32, role: crate::Role, generation: u32) -> Self {
+        Lifecycle { meta: Meta::new(run_id, step), kind, role: role as u32, generation, _reserved: 0, value: [0.0; 2] }
+    }
 }
 
 /// A short UTF-8 string in a fixed buffer.
 #[repr(C)]
 #[derive(Clone, Copy, PartialEq, Eq, ZeroCopySend)]
-#[type_name("sa2co.v1.Text")]
+#[type_name("sa2co.v2.Text")]
 pub struct Text {
     pub len: u32,
     pub bytes: [u8; Text::CAPACITY],
@@ -359,7 +385,7 @@ impl std::fmt::Debug for Text {
 /// `sa2co swap` → launcher: replace the agent with a policy name or an agent binary's path.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("sa2co.v1.SwapRequest")]
+#[type_name("sa2co.v2.SwapRequest")]
 pub struct SwapRequest {
     pub meta: Meta,
     pub agent: Text,
@@ -368,7 +394,7 @@ pub struct SwapRequest {
 /// Launcher → `sa2co swap`: the outcome.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("sa2co.v1.SwapResponse")]
+#[type_name("sa2co.v2.SwapResponse")]
 pub struct SwapResponse {
     pub meta: Meta,
     /// 1 when the new agent is running and the old one was told to stop.

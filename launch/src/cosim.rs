@@ -6,6 +6,7 @@
 //! serves swap requests, and stops the processes in order: the simulator first, so no step is
 //! half done.
 
+pub mod learn;
 mod procs;
 mod summary;
 
@@ -209,7 +210,8 @@ struct Held {
     _topics: (service::TopicFactory<StateHeader>, service::TopicFactory<ProposalHeader>, service::TopicFactory<CommandHeader>, service::TopicFactory<TransitionHeader>),
     telemetry: service::TopicFactory<TelemetryHeader>,
     sim_wake: service::EventFactory,
-    _other_wakes: Vec<service::EventFactory>,
+    /// Agent, guard and solver, in that order.
+    other_wakes: Vec<service::EventFactory>,
     lifecycle: service::LifecycleFactory,
     _solve: service::SolveFactory,
     swap: service::SwapFactory,
@@ -226,7 +228,7 @@ impl Held {
             ),
             telemetry: open_topic::<topic::Telemetry>(node, run)?,
             sim_wake: service::open_wake(node, run, Role::Sim)?,
-            _other_wakes: [Role::Agent, Role::Guard, Role::Solver].into_iter().map(|r| service::open_wake(node, run, r)).collect::<Result<_, _>>()?,
+            other_wakes: [Role::Agent, Role::Guard, Role::Solver].into_iter().map(|r| service::open_wake(node, run, r)).collect::<Result<_, _>>()?,
             lifecycle: service::open_lifecycle(node, run)?,
             _solve: service::open_solve(node, run)?,
             swap: service::open_swap(node, run)?,
@@ -275,10 +277,8 @@ struct Outcome {
     interrupted: bool,
 }
 
-/// Starts the processes, runs the period, stops them; returns what the simulator reported.
-fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, stop_flag: &AtomicBool) -> Result<Outcome> {
-    let (agent_deadline_us, solver_deadline_us) = deadlines(a)?;
-    let run = RunId::fresh();
+/// A fresh run's launcher node, after cleaning up what runs that died left behind.
+fn launcher_node(run: RunId) -> Result<Node<Ipc>> {
     let dead = service::dead_nodes()?;
     let node = service::node(Role::Launcher, run)?;
     // Creating the node has cleaned up after the dead ones already, unless iceoryx2 is configured not to.
@@ -287,6 +287,53 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
         let failed = if failed > 0 { format!(" ({failed} could not be removed)") } else { String::new() };
         eprintln!("sa2co: removed the stale iceoryx2 resources of {dead} processes that did not end cleanly{failed}");
     }
+    Ok(node)
+}
+
+type LifeSub = iceoryx2::port::subscriber::Subscriber<Ipc, Lifecycle, ()>;
+type LifePub = iceoryx2::port::publisher::Publisher<Ipc, Lifecycle, ()>;
+type TelemetrySub = iceoryx2::port::subscriber::Subscriber<Ipc, [f64], TelemetryHeader>;
+
+/// Waits until each of the four processes says it is ready.
+fn wait_ready(life_sub: &LifeSub, procs: &mut Procs, run: RunId) -> Result<()> {
+    let t0 = Instant::now();
+    let mut ready: Vec<Role> = Vec::new();
+    while ready.len() < 4 {
+        while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
+            if m.meta.is_for(run.0) && m.kind == LIFE_READY {
+                ready.extend(Role::from_u32(m.role).filter(|r| !ready.contains(r)));
+            }
+        }
+        for p in &mut procs.0 {
+            if let Some(s) = p.child.try_wait()? {
+                bail!("{} exited while starting: {}", p.label(), describe(s));
+            }
+        }
+        if t0.elapsed() > READY_TIMEOUT {
+            let missing: Vec<&str> = [Role::Sim, Role::Solver, Role::Guard, Role::Agent].into_iter().filter(|r| !ready.contains(r)).map(Role::name).collect();
+            bail!("not ready after {READY_TIMEOUT:?}: {}", missing.join(", "));
+        }
+        std::thread::sleep(POLL);
+    }
+    Ok(())
+}
+
+/// Tells the simulator to begin.
+fn start(telemetry: &TelemetrySub, life_pub: &LifePub, sim_bell: &Doorbell, run: RunId) -> Result<()> {
+    // Connect to the simulator's telemetry publisher before it sends anything: once a publisher
+    // is gone, its samples reach only the subscribers that had connected to it, and a short
+    // lockstep run can start and end between two polls of a loaded launcher.
+    telemetry.update_connections().map_err(service::context("connecting to the simulator's telemetry"))?;
+    life_pub.send_copy(Lifecycle::new(run.0, 0, LIFE_START, Role::Launcher, 0)).map_err(service::context("sending start"))?;
+    sim_bell.ring()?;
+    Ok(())
+}
+
+/// Starts the processes, runs the period, stops them; returns what the simulator reported.
+fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, stop_flag: &AtomicBool) -> Result<Outcome> {
+    let (agent_deadline_us, solver_deadline_us) = deadlines(a)?;
+    let run = RunId::fresh();
+    let node = launcher_node(run)?;
     let held = Held::open(&node, run)?;
     let telemetry = held.telemetry.subscriber_builder().create().map_err(service::context("subscribing to telemetry"))?;
     let life_sub = held.lifecycle.subscriber_builder().create().map_err(service::context("subscribing to the lifecycle"))?;
@@ -326,33 +373,9 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
     let pids: Vec<String> = procs.0.iter().map(|p| format!("{}={}", p.role.name(), p.pid())).collect();
     eprintln!("sa2co run {run}: {}", pids.join(" "));
 
-    // Ready from each process, then start.
     let t0 = Instant::now();
-    let mut ready: Vec<Role> = Vec::new();
-    while ready.len() < 4 {
-        while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
-            if m.meta.is_for(run.0) && m.kind == LIFE_READY {
-                ready.extend(Role::from_u32(m.role).filter(|r| !ready.contains(r)));
-            }
-        }
-        for p in &mut procs.0 {
-            if let Some(s) = p.child.try_wait()? {
-                bail!("{} exited while starting: {}", p.label(), describe(s));
-            }
-        }
-        if t0.elapsed() > READY_TIMEOUT {
-            let missing: Vec<&str> = [Role::Sim, Role::Solver, Role::Guard, Role::Agent].into_iter().filter(|r| !ready.contains(r)).map(Role::name).collect();
-            bail!("not ready after {READY_TIMEOUT:?}: {}", missing.join(", "));
-        }
-        std::thread::sleep(POLL);
-    }
-    // Connect to the simulator's telemetry publisher before it sends anything: once a publisher
-    // is gone, its samples reach only the subscribers that had connected to it, and a short
-    // lockstep run can start and end between two polls of a loaded launcher.
-    telemetry.update_connections().map_err(service::context("connecting to the simulator's telemetry"))?;
-    let start = Lifecycle { meta: Meta::new(run.0, 0), kind: LIFE_START, role: Role::Launcher as u32, generation: 0, _reserved: 0 };
-    life_pub.send_copy(start).map_err(service::context("sending start"))?;
-    sim_bell.ring()?;
+    wait_ready(&life_sub, &mut procs, run)?;
+    start(&telemetry, &life_pub, &sim_bell, run)?;
     eprintln!("sa2co run {run}: all four ready after {:.1} s; started", t0.elapsed().as_secs_f64());
 
     let bar = indicatif::ProgressBar::new(planned as u64);

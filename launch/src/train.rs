@@ -1,9 +1,10 @@
-//! `sa2co train`: in-process training with a progress bar and a run folder.
+//! `sa2co train`: training in one process or through the four (`--cosim`), with a progress bar and a run folder.
 
+use crate::cosim;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use sa2co_agent::sac::SacConfig;
-use sa2co_agent::train::{Algo, TrainConfig, Trainer};
+use sa2co_agent::train::{Algo, EpisodeMetrics, TrainConfig, Trainer};
 use sa2co_guard::security::SecurityConfig;
 use sa2co_sim::Scenario;
 use std::ops::ControlFlow;
@@ -44,13 +45,13 @@ pub struct TrainArgs {
     /// cpu, or cuda (the first GPU libtorch sees) for SAC's networks.
     #[arg(long, default_value = "cpu")]
     device: String,
-    /// Run the four processes instead of function calls (see `sa2co run`).
+    /// Train through the four processes (sim, agent, guard, solver over iceoryx2, as `sa2co run`
+    /// runs them) instead of function calls; the same run folder, the same results.
     #[arg(long)]
     cosim: bool,
 }
 
 pub fn train(a: TrainArgs) -> Result<()> {
-    anyhow::ensure!(!a.cosim, "--cosim training is not available yet: train in-process (the default) and run the policy with `sa2co run --agent DIR`");
     let device = match a.device.as_str() {
         "cpu" => tch::Device::Cpu,
         "cuda" if tch::Cuda::is_available() => tch::Device::Cuda(0),
@@ -58,11 +59,13 @@ pub fn train(a: TrainArgs) -> Result<()> {
         d => anyhow::bail!("--device {d}: expected cpu or cuda"),
     };
     anyhow::ensure!(a.episodes > 0 && a.checkpoint_every > 0, "--episodes and --checkpoint-every must be positive");
+    anyhow::ensure!(!a.cosim || a.algo != Algo::Sac, "--cosim trains the guarded algorithms (sa2co, acpf-sac); plain SAC has no guard to run as a process");
+    anyhow::ensure!(!a.cosim || device == tch::Device::Cpu, "--cosim trains on the CPU");
     tch::set_num_threads(a.threads);
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let algo_name = serde_json::to_value(a.algo)?.as_str().unwrap_or("algo").to_owned();
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}-s{}", sc.name, algo_name, a.seed)));
-    let cfg = TrainConfig {
+    let mut cfg = TrainConfig {
         scenario: a.scenario.clone(),
         algo: a.algo,
         episodes: a.episodes,
@@ -71,17 +74,17 @@ pub fn train(a: TrainArgs) -> Result<()> {
         sac: SacConfig { hidden: a.hidden, warmup: a.warmup, ..SacConfig::default() },
         security: SecurityConfig::default(),
     };
-    let mut t = Trainer::new(&sc, cfg, &out, a.resume, device)?;
     if a.resume {
-        t.cfg.episodes = a.episodes;
+        // The run's own settings; only the number of episodes may grow.
+        cfg = TrainConfig { episodes: a.episodes, ..TrainConfig::load(&out)? };
     }
     let bar = ProgressBar::new(a.episodes as u64);
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} ep  {msg}  [{elapsed_precise} < {eta_precise}]")?);
-    bar.set_position(t.episodes_done() as u64);
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).context("installing the Ctrl-C handler")?;
-    t.run(|m| {
+    let on_episode = |m: &EpisodeMetrics| {
+        bar.set_position(m.episode as u64);
         bar.set_message(format!(
             "reward {:.1}  cost {:.1} £/day  override {:.1}%  unsafe exec {}  guard {}  {:.0} steps/s",
             m.reward,
@@ -95,14 +98,20 @@ pub fn train(a: TrainArgs) -> Result<()> {
             },
             m.steps_per_s
         ));
-        bar.inc(1);
         if stop.load(Ordering::SeqCst) {
             bar.println("Ctrl-C: checkpointed after this episode; continue with --resume");
             ControlFlow::Break(())
         } else {
             ControlFlow::Continue(())
         }
-    })?;
+    };
+    if a.cosim {
+        cosim::learn::train(&cfg, &sc, &out, a.resume, on_episode)?;
+    } else {
+        let mut t = Trainer::new(&sc, cfg, &out, a.resume, device)?;
+        bar.set_position(t.episodes_done() as u64);
+        t.run(on_episode)?;
+    }
     bar.finish();
     println!("run folder: {} (metrics.csv, policy/, security/, checkpoint/)", out.display());
     Ok(())

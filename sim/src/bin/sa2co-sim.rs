@@ -3,6 +3,10 @@
 //! Owns the [`Env`]. Each step it publishes the state, waits for the guard's command, executes it
 //! only when it is marked assessed and is for this run and step, then publishes the transition
 //! and the step's telemetry. Lockstep by default; `--realtime-ms P` starts step t at t·P.
+//!
+//! Training (`sa2co train --cosim`) runs the period `--episodes` times over, resetting the grid
+//! between episodes, and after every episode numbered a multiple of `--pause-every` waits for the
+//! launcher's go-ahead while the agent and guard write a checkpoint.
 
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, open_topic, Ipc, Role, RunId};
@@ -15,7 +19,7 @@ use std::process::ExitCode;
 
 type Res<T> = Result<T, String>;
 
-const USAGE: &str = "usage: sa2co-sim --run HEX --scenario FILE [--period train|test] [--steps N] [--realtime-ms P] [--command-timeout-ms T] [--spin]";
+const USAGE: &str = "usage: sa2co-sim --run HEX --scenario FILE [--period train|test] [--steps N] [--realtime-ms P] [--command-timeout-ms T] [--spin] [--episodes N --first-episode E --pause-every K]";
 
 struct Args {
     run: RunId,
@@ -28,13 +32,29 @@ struct Args {
     /// How long to wait for the guard's command before giving up on the run.
     command_timeout_ms: u64,
     spin: bool,
+    /// Times the period runs (training); episodes are numbered from `first_episode` + 1.
+    episodes: u64,
+    first_episode: u64,
+    /// 0 = never pause.
+    pause_every: u64,
 }
 
 /// By hand: this crate's library takes no command-line dependency for one small binary.
 fn parse_args() -> Res<Args> {
     let mut it = std::env::args().skip(1);
     let (mut run, mut scenario) = (None, None);
-    let mut a = Args { run: RunId(0), scenario: PathBuf::new(), period: PeriodName::Test, steps: 0, realtime_ms: 0, command_timeout_ms: 10_000, spin: false };
+    let mut a = Args {
+        run: RunId(0),
+        scenario: PathBuf::new(),
+        period: PeriodName::Test,
+        steps: 0,
+        realtime_ms: 0,
+        command_timeout_ms: 10_000,
+        spin: false,
+        episodes: 1,
+        first_episode: 0,
+        pause_every: 0,
+    };
     while let Some(flag) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value; {USAGE}"));
         let number = |v: String| v.parse::<u64>().map_err(|_| format!("{flag} {v}: not a whole number"));
@@ -46,11 +66,17 @@ fn parse_args() -> Res<Args> {
             "--realtime-ms" => a.realtime_ms = number(value()?)?,
             "--command-timeout-ms" => a.command_timeout_ms = number(value()?)?,
             "--spin" => a.spin = true,
+            "--episodes" => a.episodes = number(value()?)?,
+            "--first-episode" => a.first_episode = number(value()?)?,
+            "--pause-every" => a.pause_every = number(value()?)?,
             _ => return Err(format!("unknown argument '{flag}'; {USAGE}")),
         }
     }
     a.run = run.ok_or_else(|| format!("--run is required; {USAGE}"))?;
     a.scenario = scenario.ok_or_else(|| format!("--scenario is required; {USAGE}"))?;
+    if a.episodes == 0 || (a.episodes > 1 && a.steps != 0) {
+        return Err(format!("--episodes must be at least 1, and several episodes run whole periods (no --steps); {USAGE}"));
+    }
     Ok(a)
 }
 
@@ -92,10 +118,11 @@ fn run(a: Args) -> Res<()> {
     let stop = Shutdown::install().map_err(|e| e.to_string())?;
     let sc = Scenario::load(&a.scenario).map_err(|e| format!("loading scenario {}: {e}", a.scenario.display()))?;
     let mut env = Env::new(&sc, a.period).map_err(|e| e.to_string())?;
-    let steps = if a.steps == 0 { env.hours() } else { a.steps };
-    if steps > env.hours() {
-        return Err(format!("--steps {steps}: the {} period of {} has {} hours", a.period, sc.name, env.hours()));
+    let hours = if a.steps == 0 { env.hours() } else { a.steps };
+    if hours > env.hours() {
+        return Err(format!("--steps {hours}: the {} period of {} has {} hours", a.period, sc.name, env.hours()));
     }
+    let steps = hours * a.episodes as usize;
     let layout = env.layout();
     let (n_obs, n_ess) = (layout.len(), layout.n_ess);
     let e = |x: service::Error| x.to_string();
@@ -110,19 +137,21 @@ fn run(a: Args) -> Res<()> {
     let life = service::open_lifecycle(&node, a.run).map_err(e)?;
     let life_pub = life.publisher_builder().create().map_err(|x| format!("creating the lifecycle publisher: {x:?}"))?;
     let life_sub = life.subscriber_builder().create().map_err(|x| format!("subscribing to the lifecycle: {x:?}"))?;
-    let ready = Lifecycle { meta: Meta::new(a.run.0, 0), kind: LIFE_READY, role: Role::Sim as u32, generation: 0, _reserved: 0 };
+    let ready = Lifecycle::new(a.run.0, 0, LIFE_READY, Role::Sim, 0);
     life_pub.send_copy(ready).map_err(|x| format!("announcing readiness: {x:?}"))?;
-    let start = inbox
-        .until(None, &stop, || {
-            while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
-                if m.meta.is_for(a.run.0) && m.kind == LIFE_START {
-                    return Ok(Some(()));
+    let launcher_says = |kind: u32| {
+        inbox
+            .until(None, &stop, || {
+                while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
+                    if m.meta.is_for(a.run.0) && m.kind == kind {
+                        return Ok(Some(()));
+                    }
                 }
-            }
-            Ok(None)
-        })
-        .map_err(e)?;
-    if start.is_none() {
+                Ok(None)
+            })
+            .map_err(e)
+    };
+    if launcher_says(LIFE_START)?.is_none() {
         return Ok(());
     }
 
@@ -161,8 +190,18 @@ fn run(a: Args) -> Res<()> {
         env.observe(&mut next);
         let done = u32::from(t + 1 == steps as u64);
         let source = cmd.header.source;
-        let th =
-            TransitionHeader { meta: Meta::new(a.run.0, t), reward: r.reward, cost_gbp: r.cost_gbp, n_obs: n_obs as u32, n_ess: n_ess as u32, done, source: u32::from(source) };
+        let flagged = cmd.header.flagged;
+        let th = TransitionHeader {
+            meta: Meta::new(a.run.0, t),
+            reward: env.reward(r.hour, r.cost_gbp, flagged as usize),
+            cost_gbp: r.cost_gbp,
+            n_obs: n_obs as u32,
+            n_ess: n_ess as u32,
+            done: u32::from(r.hour + 1 == hours),
+            source: u32::from(source),
+            flagged,
+            _reserved: 0,
+        };
         service::send(&transition_pub, th, &[&obs, &cmd.p, &next]).map_err(e)?;
         let trace = Trace { command_sent_ns: cmd.header.meta.sent_ns, sim_recv_ns: cmd.recv_ns, ..cmd.header.trace };
         let tel = TelemetryHeader {
@@ -180,11 +219,20 @@ fn run(a: Args) -> Res<()> {
             hold_reason: cmd.header.hold_reason,
             _reserved: 0,
             done,
+            flagged,
             refused,
             trace,
         };
         service::send(&telemetry_pub, tel, &[&cmd.p, env.soe()]).map_err(e)?;
         std::mem::swap(&mut obs, &mut next);
+        if r.hour + 1 == hours && done == 0 {
+            let episode = a.first_episode + (t + 1) / hours as u64;
+            if a.pause_every > 0 && episode % a.pause_every == 0 && launcher_says(LIFE_CONTINUE)?.is_none() {
+                return Ok(());
+            }
+            env.reset().map_err(|x| x.to_string())?;
+            env.observe(&mut obs);
+        }
     }
     Ok(())
 }

@@ -60,7 +60,7 @@ fn main() -> Result<()> {
     let guard = Doorbell::new(&service::open_wake(&node, a.run, Role::Guard)?, a.spin)?;
     let life = service::open_lifecycle(&node, a.run)?;
     let life_pub = life.publisher_builder().create().map_err(service::context("creating the lifecycle publisher"))?;
-    let ready = Lifecycle { meta: Meta::new(a.run.0, 0), kind: LIFE_READY, role: Role::Solver as u32, generation: 0, _reserved: 0 };
+    let ready = Lifecycle::new(a.run.0, 0, LIFE_READY, Role::Solver, 0);
     life_pub.send_copy(ready).map_err(service::context("announcing readiness"))?;
 
     while let Some(req) = inbox.until(None, &stop, || server.receive().map_err(service::context("receiving a request")))? {

@@ -1,0 +1,116 @@
+//! SA2CO's assessor while it trains, and the assessor's part of a training checkpoint. The
+//! in-process trainer (`sa2co_agent::train`) and the guard process of `sa2co train --cosim` both
+//! use these, so both train the same network the same way.
+
+use crate::assess::Guard;
+use crate::chain::Assessor;
+use crate::security::{SecurityConfig, SecurityTrainer};
+use crate::security_net::SecurityNet;
+use anyhow::{Context, Result};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use sa2co_ipc::Reason;
+use sa2co_sim::atomic;
+use sa2co_sim::powerflow::Injections;
+use sa2co_sim::Scenario;
+use std::path::{Path, PathBuf};
+
+/// In a run folder: where the network freezes.
+pub const SECURITY: &str = "security";
+/// In a checkpoint: the trainer's state, and where the assessor stands.
+pub const CK_SECURITY: &str = "security_state.safetensors";
+pub const CK_GUARD: &str = "guard.json";
+
+/// SA2CO's assessor while it trains (Algorithm 1 lines 8–13): the exact power flow judges each
+/// proposal and its voltages teach the security network; once the network is good enough
+/// ([`SecurityTrainer::converged`], checked every [`FREEZE_CHECK_STEPS`] steps) it is frozen into
+/// `dir` and judges from then on.
+pub struct Learning {
+    trainer: SecurityTrainer,
+    dir: PathBuf,
+    seed: u64,
+    rng: ChaCha8Rng,
+    inj: Injections,
+    /// Steps judged so far.
+    pub steps: u64,
+    /// Set once, when the network freezes; [`Assessor::judge`] then turns into [`Assessor::Network`].
+    frozen: Option<SecurityNet>,
+}
+
+/// The held-out check is a pass over thousands of samples: every 4 simulated days is enough.
+pub const FREEZE_CHECK_STEPS: u64 = 96;
+
+/// Where a learning assessor stands, kept in its checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LearningProgress {
+    pub steps: u64,
+    pub frozen_at_step: Option<u64>,
+}
+
+impl Learning {
+    /// A fresh network for the scenario's high-risk buses; its weights come from libtorch's
+    /// generator, seeded here from `seed` alone, so it is the same whatever runs beside it.
+    pub fn new(sc: &Scenario, cfg: SecurityConfig, dir: &Path, seed: u64) -> anyhow::Result<Self> {
+        let risk = crate::risk::high_risk_buses(sc)?;
+        let risk_id = risk.iter().map(|&i| sc.network.buses[i].id).collect();
+        tch::manual_seed(seed.wrapping_mul(7_919) as i64);
+        let trainer = SecurityTrainer::new(sc.network.n_bus(), risk, risk_id, cfg);
+        Ok(Learning { trainer, dir: dir.to_owned(), seed, rng: ChaCha8Rng::seed_from_u64(seed), inj: Injections { p_mw: Vec::new(), q_mvar: Vec::new() }, steps: 0, frozen: None })
+    }
+
+    /// Reseeds the minibatch sampler from (seed, episode), so a resumed run repeats an uninterrupted one.
+    pub fn begin_episode(&mut self, episode: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(self.seed.wrapping_mul(2_000_003).wrapping_add(episode));
+    }
+
+    pub fn running_rmse(&self) -> Option<f64> {
+        self.trainer.running_rmse()
+    }
+
+    /// Exact assessment and, when the power flow has voltages to teach, one training step.
+    pub(crate) fn judge(&mut self, guard: &mut Guard, p: &[f64]) -> (Reason, usize) {
+        let at = self.steps;
+        self.steps += 1;
+        let (verdict, bad) = guard.check_counted(p);
+        if matches!(verdict, Reason::Safe | Reason::VoltageLimits) {
+            guard.env().injections_into(p, &mut self.inj);
+            self.trainer.observe(&self.inj, &guard.env().solution().vm_pu);
+            self.trainer.train_step(&mut self.rng);
+            if at % FREEZE_CHECK_STEPS == 0 && self.trainer.converged() {
+                let limits = guard.env().scenario().limits;
+                self.frozen = Some(self.trainer.save_frozen(&self.dir, &limits).expect("writing the frozen security network"));
+            }
+        }
+        (verdict, bad)
+    }
+
+    pub(crate) fn take_frozen(&mut self) -> Option<SecurityNet> {
+        self.frozen.take()
+    }
+}
+
+/// The assessor's part of a checkpoint: where a learning assessor stands and its trainer's state.
+pub fn save_assessor(a: &Assessor, frozen_at_step: Option<u64>, ck: &Path) -> Result<()> {
+    let steps = match a {
+        Assessor::Learning(l) => {
+            l.trainer.save_state(&ck.join(CK_SECURITY))?;
+            l.steps
+        }
+        _ => 0,
+    };
+    atomic::write_bytes(&ck.join(CK_GUARD), serde_json::to_string_pretty(&LearningProgress { steps, frozen_at_step })?.as_bytes())?;
+    Ok(())
+}
+
+/// Restores what [`save_assessor`] wrote; a network frozen before the checkpoint is loaded from `out/security/`.
+pub fn restore_assessor(a: &mut Assessor, sc: &Scenario, out: &Path, ck: &Path) -> Result<Option<u64>> {
+    let path = ck.join(CK_GUARD);
+    let p: LearningProgress = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)?;
+    if p.frozen_at_step.is_some() {
+        *a = Assessor::load(Some(&out.join(SECURITY)), sc)?;
+    } else if let Assessor::Learning(l) = a {
+        l.steps = p.steps;
+        l.trainer.load_state(&ck.join(CK_SECURITY))?;
+    }
+    Ok(p.frozen_at_step)
+}
