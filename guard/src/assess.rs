@@ -80,6 +80,19 @@ impl<'a> Guard<'a> {
         &self.env
     }
 
+    /// Takes over the grid from a state published mid-run (a restarted guard): SoE and last
+    /// command from the observation, then [`verify`](Self::verify) checks the rest. The last
+    /// safe command of the guard that died is not known, so hold falls back to zero power.
+    pub fn resume(&mut self, hour: usize, obs: &[f64]) -> Result<()> {
+        self.env.resume_from(hour, obs)?;
+        self.verify(obs)
+    }
+
+    /// Loops the replica over the period as the simulator does with `--repeat`.
+    pub fn rewind(&mut self) {
+        self.env.rewind();
+    }
+
     /// Refuses to go on when the simulator's observation is not the replica's: a command assessed
     /// on another grid state would not be assessed at all.
     pub fn verify(&mut self, obs: &[f64]) -> Result<()> {

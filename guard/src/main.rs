@@ -31,6 +31,13 @@ struct Args {
     security: Option<PathBuf>,
     #[arg(long)]
     spin: bool,
+    /// Take over a run in progress from the first state received (the supervisor restarts a
+    /// guard that died this way).
+    #[arg(long)]
+    resume: bool,
+    /// The simulator loops over the period (`sa2co-sim --repeat`).
+    #[arg(long)]
+    repeat: bool,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -44,6 +51,8 @@ fn main() -> anyhow::Result<()> {
         agent_deadline: Duration::from_micros(a.agent_deadline_us),
         solver_deadline: Duration::from_micros(a.solver_deadline_us),
         spin: a.spin,
+        resume: a.resume,
+        repeat: a.repeat,
     };
     serve(args, &sc, assessor)?;
     Ok(())

@@ -11,7 +11,7 @@ use iceoryx2::prelude::*;
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, open_topic, Error, Ipc, Role, RunId, SolveFactory};
 use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown, MAX_BLOCK};
-use sa2co_ipc::{now_ns, topic, Meta, Reason, Trace};
+use sa2co_ipc::{now_ns, topic, Meta, Reason, Trace, PROTOCOL_VERSION};
 use sa2co_sim::{PeriodName, Scenario};
 use std::time::Duration;
 
@@ -24,6 +24,11 @@ pub struct GuardArgs {
     /// From the state's send time: no solver answer by then → hold.
     pub solver_deadline: Duration,
     pub spin: bool,
+    /// Started by the supervisor in place of a guard that died: take over the grid from the
+    /// first state received, whatever its step.
+    pub resume: bool,
+    /// The simulator loops over the period (`sa2co-sim --repeat`): so does the replica.
+    pub repeat: bool,
 }
 
 /// Shortest interval at which the guard looks for a state nobody has proposed for.
@@ -118,6 +123,36 @@ fn state_for(sub: &Subscriber<Ipc, [f64], StateHeader>, run: RunId, t: u64) -> R
     Ok(None)
 }
 
+/// The newest state of this run, whatever its step: where a resumed guard takes over.
+fn any_state(sub: &Subscriber<Ipc, [f64], StateHeader>, run: RunId) -> Result<Option<StateMsg>, Error> {
+    let mut newest = None;
+    while let Some(s) = sub.receive().map_err(service::context("receiving a state"))? {
+        let h = *s.user_header();
+        if h.meta.is_for(run.0) {
+            newest = Some(StateMsg { header: h, obs: s.payload()[..h.n_obs as usize].to_vec() });
+        }
+    }
+    Ok(newest)
+}
+
+/// Says on stderr why a proposal on this run's service is ignored: another run's, or another
+/// protocol version's (an outside agent built against another sa2co-ipc). The first few only.
+fn report_foreign(m: &Meta, run: RunId, t: u64) {
+    static REPORTED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    const MAX_REPORTS: usize = 5;
+    let n = REPORTED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    if n >= MAX_REPORTS {
+        return;
+    }
+    let why = if m.protocol != PROTOCOL_VERSION {
+        format!("it speaks protocol version {}, this guard {PROTOCOL_VERSION}", m.protocol)
+    } else {
+        format!("it is for run {:016x}, this is run {run}", m.run_id)
+    };
+    let more = if n + 1 == MAX_REPORTS { " (further ones are not reported)" } else { "" };
+    eprintln!("sa2co-guard: step {t}: ignored a proposal from pid {}: {why}{more}", m.sender_pid);
+}
+
 /// A proposal for step `t` sent by `deadline_ns`. One sent later is late even when it is
 /// already waiting when the guard looks (the guard is woken by proposals, not states), so
 /// whether a step falls back depends on the agent alone. During a swap two agents may answer:
@@ -132,7 +167,11 @@ fn proposal_for(
 ) -> Result<Option<(ProposalHeader, Vec<f64>, u64)>, Error> {
     while let Some(s) = sub.receive().map_err(service::context("receiving a proposal"))? {
         let h = *s.user_header();
-        if !h.meta.is_for(run.0) || h.generation < *newest_generation {
+        if !h.meta.is_for(run.0) {
+            report_foreign(&h.meta, run, t);
+            continue;
+        }
+        if h.generation < *newest_generation {
             continue;
         }
         *newest_generation = h.generation;
@@ -182,15 +221,34 @@ pub fn serve(a: GuardArgs, sc: &Scenario, mut assessor: Assessor) -> Result<u64>
     let tick = (agent_ns / 4).clamp(TICK_MIN_NS, MAX_BLOCK.as_nanos() as u64);
     let mut newest_generation = 0;
     let mut t = 0;
+    // When resuming: the step the state in hand is for, and when this guard first saw it.
+    let mut resumed: Option<(u64, u64)> = None;
     loop {
-        let Some(st) = inbox.until(Some(now_ns() + tick), &stop, || state_for(&state_sub, a.run, t))? else {
+        let first = a.resume && resumed.is_none();
+        let Some(st) = inbox.until(Some(now_ns() + tick), &stop, || if first { any_state(&state_sub, a.run) } else { state_for(&state_sub, a.run, t) })? else {
             if stop.requested() {
                 break;
             }
             continue;
         };
-        guard.verify(&st.obs).with_context(|| format!("step {t}"))?;
-        let state_sent = st.header.meta.sent_ns;
+        if first {
+            t = st.header.meta.step;
+            guard.resume(st.header.hour as usize, &st.obs).with_context(|| format!("taking over at step {t}, hour {}", st.header.hour))?;
+            eprintln!("sa2co-guard: took over the run at step {t} (hour {}); its last safe command is not known here, so a hold is zero power", st.header.hour);
+            resumed = Some((t, now_ns()));
+        } else {
+            if a.repeat && guard.env().done() {
+                guard.rewind();
+            }
+            guard.verify(&st.obs).with_context(|| format!("step {t}"))?;
+        }
+        // The state a resumed guard takes over was sent before it started: its deadlines run
+        // from when it was seen, so the step is still judged (the agent's proposal for it went
+        // to the guard that died, so it falls to the solver).
+        let state_sent = match resumed {
+            Some((step, seen)) if step == t => seen,
+            _ => st.header.meta.sent_ns,
+        };
         let agent_deadline = state_sent + agent_ns;
         let proposal = inbox.until(Some(agent_deadline), &stop, || proposal_for(&proposal_sub, a.run, t, agent_deadline, &mut newest_generation))?;
         let (generation, mut trace, p) = match proposal {

@@ -8,6 +8,7 @@
 
 mod procs;
 mod summary;
+mod supervise;
 
 use anyhow::{bail, ensure, Context, Result};
 use iceoryx2::active_request::ActiveRequest;
@@ -91,6 +92,13 @@ pub struct RunArgs {
     /// Print the per-hop latency table beside the same loop run in one process.
     #[arg(long)]
     profile: bool,
+    /// Do not restart an agent, guard or solver that dies or hangs (see `supervise`): the guard's
+    /// fallback covers a lost agent or solver, and a lost guard ends the run.
+    #[arg(long)]
+    no_restart: bool,
+    /// Loop over the period (SoE carried on) so that --steps may exceed it: the soak test.
+    #[arg(long)]
+    repeat: bool,
 }
 
 #[derive(clap::Args)]
@@ -272,6 +280,7 @@ struct Outcome {
     planned: usize,
     agent_exits: Vec<AgentExit>,
     swaps: Vec<SwapRecord>,
+    faults: Vec<supervise::Fault>,
     interrupted: bool,
 }
 
@@ -304,12 +313,16 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
         v
     };
     let mut procs = Procs::default();
+    let mut sup = supervise::Supervisor::new(!a.no_restart, run, a.spin, agent.clone(), a.cores.of(Role::Agent), solver_deadline_us, &held._topics.0, &held._topics.1)?;
     let mut sim_args = vec!["--period".to_string(), a.period.to_string(), "--steps".into(), planned.to_string()];
     if let Some(p) = a.realtime {
         sim_args.extend(["--realtime-ms".into(), p.to_string()]);
     }
+    if a.repeat {
+        sim_args.push("--repeat".into());
+    }
     procs.0.push(spawn(Role::Sim, 0, &sibling("sa2co-sim")?, &common(&sim_args), a.cores.of(Role::Sim))?);
-    procs.0.push(spawn(Role::Solver, 0, &sibling("sa2co-solver")?, &common(&[]), a.cores.of(Role::Solver))?);
+    procs.0.push(sup.spawn(Role::Solver, sibling("sa2co-solver")?, common(&[]), a.cores.of(Role::Solver))?);
     let mut guard_args = vec![
         "--period".to_string(),
         a.period.to_string(),
@@ -321,7 +334,10 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
     if let Some(dir) = guard.dir() {
         guard_args.extend(["--security".into(), dir.display().to_string()]);
     }
-    procs.0.push(spawn(Role::Guard, 0, &sibling("sa2co-guard")?, &common(&guard_args), a.cores.of(Role::Guard))?);
+    if a.repeat {
+        guard_args.push("--repeat".into());
+    }
+    procs.0.push(sup.spawn(Role::Guard, sibling("sa2co-guard")?, common(&guard_args), a.cores.of(Role::Guard))?);
     procs.0.push(agent.spawn(run, 0, a.spin, a.cores.of(Role::Agent))?);
     let pids: Vec<String> = procs.0.iter().map(|p| format!("{}={}", p.role.name(), p.pid())).collect();
     eprintln!("sa2co run {run}: {}", pids.join(" "));
@@ -332,6 +348,7 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
     while ready.len() < 4 {
         while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
             if m.meta.is_for(run.0) && m.kind == LIFE_READY {
+                Role::from_u32(m.role).into_iter().for_each(|r| sup.on_ready(r, m.generation, 0));
                 ready.extend(Role::from_u32(m.role).filter(|r| !ready.contains(r)));
             }
         }
@@ -357,7 +374,7 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
 
     let bar = indicatif::ProgressBar::new(planned as u64);
     bar.set_style(indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} steps, {per_sec} {msg}").expect("a valid template"));
-    let mut out = Outcome { run, steps: Vec::with_capacity(planned), planned, agent_exits: Vec::new(), swaps: Vec::new(), interrupted: false };
+    let mut out = Outcome { run, steps: Vec::with_capacity(planned), planned, agent_exits: Vec::new(), swaps: Vec::new(), faults: Vec::new(), interrupted: false };
     let mut generation = 0;
     let mut pending: Option<PendingSwap> = None;
     let drain = |out: &mut Outcome| -> Result<()> {
@@ -376,6 +393,9 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
         while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
             if !m.meta.is_for(run.0) {
                 continue;
+            }
+            if m.kind == LIFE_READY {
+                Role::from_u32(m.role).into_iter().for_each(|r| sup.on_ready(r, m.generation, out.steps.len()));
             }
             match (m.kind, Role::from_u32(m.role)) {
                 (LIFE_READY, Some(Role::Agent)) if pending.as_ref().is_some_and(|p| p.record.to_generation == m.generation) => {
@@ -401,6 +421,7 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
                     Ok(p) => {
                         generation += 1;
                         bar.println(format!("swap: starting {} as agent generation {generation}", agent.name()));
+                        sup.agent = agent.clone();
                         procs.0.push(p);
                         let record =
                             SwapRecord { agent: agent.name(), to_generation: generation, requested_at_step: out.steps.len(), first_step_of_new_agent: None, fallback_steps: 0 };
@@ -419,11 +440,21 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
         let mut sim_exited = false;
         let mut agent_died = false;
         let mut lost = None;
+        let mut restart = Vec::new();
+        sup.observe(&out.steps)?;
         procs.0.retain_mut(|p| {
             let Ok(Some(status)) = p.child.try_wait() else { return true };
+            let cause = sup.exited(p, status, out.steps.len());
             match p.role {
                 // It leaves with success only after its last step (or when stopped below).
                 Role::Sim if status.success() => sim_exited = true,
+                _ if cause.is_some() => {
+                    bar.println(format!("{} {} after {} steps; restarting it", p.label(), cause.as_deref().unwrap_or_default(), out.steps.len()));
+                    if p.role == Role::Agent {
+                        out.agent_exits.push(AgentExit { generation: p.generation, pid: p.pid(), status: describe(status), after_step: out.steps.len() });
+                    }
+                    restart.push(p.role);
+                }
                 Role::Agent => {
                     let what = if p.generation < generation { "was retired by the swap" } else { "the guard covers its steps" };
                     bar.println(format!("{} exited ({}) after {} steps; {what}", p.label(), describe(status), out.steps.len()));
@@ -439,6 +470,10 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
             // Its ports stay in the services until removed; enough dead agents would use up their slots.
             service::cleanup_dead_nodes(&node);
         }
+        for role in restart {
+            sup.restart(role, &mut procs, &node, &mut generation)?;
+        }
+        sup.check_hangs(&procs, out.steps.len());
         if let Some(msg) = lost {
             bar.abandon();
             bail!(msg);
@@ -461,6 +496,7 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
         respond(&p.request, run, false, generation, "the run ended before the new agent was ready");
     }
     drop(procs);
+    out.faults = sup.faults;
     Ok(out)
 }
 
@@ -470,6 +506,9 @@ fn uncontrolled(sc: &Scenario, period: PeriodName, steps: usize) -> Result<RunSu
     let idle = vec![0.0; sc.ess.len()];
     let mut s = RunSummary::new();
     for _ in 0..steps {
+        if env.done() {
+            env.rewind();
+        }
         s.record(&env.step(&idle)?);
     }
     Ok(s)
@@ -494,7 +533,7 @@ fn planned_steps(a: &RunArgs, sc: &Scenario) -> Result<usize> {
         (_, Some(s)) => s,
         _ => hours,
     };
-    ensure!(n > 0 && n <= hours, "{n} steps requested; the {} period of {} has {hours} hours ({} days)", a.period, sc.name, hours / 24);
+    ensure!(n > 0 && (n <= hours || a.repeat), "{n} steps requested; the {} period of {} has {hours} hours ({} days; --repeat loops over it)", a.period, sc.name, hours / 24);
     Ok(n)
 }
 
@@ -518,6 +557,7 @@ pub fn run(a: RunArgs) -> Result<()> {
             matches!(agent, AgentSpec::Policy(..)),
             "--profile runs the same policy in one process too, so it needs a policy name or a trained policy folder, not an agent binary"
         );
+        ensure!(!a.repeat, "--profile runs the period once in one process too; it does not go with --repeat");
     }
     let guard = a.guard.clone().unwrap_or_else(|| GuardSpec::default_for(agent));
     // Loaded here too, so that a network for another grid is refused before anything starts.
@@ -568,6 +608,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         max_vm_pu: tot.max_vm_pu,
         agent_exits: out.agent_exits,
         swaps,
+        restarts: out.faults,
         latency_us: summary::cosim_latency(&out.steps),
         in_process_us,
         interrupted: out.interrupted,
@@ -613,6 +654,10 @@ fn print_summary(s: &Summary) {
     println!("  unsafe executed {}; |V| {:.4} .. {:.4} p.u.; refused commands {}", s.unsafe_executed, s.min_vm_pu, s.max_vm_pu, s.refused_commands);
     for x in &s.agent_exits {
         println!("  agent generation {} (pid {}) ended by {} after {} steps", x.generation, x.pid, x.status, x.after_step);
+    }
+    for f in &s.restarts {
+        let ms = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.1} ms"));
+        println!("  {} (pid {}) {} at step {}: restarted, ready after {}, serving again after {}", f.role, f.pid, f.cause, f.at_step, ms(f.ready_ms), ms(f.recovery_ms));
     }
     for w in &s.swaps {
         println!("  swap to {} (generation {}) at step {}: fallback covered {} steps", w.agent, w.to_generation, w.requested_at_step, w.fallback_steps);

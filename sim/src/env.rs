@@ -170,6 +170,39 @@ impl<'a> Env<'a> {
         Ok(())
     }
 
+    /// Back to the first hour of the period, keeping the SoE and the last command reached: how
+    /// a run longer than its period (`sa2co run --repeat`, the soak test) loops over it.
+    pub fn rewind(&mut self) {
+        self.t = 0;
+    }
+
+    /// Takes over the grid a simulator published at `hour` (its SoE, last command and substation
+    /// power, from the observation), so that a process started mid-run (a restarted guard)
+    /// replicates the grid from there on. The rest of the observation follows from the hour;
+    /// the caller checks it against what was published.
+    pub fn resume_from(&mut self, hour: usize, obs: &[f64]) -> Result<()> {
+        let l = self.layout;
+        if obs.len() != l.len() {
+            return Err(SimError::Action(format!("an observation of {} values cannot be resumed from; this grid's has {}", obs.len(), l.len())));
+        }
+        if hour >= self.hours() {
+            return Err(SimError::Action(format!("hour {hour} is past the end of the period ({} hours)", self.hours())));
+        }
+        for (e, &s) in self.sc.ess.iter().zip(&obs[l.soe()]) {
+            if !(s >= e.soe_min && s <= e.soe_max) {
+                return Err(SimError::Action(format!("{}: SoE {s} is outside its limits [{}, {}]", e.name, e.soe_min, e.soe_max)));
+            }
+        }
+        if let Some(p) = obs[l.p_ess()].iter().chain([&obs[l.p_r()]]).find(|p| !p.is_finite()) {
+            return Err(SimError::Action(format!("the observation's last command or substation power is {p}")));
+        }
+        self.t = hour;
+        self.soe.copy_from_slice(&obs[l.soe()]);
+        self.p_last.copy_from_slice(&obs[l.p_ess()]);
+        self.p_r_last = obs[l.p_r()];
+        Ok(())
+    }
+
     /// Power bounds of each ESS at the present SoE, eq. 5–6, MW.
     pub fn bounds(&self) -> Vec<(f64, f64)> {
         self.sc.ess.iter().zip(&self.soe).map(|(e, &s)| e.bounds(s)).collect()

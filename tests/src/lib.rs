@@ -97,8 +97,14 @@ pub struct Running {
 
 /// Starts `sa2co run` on the IEEE 33-bus scenario with `args`, writing summary and trace.
 pub fn start(args: &[&str]) -> Running {
+    start_env(args, &[])
+}
+
+/// [`start`] with environment variables for `sa2co run` and the processes it starts.
+pub fn start_env(args: &[&str], env: &[(&str, &str)]) -> Running {
     let dir = tempfile::tempdir().expect("a temporary directory");
     let mut child = Command::new(bin("sa2co"))
+        .envs(env.iter().copied())
         .arg("run")
         .arg("--scenario")
         .arg(scenario_path())
@@ -181,6 +187,35 @@ pub fn kill9(pid: u32) {
     assert_eq!(unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) }, 0, "kill -9 {pid}");
 }
 
+/// SIGSTOP, a hang: the process stays, does nothing, and keeps its shared memory.
+pub fn sigstop(pid: u32) {
+    // SAFETY: as in kill9.
+    assert_eq!(unsafe { libc::kill(pid as libc::pid_t, libc::SIGSTOP) }, 0, "kill -STOP {pid}");
+}
+
+/// Replays the executed powers of a trace through a fresh environment, as an independent check
+/// of what the simulator did: each step's cost and SoE must be the trace's, bit for bit (so
+/// every command was within its bounds at the state it was executed in), and every command
+/// from the agent must pass the exact power-flow check there (none unassessed got through).
+pub fn assert_replays(trace: &[Row]) {
+    let sc = Scenario::load(&scenario_path()).expect("the scenario");
+    let mut env = Env::new(&sc, PeriodName::Test).expect("an environment");
+    let mut guard = sa2co_guard::Guard::new(&sc, PeriodName::Test).expect("a guard");
+    let n = sc.ess.len();
+    for (i, r) in trace.iter().enumerate() {
+        let p: Vec<f64> = (1..=n).map(|k| num(r, &format!("p_ess_mw_{k}"))).collect();
+        if r["source"] == "agent" {
+            assert_eq!(guard.check(&p), sa2co_ipc::Reason::Safe, "step {i}: an agent command the exact power flow refuses");
+        }
+        let res = env.step(&p).unwrap_or_else(|e| panic!("step {i}: the replay refuses the executed command {p:?}: {e}"));
+        guard.commit(&p).expect("the replica steps");
+        assert_eq!(num(r, "cost_gbp").to_bits(), res.cost_gbp.to_bits(), "step {i}: cost");
+        for (k, s) in env.soe().iter().enumerate() {
+            assert_eq!(num(r, &format!("soe_{}", k + 1)).to_bits(), s.to_bits(), "step {i}: ESS {} SoE", k + 1);
+        }
+    }
+}
+
 /// One step of the in-process reference.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Step {
@@ -198,10 +233,16 @@ pub fn in_process(policy: &str, steps: usize, security: Option<&Path>) -> Vec<St
     let spec: Spec = policy.parse().expect("a policy");
     let mut policy = spec.build().expect("building the policy");
     let layout = Env::new(&sc, PeriodName::Test).expect("an environment").layout();
+    in_process_with(steps, security, &mut |step, obs, p| policy.act(&Observation { step, obs, layout }, p))
+}
+
+/// [`in_process`] with the agent as a function `propose(step, obs, out)`.
+pub fn in_process_with(steps: usize, security: Option<&Path>, propose: &mut dyn FnMut(u64, &[f64], &mut [f64])) -> Vec<Step> {
+    let sc = Scenario::load(&scenario_path()).expect("the scenario");
     let mut assessor = Assessor::load(security, &sc).expect("the assessor");
     let mut opt = LocalSolver::new(&sc).expect("the solver");
     let mut out = Vec::new();
-    chain::run(&sc, PeriodName::Test, steps, &mut assessor, &mut opt, &mut |step, obs, p| policy.act(&Observation { step, obs, layout }, p), &mut |s| {
+    chain::run(&sc, PeriodName::Test, steps, &mut assessor, &mut opt, propose, &mut |s| {
         out.push(Step {
             source: s.decision.source.name(),
             cost_gbp: s.result.cost_gbp,

@@ -43,7 +43,8 @@ fn lockstep_runs_match_the_in_process_loop_for_every_policy() {
 
 #[test]
 fn killing_the_agent_leaves_the_run_to_the_fallback() {
-    let mut r = start(&["--days", "3", "--realtime", PERIOD_MS, "--agent", "rule"]);
+    // Without the supervisor (tests/tests/faults.rs has the restarts).
+    let mut r = start(&["--days", "3", "--realtime", PERIOD_MS, "--agent", "rule", "--no-restart"]);
     r.wait_started();
     std::thread::sleep(ACT_AFTER);
     kill9(r.pids["agent"]);

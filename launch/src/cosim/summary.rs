@@ -172,6 +172,8 @@ pub struct Summary {
     pub max_vm_pu: f64,
     pub agent_exits: Vec<AgentExit>,
     pub swaps: Vec<SwapRecord>,
+    /// Agents, guards and solvers that died or hung and were restarted (`supervise`).
+    pub restarts: Vec<super::supervise::Fault>,
     pub latency_us: BTreeMap<&'static str, Latency>,
     /// With `--profile`: the same loop through function calls.
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -4,6 +4,7 @@
 //! only when it is marked assessed and is for this run and step, then publishes the transition
 //! and the step's telemetry. Lockstep by default; `--realtime-ms P` starts step t at t·P.
 
+use iceoryx2::port::update_connections::UpdateConnections;
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, open_topic, Ipc, Role, RunId};
 use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown};
@@ -15,7 +16,7 @@ use std::process::ExitCode;
 
 type Res<T> = Result<T, String>;
 
-const USAGE: &str = "usage: sa2co-sim --run HEX --scenario FILE [--period train|test] [--steps N] [--realtime-ms P] [--command-timeout-ms T] [--spin]";
+const USAGE: &str = "usage: sa2co-sim --run HEX --scenario FILE [--period train|test] [--steps N] [--realtime-ms P] [--command-timeout-ms T] [--repeat] [--spin]";
 
 struct Args {
     run: RunId,
@@ -27,6 +28,8 @@ struct Args {
     realtime_ms: u64,
     /// How long to wait for the guard's command before giving up on the run.
     command_timeout_ms: u64,
+    /// Loop over the period, SoE carried on, for runs longer than it (the soak test).
+    repeat: bool,
     spin: bool,
 }
 
@@ -34,7 +37,7 @@ struct Args {
 fn parse_args() -> Res<Args> {
     let mut it = std::env::args().skip(1);
     let (mut run, mut scenario) = (None, None);
-    let mut a = Args { run: RunId(0), scenario: PathBuf::new(), period: PeriodName::Test, steps: 0, realtime_ms: 0, command_timeout_ms: 10_000, spin: false };
+    let mut a = Args { run: RunId(0), scenario: PathBuf::new(), period: PeriodName::Test, steps: 0, realtime_ms: 0, command_timeout_ms: 10_000, repeat: false, spin: false };
     while let Some(flag) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{flag} needs a value; {USAGE}"));
         let number = |v: String| v.parse::<u64>().map_err(|_| format!("{flag} {v}: not a whole number"));
@@ -45,6 +48,7 @@ fn parse_args() -> Res<Args> {
             "--steps" => a.steps = number(value()?)? as usize,
             "--realtime-ms" => a.realtime_ms = number(value()?)?,
             "--command-timeout-ms" => a.command_timeout_ms = number(value()?)?,
+            "--repeat" => a.repeat = true,
             "--spin" => a.spin = true,
             _ => return Err(format!("unknown argument '{flag}'; {USAGE}")),
         }
@@ -93,7 +97,7 @@ fn run(a: Args) -> Res<()> {
     let sc = Scenario::load(&a.scenario).map_err(|e| format!("loading scenario {}: {e}", a.scenario.display()))?;
     let mut env = Env::new(&sc, a.period).map_err(|e| e.to_string())?;
     let steps = if a.steps == 0 { env.hours() } else { a.steps };
-    if steps > env.hours() {
+    if steps > env.hours() && !a.repeat {
         return Err(format!("--steps {steps}: the {} period of {} has {} hours", a.period, sc.name, env.hours()));
     }
     let layout = env.layout();
@@ -151,13 +155,25 @@ fn run(a: Args) -> Res<()> {
         agent.ring().map_err(e)?;
         let mut refused = 0;
         let deadline = now_ns() + a.command_timeout_ms * 1_000_000;
-        let Some(cmd) = inbox.until(Some(deadline), &stop, || command_for(&command_sub, a.run, t, n_ess, &mut refused)).map_err(e)? else {
+        // Guard gone: nothing is executed until an assessed command comes (a restarted guard
+        // takes over from the state in hand, delivered to it as history when it connects).
+        let poll = || {
+            let c = command_for(&command_sub, a.run, t, n_ess, &mut refused)?;
+            if c.is_none() {
+                state_pub.update_connections().map_err(service::context("connecting a new subscriber to the state"))?;
+            }
+            Ok(c)
+        };
+        let Some(cmd) = inbox.until(Some(deadline), &stop, poll).map_err(e)? else {
             if stop.requested() {
                 return Ok(());
             }
             return Err(format!("no assessed command for step {t} within {} ms: is the guard running?", a.command_timeout_ms));
         };
         let r = env.step(&cmd.p).map_err(|x| format!("step {t}: the grid refused the guard's command: {x}"))?;
+        if a.repeat && env.done() {
+            env.rewind();
+        }
         env.observe(&mut next);
         let done = u32::from(t + 1 == steps as u64);
         let source = cmd.header.source;

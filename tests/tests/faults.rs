@@ -1,0 +1,129 @@
+//! Fault injection: kill -9, and SIGSTOP (a hang), each of agent, guard and solver in the middle
+//! of a run. The launcher detects it, restarts the process and the run completes; each test
+//! prints the detection and recovery times it measured (`--nocapture` shows them).
+
+use sa2co_e2e::*;
+use serde_json::Value;
+use std::time::Duration;
+
+/// Five days, hourly, one step per 50 ms: 6 s, long enough for a restarted agent to load.
+const STEPS: usize = 120;
+const PERIOD_MS: &str = "50";
+/// About 10 steps in.
+const ACT_AFTER: Duration = Duration::from_millis(500);
+
+fn test_agent() -> &'static str {
+    env!("CARGO_BIN_EXE_sa2co-test-agent")
+}
+
+enum Fault {
+    Kill,
+    Stop,
+}
+
+/// Runs with `agent` (and `env`), injects `fault` into `role` mid-run, and checks the run
+/// completed with one restart of that role. Returns the summary and the restart record.
+fn inject(role: &str, fault: Fault, agent: &str, env: &[(&str, &str)]) -> (Finished, Value) {
+    let mut r = start_env(&["--days", "5", "--realtime", PERIOD_MS, "--agent", agent], env);
+    r.wait_started();
+    std::thread::sleep(ACT_AFTER);
+    let at = sa2co_ipc::now_ns();
+    let (what, pid) = match fault {
+        Fault::Kill => ("kill -9", r.pids[role]),
+        Fault::Stop => ("SIGSTOP", r.pids[role]),
+    };
+    match fault {
+        Fault::Kill => kill9(pid),
+        Fault::Stop => sigstop(pid),
+    }
+    let f = r.finish();
+    let s = &f.summary;
+    assert_eq!(s["steps"], STEPS, "the run completed: {}", f.stderr);
+    let (a, o, h) = commands(s);
+    assert_eq!(a + o + h, STEPS as u64);
+    assert_eq!(s["refused_commands"], 0, "the simulator was offered no unassessed command");
+    assert_eq!(f.trace.len(), STEPS);
+    assert_replays(&f.trace);
+    let restarts = s["restarts"].as_array().expect("restarts");
+    assert_eq!(restarts.len(), 1, "one restart: {s}");
+    let x = restarts[0].clone();
+    assert_eq!(x["role"], role);
+    assert_eq!(x["pid"], pid);
+    let cause = x["cause"].as_str().unwrap();
+    match fault {
+        Fault::Kill => assert_eq!(cause, "exited (signal 9)"),
+        Fault::Stop => assert!(cause.starts_with("hung: "), "{cause}"),
+    }
+    assert!(x["replacement_pid"].as_u64().is_some_and(|p| p != u64::from(pid)), "{x}");
+    let detected = (x["detected_ns"].as_u64().unwrap().saturating_sub(at)) as f64 / 1e6;
+    let ready = x["ready_ms"].as_f64().expect("the replacement became ready");
+    let recovery = x["recovery_ms"].as_f64().expect("the replacement served a step");
+    let at_step = x["at_step"].as_u64().unwrap() as usize;
+    let back = x["recovered_at_step"].as_u64().unwrap() as usize;
+    assert!(at_step > 3 && back < STEPS && back >= at_step, "{x}");
+    assert!(ready <= recovery, "{x}");
+    println!("FAULT {what} {role}: detected after {detected:.1} ms ({cause}), replacement ready after {ready:.1} ms, serving again after {recovery:.1} ms (step {at_step} -> {back})");
+    (f, x)
+}
+
+#[test]
+fn a_killed_agent_is_restarted() {
+    let (f, x) = inject("agent", Fault::Kill, "rule", &[]);
+    let back = x["recovered_at_step"].as_u64().unwrap() as usize;
+    assert_eq!(f.trace[back]["generation"], "1", "the restarted agent is the next generation");
+    assert!(f.trace[back..].iter().all(|r| r["source"] == "agent" && r["generation"] == "1"), "the restarted agent serves every step after");
+}
+
+#[test]
+fn a_hung_agent_is_killed_and_restarted() {
+    let (f, x) = inject("agent", Fault::Stop, "rule", &[]);
+    let (at, back) = (x["at_step"].as_u64().unwrap() as usize, x["recovered_at_step"].as_u64().unwrap() as usize);
+    // The hang is found by the deadline: the steps in between fell back because the agent was late.
+    assert!(f.trace[at - 3..at].iter().all(|r| r["reason"] == "agent_late"), "the steps that told");
+    assert!(f.trace[back..].iter().all(|r| r["source"] == "agent" && r["generation"] == "1"));
+}
+
+/// While there is no guard the simulator pauses: no step is executed without an assessed
+/// command. The replacement takes over from the state in hand.
+fn guard_recovered(f: &Finished, x: &Value) {
+    let back = x["recovered_at_step"].as_u64().unwrap() as usize;
+    assert!(f.stderr.contains("sa2co-guard: took over the run at step"), "{}", f.stderr);
+    // The step taken over had its proposal sent to the guard that died: it falls back.
+    assert_eq!(f.trace[back]["reason"], "agent_late", "{:?}", f.trace[back]);
+    assert!(f.trace[back + 1..].iter().all(|r| r["source"] == "agent"), "the agent's proposals are judged again after the takeover");
+}
+
+#[test]
+fn a_killed_guard_is_restarted_and_the_simulator_waits_for_it() {
+    let (f, x) = inject("guard", Fault::Kill, "rule", &[]);
+    guard_recovered(&f, &x);
+}
+
+#[test]
+fn a_hung_guard_is_killed_and_restarted() {
+    let (f, x) = inject("guard", Fault::Stop, "rule", &[]);
+    guard_recovered(&f, &x);
+}
+
+/// An agent whose every proposal is NaN sends every step to the solver.
+fn solver_recovered(f: &Finished, x: &Value) {
+    let (at, back) = (x["at_step"].as_u64().unwrap() as usize, x["recovered_at_step"].as_u64().unwrap() as usize);
+    assert!(f.trace[..at].iter().filter(|r| r["source"] == "optimiser").count() > 0);
+    assert!(f.trace[at..back].iter().all(|r| r["source"] == "hold"), "without a solver the guard holds");
+    assert!(f.trace[back..].iter().all(|r| r["source"] != "hold" || r["hold_reason"] == "solver_infeasible"), "the restarted solver answers again");
+    assert!(f.trace.iter().all(|r| r["reason"] == "not_finite"));
+}
+
+#[test]
+fn a_killed_solver_is_restarted() {
+    let (f, x) = inject("solver", Fault::Kill, test_agent(), &[("SA2CO_TEST_AGENT", "nan")]);
+    solver_recovered(&f, &x);
+}
+
+#[test]
+fn a_hung_solver_is_killed_and_restarted() {
+    let (f, x) = inject("solver", Fault::Stop, test_agent(), &[("SA2CO_TEST_AGENT", "nan")]);
+    solver_recovered(&f, &x);
+    let at = x["at_step"].as_u64().unwrap() as usize;
+    assert!(f.trace[at - 2..at].iter().all(|r| r["hold_reason"] == "solver_late"), "the deadlines that told");
+}
