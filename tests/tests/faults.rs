@@ -62,7 +62,9 @@ fn inject(role: &str, fault: Fault, agent: &str, env: &[(&str, &str)]) -> (Finis
     let back = x["recovered_at_step"].as_u64().unwrap() as usize;
     assert!(at_step > 3 && back < STEPS && back >= at_step, "{x}");
     assert!(ready <= recovery, "{x}");
-    println!("FAULT {what} {role}: detected after {detected:.1} ms ({cause}), replacement ready after {ready:.1} ms, serving again after {recovery:.1} ms (step {at_step} -> {back})");
+    println!(
+        "FAULT {what} {role}: detected after {detected:.1} ms ({cause}), replacement ready after {ready:.1} ms, serving again after {recovery:.1} ms (step {at_step} -> {back})"
+    );
     (f, x)
 }
 

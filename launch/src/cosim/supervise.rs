@@ -191,7 +191,13 @@ impl Supervisor {
             let source = s.source();
             let late = source == Some(Source::Hold) && matches!(hold, Some(Reason::SolverLate | Reason::SolverFailed));
             let answered = source == Some(Source::Optimiser) || (source == Some(Source::Hold) && !late && hold != Some(Reason::SolverUnavailable));
-            self.solver_late = if late { self.solver_late + 1 } else if answered { 0 } else { self.solver_late };
+            self.solver_late = if late {
+                self.solver_late + 1
+            } else if answered {
+                0
+            } else {
+                self.solver_late
+            };
             for f in self.faults.iter_mut().filter(|f| f.recovered_at_step.is_none()) {
                 let Some(ready) = f.ready_ns else { continue };
                 let served = match f.role {
