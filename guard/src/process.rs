@@ -118,7 +118,7 @@ fn state_for(sub: &Subscriber<Ipc, [f64], StateHeader>, run: RunId, t: u64) -> R
         if h.meta.step > t {
             return Err(Error(format!("received the state of step {} while waiting for step {t}", h.meta.step)));
         }
-        return Ok(Some(StateMsg { header: h, obs: s.payload()[..h.n_obs as usize].to_vec() }));
+        return Ok(Some(StateMsg { header: h, obs: sa2co_ipc::decode::state_obs(&h, s.payload()).map_err(Error)?.to_vec() }));
     }
     Ok(None)
 }
@@ -129,7 +129,7 @@ fn any_state(sub: &Subscriber<Ipc, [f64], StateHeader>, run: RunId) -> Result<Op
     while let Some(s) = sub.receive().map_err(service::context("receiving a state"))? {
         let h = *s.user_header();
         if h.meta.is_for(run.0) {
-            newest = Some(StateMsg { header: h, obs: s.payload()[..h.n_obs as usize].to_vec() });
+            newest = Some(StateMsg { header: h, obs: sa2co_ipc::decode::state_obs(&h, s.payload()).map_err(Error)?.to_vec() });
         }
     }
     Ok(newest)

@@ -23,6 +23,7 @@
 //! with [`open_topic`], listen on [`Role::Agent`]'s wake event, notify [`Role::Guard`]'s, and
 //! accept the command line `--run HEX --generation N [--spin]` (what `sa2co swap` passes).
 
+pub mod decode;
 pub mod msg;
 pub mod service;
 pub mod wait;

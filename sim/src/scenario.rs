@@ -231,13 +231,19 @@ impl Profile {
 
 impl Scenario {
     pub fn load(path: &Path) -> Result<Self> {
-        let file = path.display().to_string();
-        let err = |msg: String| SimError::Scenario { file: file.clone(), msg };
         let text = read_file(path)?;
-        let raw: ScenarioFile = toml::from_str(&text).map_err(|e| err(e.to_string()))?;
         let dir = path.parent().unwrap_or(Path::new("."));
-        let network = Network::from_file(&dir.join(&raw.network))?;
-        let series = GbSeries::from_file(&dir.join(&raw.series))?;
+        Self::parse(&text, &path.display().to_string(), |network, series| Ok((Network::from_file(&dir.join(network))?, GbSeries::from_file(&dir.join(series))?)))
+    }
+
+    /// A scenario from its TOML text (`file` names it in errors). `data(network, series)` reads
+    /// the two files it names, as written (relative to the scenario file), so that a caller
+    /// can keep them loaded: the fuzz target does.
+    pub fn parse(text: &str, file: &str, data: impl FnOnce(&Path, &Path) -> Result<(Network, GbSeries)>) -> Result<Self> {
+        let file = file.to_string();
+        let err = |msg: String| SimError::Scenario { file: file.clone(), msg };
+        let raw: ScenarioFile = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let (network, series) = data(Path::new(&raw.network), Path::new(&raw.series))?;
 
         let l = raw.limits;
         if !(l.vmin_pu > 0.5 && l.vmin_pu < l.vmax_pu && l.vmax_pu < 1.5) {

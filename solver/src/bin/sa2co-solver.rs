@@ -29,22 +29,9 @@ struct Args {
 /// One request's hour: base injections, ESS lower and upper bounds, and the proposal to project.
 type RequestHour<'a> = (Injections, &'a [f64], &'a [f64], Option<&'a [f64]>);
 
-/// Splits a request's slice, naming what does not add up.
 fn hour_of<'a>(h: &SolveRequestHeader, v: &'a [f64]) -> Result<RequestHour<'a>, String> {
-    let (nb, ne) = (h.n_bus as usize, h.n_ess as usize);
-    let project = match h.objective {
-        OBJECTIVE_COST => false,
-        OBJECTIVE_PROJECT => true,
-        o => return Err(format!("unknown objective {o}")),
-    };
-    let want = 2 * nb + (2 + usize::from(project)) * ne;
-    if v.len() != want {
-        return Err(format!("{} values for {nb} buses and {ne} ESS, expected {want}", v.len()));
-    }
-    let inj = Injections { p_mw: v[..nb].to_vec(), q_mvar: v[nb..2 * nb].to_vec() };
-    let (lo, rest) = v[2 * nb..].split_at(ne);
-    let (hi, proposal) = rest.split_at(ne);
-    Ok((inj, lo, hi, project.then_some(proposal)))
+    let s = sa2co_ipc::decode::solve_request(h, v)?;
+    Ok((Injections { p_mw: s.p_mw.to_vec(), q_mvar: s.q_mvar.to_vec() }, s.lo, s.hi, s.proposal))
 }
 
 fn main() -> Result<()> {

@@ -1,0 +1,70 @@
+//! Reading what arrives from shared memory: a header's counts are checked against the slice
+//! it came with before anything is cut out of it, so a bad or hostile sender gets an error
+//! naming what does not add up, never a panic in the receiver. The fuzz target
+//! `fuzz/fuzz_targets/messages.rs` feeds these arbitrary headers and slices.
+
+use crate::msg::{SolveRequestHeader, StateHeader, OBJECTIVE_COST, OBJECTIVE_PROJECT};
+
+/// The observation of a state message: its first `n_obs` values, followed by `P_min` and
+/// `P_max` of each of its `n_ess` storage units.
+pub fn state_obs<'a>(h: &StateHeader, v: &'a [f64]) -> Result<&'a [f64], String> {
+    let want = (h.n_obs as usize).checked_add(2 * h.n_ess as usize).filter(|&n| n == v.len());
+    match want {
+        Some(_) => Ok(&v[..h.n_obs as usize]),
+        None => Err(format!("state of step {}: {} values, but it declares {} observations and {} ESS (obs + 2 bounds each)", h.meta.step, v.len(), h.n_obs, h.n_ess)),
+    }
+}
+
+/// One hour of a solver request, cut out of its slice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveHour<'a> {
+    pub p_mw: &'a [f64],
+    pub q_mvar: &'a [f64],
+    pub lo: &'a [f64],
+    pub hi: &'a [f64],
+    /// With [`OBJECTIVE_PROJECT`]: the proposal to project.
+    pub proposal: Option<&'a [f64]>,
+}
+
+/// Splits a solver request's slice by its header, naming what does not add up.
+pub fn solve_request<'a>(h: &SolveRequestHeader, v: &'a [f64]) -> Result<SolveHour<'a>, String> {
+    let (nb, ne) = (h.n_bus as usize, h.n_ess as usize);
+    let project = match h.objective {
+        OBJECTIVE_COST => false,
+        OBJECTIVE_PROJECT => true,
+        o => return Err(format!("unknown objective {o}")),
+    };
+    let want = 2 * nb + (2 + usize::from(project)) * ne;
+    if v.len() != want {
+        return Err(format!("{} values for {nb} buses and {ne} ESS, expected {want}", v.len()));
+    }
+    let (p_mw, rest) = v.split_at(nb);
+    let (q_mvar, rest) = rest.split_at(nb);
+    let (lo, rest) = rest.split_at(ne);
+    let (hi, proposal) = rest.split_at(ne);
+    Ok(SolveHour { p_mw, q_mvar, lo, hi, proposal: project.then_some(proposal) })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_state_that_claims_more_than_it_carries_is_refused() {
+        let h = StateHeader { n_obs: 3, n_ess: 1, ..Default::default() };
+        assert_eq!(state_obs(&h, &[1.0, 2.0, 3.0, 4.0, 5.0]).unwrap(), &[1.0, 2.0, 3.0]);
+        let e = state_obs(&StateHeader { n_obs: 40, ..h }, &[0.0; 5]).unwrap_err();
+        assert!(e.contains("5 values") && e.contains("40 observations"), "{e}");
+        assert!(state_obs(&StateHeader { n_obs: u32::MAX, n_ess: u32::MAX, ..h }, &[0.0; 5]).is_err());
+    }
+
+    #[test]
+    fn a_solver_request_is_split_or_named() {
+        let h = SolveRequestHeader { n_bus: 2, n_ess: 1, objective: OBJECTIVE_PROJECT, ..Default::default() };
+        let v = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+        let s = solve_request(&h, &v).unwrap();
+        assert_eq!((s.p_mw, s.q_mvar, s.lo, s.hi, s.proposal), (&v[..2], &v[2..4], &v[4..5], &v[5..6], Some(&v[6..])));
+        assert!(solve_request(&SolveRequestHeader { objective: OBJECTIVE_COST, ..h }, &v).unwrap_err().contains("expected 6"));
+        assert!(solve_request(&SolveRequestHeader { objective: 9, ..h }, &v).unwrap_err().contains("unknown objective 9"));
+    }
+}
