@@ -323,17 +323,21 @@ impl<'a> Trainer<'a> {
             sec.save_state(&tmp.join("security_state.safetensors"))?;
         }
         atomic::write_bytes(&tmp.join("progress.json"), serde_json::to_string_pretty(&self.progress)?.as_bytes())?;
+        atomic::sync_tree(&tmp)?;
         let ck = self.ckpt();
         let _ = std::fs::remove_dir_all(&old);
         if ck.exists() {
             std::fs::rename(&ck, &old)?;
         }
         std::fs::rename(&tmp, &ck)?;
+        atomic::sync_dir(&self.out)?;
         let _ = std::fs::remove_dir_all(&old);
         Ok(())
     }
 
     fn restore(&mut self) -> Result<()> {
+        // What a kill during a write left: the checkpoint folder is renamed whole, files atomically.
+        atomic::remove_stale(&self.out)?;
         let mut ck = self.ckpt();
         if !ck.exists() && self.out.join("checkpoint.old").exists() {
             ck = self.out.join("checkpoint.old"); // a crash between the two renames
