@@ -317,6 +317,45 @@ pub fn cleanup_dead_nodes(node: &Node<Ipc>) -> (u64, u64) {
     (s.cleanups, s.failed_cleanups)
 }
 
+/// The services of a run in shared memory: (name, static config file). iceoryx2 keeps each
+/// service's static config in `<root>/services/iox2_<hash>.service`, a file of whoever created
+/// the service, readable by that user alone.
+pub fn services_of(run: RunId) -> Result<Vec<(String, std::path::PathBuf)>, Error> {
+    quiet();
+    let config = iceoryx2::config::Config::global_config();
+    let g = &config.global;
+    let prefix = format!("sa2co/{run}/");
+    let mut found = Vec::new();
+    Ipc::list(config, |d| {
+        let name = d.static_details.name().as_str();
+        if name.starts_with(&prefix) {
+            let file = format!("{}{}{}", g.prefix, d.static_details.service_hash().as_str(), g.service.static_config_storage_suffix);
+            found.push((name.to_string(), std::path::Path::new(&g.service_dir().to_string()).join(file)));
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(context("listing the iceoryx2 services"))?;
+    Ok(found)
+}
+
+/// Refuses to attach to a run whose shared memory another user created: its services would
+/// carry that user's commands to the grid. (For a user other than root iceoryx2's own file
+/// modes already refuse; root could attach anywhere, so the owner is checked.) Returns how
+/// many services the run has.
+pub fn check_owner(run: RunId) -> Result<usize, Error> {
+    use std::os::unix::fs::MetadataExt;
+    // SAFETY: geteuid cannot fail.
+    let me = unsafe { libc::geteuid() };
+    let services = services_of(run)?;
+    for (name, file) in &services {
+        let uid = std::fs::metadata(file).map_err(|e| Error(format!("run {run}: service {name}: {}: {e}", file.display())))?.uid();
+        if uid != me {
+            return Err(Error(format!("run {run} belongs to user {uid} (its service {name} is {}), not to this user ({me}): refusing to attach", file.display())));
+        }
+    }
+    Ok(services.len())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -345,6 +384,31 @@ mod tests {
         assert_eq!(got.user_header().meta.sent_ns, t);
         assert!(got.user_header().meta.is_for(run.0));
         assert!(!got.user_header().meta.is_for(run.0 + 1));
+    }
+
+    #[test]
+    fn a_run_of_another_user_is_refused() {
+        let run = RunId::fresh();
+        let node = node(Role::Launcher, run).unwrap();
+        let _swap = open_swap(&node, run).unwrap();
+        let _state = open_topic::<State>(&node, run).unwrap();
+        let services = services_of(run).unwrap();
+        assert_eq!(services.len(), 2, "{services:?}");
+        assert_eq!(check_owner(run).unwrap(), 2);
+        assert_eq!(check_owner(RunId::fresh()).unwrap(), 0, "a run that does not exist has no services");
+        // SAFETY: geteuid cannot fail.
+        if unsafe { libc::geteuid() } != 0 {
+            eprintln!("not root: cannot give a service file to another user; the refusal is not exercised");
+            return;
+        }
+        let file = std::ffi::CString::new(services[0].1.to_str().unwrap()).unwrap();
+        // SAFETY: a valid C string; root may chown.
+        assert_eq!(unsafe { libc::chown(file.as_ptr(), 4242, 4242) }, 0);
+        let e = check_owner(run).unwrap_err().0;
+        assert!(e.contains("belongs to user 4242") && e.contains(&services[0].0) && e.contains("refusing to attach"), "{e}");
+        // SAFETY: as above.
+        assert_eq!(unsafe { libc::chown(file.as_ptr(), 0, 0) }, 0);
+        assert_eq!(check_owner(run).unwrap(), 2);
     }
 
     #[test]

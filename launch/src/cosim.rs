@@ -674,6 +674,7 @@ pub fn profile(mut a: RunArgs) -> Result<()> {
 }
 
 pub fn swap(a: SwapArgs) -> Result<()> {
+    service::check_owner(a.run)?;
     let node = service::node(Role::Launcher, a.run)?;
     let swap = service::open_swap(&node, a.run)?;
     ensure!(swap.dynamic_config().number_of_servers() > 0, "no run {} is serving swaps (is it still running? `sa2co run` prints its id)", a.run);
