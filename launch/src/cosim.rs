@@ -7,8 +7,11 @@
 //! half done.
 
 mod procs;
+mod soak;
 mod summary;
 mod supervise;
+
+pub use soak::{soak, SoakArgs};
 
 use anyhow::{bail, ensure, Context, Result};
 use iceoryx2::active_request::ActiveRequest;
@@ -99,6 +102,9 @@ pub struct RunArgs {
     /// Loop over the period (SoE carried on) so that --steps may exceed it: the soak test.
     #[arg(long)]
     repeat: bool,
+    /// `sa2co soak`: (latency window, resident set samples).
+    #[arg(skip)]
+    soak: Option<(usize, usize)>,
 }
 
 #[derive(clap::Args)]
@@ -281,6 +287,7 @@ struct Outcome {
     agent_exits: Vec<AgentExit>,
     swaps: Vec<SwapRecord>,
     faults: Vec<supervise::Fault>,
+    rss: Vec<soak::RssSample>,
     interrupted: bool,
 }
 
@@ -374,7 +381,8 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
 
     let bar = indicatif::ProgressBar::new(planned as u64);
     bar.set_style(indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} steps, {per_sec} {msg}").expect("a valid template"));
-    let mut out = Outcome { run, steps: Vec::with_capacity(planned), planned, agent_exits: Vec::new(), swaps: Vec::new(), faults: Vec::new(), interrupted: false };
+    let mut out = Outcome { run, steps: Vec::with_capacity(planned), planned, agent_exits: Vec::new(), swaps: Vec::new(), faults: Vec::new(), rss: Vec::new(), interrupted: false };
+    let mut rss = soak::RssSampler::new(planned, a.soak.map_or(2, |s| s.1));
     let mut generation = 0;
     let mut pending: Option<PendingSwap> = None;
     let drain = |out: &mut Outcome| -> Result<()> {
@@ -474,6 +482,7 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
             sup.restart(role, &mut procs, &node, &mut generation)?;
         }
         sup.check_hangs(&procs, out.steps.len());
+        rss.observe(out.steps.len(), &procs);
         if let Some(msg) = lost {
             bar.abandon();
             bail!(msg);
@@ -497,6 +506,7 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
     }
     drop(procs);
     out.faults = sup.faults;
+    out.rss = rss.samples;
     Ok(out)
 }
 
@@ -609,6 +619,8 @@ pub fn run(a: RunArgs) -> Result<()> {
         agent_exits: out.agent_exits,
         swaps,
         restarts: out.faults,
+        soak: a.soak.and_then(|(window, _)| soak::report(&out.steps, window, out.rss.clone())),
+        rss_kb: out.rss,
         latency_us: summary::cosim_latency(&out.steps),
         in_process_us,
         interrupted: out.interrupted,
@@ -661,6 +673,9 @@ fn print_summary(s: &Summary) {
     }
     for w in &s.swaps {
         println!("  swap to {} (generation {}) at step {}: fallback covered {} steps", w.agent, w.to_generation, w.requested_at_step, w.fallback_steps);
+    }
+    if let Some(r) = &s.soak {
+        soak::print(r);
     }
     if let Some(l) = s.latency_us.get("end_to_end") {
         println!("  end to end: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs", l.p50, l.p99, l.max);

@@ -34,6 +34,8 @@ enum Cmd {
     Swap(cosim::SwapArgs),
     /// `run` with per-hop latency beside the same loop in one process.
     Profile(cosim::RunArgs),
+    /// A long lockstep run (the period looped): resident sets and latency drift.
+    Soak(cosim::SoakArgs),
     /// Train an agent in one process (SA2CO: Algorithm 1).
     Train(train::TrainArgs),
     /// Score a frozen security network against the exact AC power flow (RMSE, false negatives/positives).
@@ -50,6 +52,7 @@ fn main() -> anyhow::Result<()> {
         Cmd::Run(a) => cosim::run(a),
         Cmd::Swap(a) => cosim::swap(a),
         Cmd::Profile(a) => cosim::profile(a),
+        Cmd::Soak(a) => cosim::soak(a),
         Cmd::Train(a) => train::train(a),
         Cmd::GuardEval(a) => judge::guard_eval(a),
     }

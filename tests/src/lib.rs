@@ -197,12 +197,18 @@ pub fn sigstop(pid: u32) {
 /// of what the simulator did: each step's cost and SoE must be the trace's, bit for bit (so
 /// every command was within its bounds at the state it was executed in), and every command
 /// from the agent must pass the exact power-flow check there (none unassessed got through).
+/// A trace longer than the period (`--repeat`) is replayed looping over it.
 pub fn assert_replays(trace: &[Row]) {
     let sc = Scenario::load(&scenario_path()).expect("the scenario");
     let mut env = Env::new(&sc, PeriodName::Test).expect("an environment");
     let mut guard = sa2co_guard::Guard::new(&sc, PeriodName::Test).expect("a guard");
     let n = sc.ess.len();
     for (i, r) in trace.iter().enumerate() {
+        // A run with --repeat loops over the period, SoE carried on.
+        if env.done() {
+            env.rewind();
+            guard.rewind();
+        }
         let p: Vec<f64> = (1..=n).map(|k| num(r, &format!("p_ess_mw_{k}"))).collect();
         if r["source"] == "agent" {
             assert_eq!(guard.check(&p), sa2co_ipc::Reason::Safe, "step {i}: an agent command the exact power flow refuses");

@@ -174,6 +174,11 @@ pub struct Summary {
     pub swaps: Vec<SwapRecord>,
     /// Agents, guards and solvers that died or hung and were restarted (`supervise`).
     pub restarts: Vec<super::supervise::Fault>,
+    /// Resident set of each process (and the launcher), kB, at the first step and at 95 % of the run.
+    pub rss_kb: Vec<super::soak::RssSample>,
+    /// `sa2co soak` only: latency of the first and last windows, resident sets.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub soak: Option<super::soak::SoakReport>,
     pub latency_us: BTreeMap<&'static str, Latency>,
     /// With `--profile`: the same loop through function calls.
     #[serde(skip_serializing_if = "Option::is_none")]
