@@ -214,3 +214,39 @@ fn main() -> ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sa2co_ipc::PROTOCOL_VERSION;
+
+    /// Everything on the command topic that is not this run's assessed command for this step,
+    /// with one power per ESS, is refused and counted; the right one is taken.
+    #[test]
+    fn only_the_assessed_command_for_this_run_and_step_is_executed() {
+        let run = RunId::fresh();
+        let node = service::node(Role::Guard, run).unwrap();
+        let topic = open_topic::<topic::Command>(&node, run).unwrap();
+        let sub = topic.subscriber_builder().create().unwrap();
+        let publisher = service::publisher::<topic::Command>(&topic, 5).unwrap();
+        let good = CommandHeader { meta: Meta::new(run.0, 3), assessed: ASSESSED, ..Default::default() };
+        let bad = [
+            (CommandHeader { meta: Meta::new(run.0 ^ 1, 3), ..good }, 4),
+            (CommandHeader { meta: Meta { protocol: PROTOCOL_VERSION + 1, ..good.meta }, ..good }, 4),
+            (CommandHeader { assessed: 0, ..good }, 4),
+            (CommandHeader { meta: Meta::new(run.0, 2), ..good }, 4),
+            (good, 5),
+        ];
+        let mut refused = 0;
+        for (h, n) in bad {
+            service::send(&publisher, h, &[&vec![0.0; n]]).unwrap();
+            // The buffer holds four: read as they come.
+            assert!(command_for(&sub, run, 3, 4, &mut refused).unwrap().is_none());
+        }
+        assert_eq!(refused, 5);
+        service::send(&publisher, good, &[&[0.1, 0.2, 0.3, 0.4]]).unwrap();
+        let c = command_for(&sub, run, 3, 4, &mut refused).unwrap().expect("the assessed command");
+        assert_eq!(c.p, [0.1, 0.2, 0.3, 0.4]);
+        assert_eq!(refused, 5);
+    }
+}
