@@ -28,14 +28,17 @@ fn inject(role: &str, fault: Fault, agent: &str, env: &[(&str, &str)]) -> (Finis
     r.wait_started();
     std::thread::sleep(ACT_AFTER);
     let at = sa2co_ipc::now_ns();
-    let (what, pid) = match fault {
-        Fault::Kill => ("kill -9", r.pids[role]),
-        Fault::Stop => ("SIGSTOP", r.pids[role]),
+    let pid = r.pids[role];
+    let what = match fault {
+        Fault::Kill => {
+            kill9(pid);
+            "kill -9"
+        }
+        Fault::Stop => {
+            sigstop(pid);
+            "SIGSTOP"
+        }
     };
-    match fault {
-        Fault::Kill => kill9(pid),
-        Fault::Stop => sigstop(pid),
-    }
     let f = r.finish();
     let s = &f.summary;
     assert_eq!(s["steps"], STEPS, "the run completed: {}", f.stderr);
