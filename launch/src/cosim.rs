@@ -320,7 +320,7 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
         v
     };
     let mut procs = Procs::default();
-    let mut sup = supervise::Supervisor::new(!a.no_restart, run, a.spin, agent.clone(), a.cores.of(Role::Agent), solver_deadline_us, &held._topics.0, &held._topics.1)?;
+    let mut sup = supervise::Supervisor::new(!a.no_restart, run, a.spin, agent.clone(), a.cores.of(Role::Agent), solver_deadline_us, a.realtime, &held._topics.0, &held._topics.1)?;
     let mut sim_args = vec!["--period".to_string(), a.period.to_string(), "--steps".into(), planned.to_string()];
     if let Some(p) = a.realtime {
         sim_args.extend(["--realtime-ms".into(), p.to_string()]);
@@ -481,7 +481,7 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
         for role in restart {
             sup.restart(role, &mut procs, &node, &mut generation)?;
         }
-        sup.check_hangs(&procs, out.steps.len());
+        sup.check_hangs(&procs, out.steps.len())?;
         rss.observe(out.steps.len(), &procs);
         if let Some(msg) = lost {
             bar.abandon();

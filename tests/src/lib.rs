@@ -155,11 +155,23 @@ impl Running {
         self.line_where("sa2co run says when it has started", |l| l.starts_with(&head) && l.ends_with("started"));
     }
 
-    /// Waits for the run to end and asserts it succeeded.
-    pub fn finish(mut self) -> Finished {
+    /// Waits for the run to end: how it ended and all it wrote to stderr.
+    fn wait(&mut self) -> (std::process::ExitStatus, String) {
         let status = self.child.wait().expect("waiting for sa2co run");
         let rest: Vec<String> = self.stderr.iter().collect();
-        let stderr = self.log.iter().chain(&rest).cloned().collect::<Vec<_>>().join("\n");
+        (status, self.log.iter().chain(&rest).cloned().collect::<Vec<_>>().join("\n"))
+    }
+
+    /// Waits for the run to end and asserts it failed; returns its stderr.
+    pub fn fail(mut self) -> String {
+        let (status, stderr) = self.wait();
+        assert!(!status.success(), "sa2co run was to fail:\n{stderr}");
+        stderr
+    }
+
+    /// Waits for the run to end and asserts it succeeded.
+    pub fn finish(mut self) -> Finished {
+        let (status, stderr) = self.wait();
         assert!(status.success(), "sa2co run failed ({status}):\n{stderr}");
         let summary = std::fs::read_to_string(self.dir.path().join("summary.json")).expect("the summary");
         Finished { summary: serde_json::from_str(&summary).expect("summary JSON"), trace: read_trace(&self.dir.path().join("trace.csv")), stderr }

@@ -132,3 +132,18 @@ fn a_hung_solver_is_killed_and_restarted() {
     let at = x["at_step"].as_u64().unwrap() as usize;
     assert!(f.trace[at - 2..at].iter().all(|r| r["hold_reason"] == "solver_late"), "the deadlines that told");
 }
+
+/// The simulator is the grid and is not restarted: a hung one ends the run with an error naming
+/// it, in real time (it stops between steps) and in lockstep (while the guard answers it).
+#[test]
+fn a_hung_simulator_ends_the_run_naming_it() {
+    for mode in [&["--realtime", PERIOD_MS, "--days", "100"][..], &["--repeat", "--steps", "100000"][..]] {
+        let mut r = start(&[&["--agent", "rule"][..], mode].concat());
+        r.wait_started();
+        std::thread::sleep(ACT_AFTER);
+        sigstop(r.pids["sim"]);
+        let stderr = r.fail();
+        assert!(stderr.contains("the simulator") && stderr.contains("it is not restarted"), "{mode:?}: {stderr}");
+        println!("{mode:?}: {}", stderr.lines().find(|l| l.contains("it is not restarted")).unwrap_or_default());
+    }
+}

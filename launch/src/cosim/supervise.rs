@@ -9,8 +9,12 @@
 //!   agent deadline paces those steps);
 //! - the solver: [`SOLVER_HANG_STEPS`] answers in a row missing the guard's solver deadline;
 //! - the guard: the state of the next step out longer than the solver deadline plus
-//!   [`GUARD_GRACE`] with no command (the guard answers by the solver deadline whatever the
+//!   [`GUARD_GRACE_NS`] with no command (the guard answers by the solver deadline whatever the
 //!   others do).
+//!
+//! The simulator is the grid and is not restarted: when it publishes no state for a step period
+//! plus the same grace, or a step stalls again after the guard was replaced at it, the run ends
+//! with an error that says so.
 //!
 //! What the grid sees meanwhile: a missing agent or solver is covered by the guard (optimiser,
 //! then hold), as before. Without a guard the simulator pauses: it executes only assessed
@@ -96,6 +100,10 @@ pub struct Supervisor {
     agent_watch: Option<AgentWatch>,
     guard_ready_ns: u64,
     solver_deadline_ns: u64,
+    /// Real time: the step period; lockstep: 0.
+    period_ns: u64,
+    /// When the last step's telemetry was sent.
+    last_step_ns: u64,
     solver_late: usize,
     /// Telemetry already looked at.
     seen_steps: usize,
@@ -114,6 +122,7 @@ impl Supervisor {
         agent: AgentSpec,
         agent_core: Option<usize>,
         solver_deadline_us: u64,
+        period_ms: Option<u64>,
         states: &TopicFactory<StateHeader>,
         proposals: &TopicFactory<ProposalHeader>,
     ) -> Result<Self> {
@@ -138,6 +147,8 @@ impl Supervisor {
             agent_watch: None,
             guard_ready_ns: 0,
             solver_deadline_ns: solver_deadline_us * 1000,
+            period_ns: period_ms.unwrap_or(0) * 1_000_000,
+            last_step_ns: 0,
             solver_late: 0,
             seen_steps: 0,
             hung: BTreeMap::new(),
@@ -187,6 +198,7 @@ impl Supervisor {
             }
         }
         for (i, s) in steps.iter().enumerate().skip(self.seen_steps) {
+            self.last_step_ns = s.h.meta.sent_ns;
             let hold = Reason::from_u8(s.h.hold_reason);
             let source = s.source();
             let late = source == Some(Source::Hold) && matches!(hold, Some(Reason::SolverLate | Reason::SolverFailed));
@@ -216,10 +228,11 @@ impl Supervisor {
     }
 
     /// Kills (SIGKILL) whatever has missed its deadlines; its exit is then handled as a death
-    /// with the hang as its cause.
-    pub fn check_hangs(&mut self, procs: &Procs, steps: usize) {
+    /// with the hang as its cause. A step that stalls again after the guard was replaced at it
+    /// is the simulator's doing, not the guard's: that ends the run.
+    pub fn check_hangs(&mut self, procs: &Procs, steps: usize) -> Result<()> {
         if !self.enabled {
-            return;
+            return Ok(());
         }
         let now = now_ns();
         let mut verdicts: Vec<(Role, Option<u32>, String)> = Vec::new();
@@ -231,10 +244,19 @@ impl Supervisor {
         if self.solver_late >= SOLVER_HANG_STEPS {
             verdicts.push((Role::Solver, None, format!("hung: {SOLVER_HANG_STEPS} answers in a row missed the solver deadline")));
         }
-        if let Some((step, sent)) = self.newest_state {
+        let published = self.newest_state.is_some_and(|(step, _)| step as usize >= steps);
+        if steps > 0 && !published && now.saturating_sub(self.last_step_ns) > self.period_ns + GUARD_GRACE_NS {
+            bail!("the simulator has published no state for step {steps} {:.0} ms after the last step: it is not restarted", ms(now - self.last_step_ns));
+        }
+        // While a replacement guard starts, the step waits for it, not for the dead one.
+        let replacing = self.faults.iter().any(|f| f.role == "guard" && f.ready_ns.is_none());
+        if let Some((step, sent)) = self.newest_state.filter(|_| !replacing) {
             let since = sent.max(self.guard_ready_ns);
             let limit = self.solver_deadline_ns + GUARD_GRACE_NS;
             if step as usize == steps && now.saturating_sub(since) > limit {
+                if self.faults.iter().any(|f| f.role == "guard" && f.at_step == steps && f.ready_ns.is_some()) {
+                    bail!("step {steps} has not completed since the guard was replaced at it: the simulator is not executing commands (it is not restarted)");
+                }
                 verdicts.push((Role::Guard, None, format!("hung: no command for step {step} {} ms after its state", ms(limit))));
             }
         }
@@ -249,9 +271,10 @@ impl Supervisor {
             match role {
                 Role::Agent => self.agent_watch = None,
                 Role::Solver => self.solver_late = 0,
-                _ => self.newest_state = None,
+                _ => {}
             }
         }
+        Ok(())
     }
 
     /// A process exited. Returns the cause when it is to be restarted: an agent of the live
