@@ -33,6 +33,7 @@ use sa2co_ipc::service::{self, Ipc, Role, RunId, TopicFactory};
 use sa2co_ipc::{now_ns, Reason, Source};
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::os::unix::process::ExitStatusExt;
 use std::path::PathBuf;
 use std::process::ExitStatus;
 
@@ -278,13 +279,17 @@ impl Supervisor {
     }
 
     /// A process exited. Returns the cause when it is to be restarted: an agent of the live
-    /// generation that failed, or the guard or the solver, within [`MAX_RESTARTS`].
+    /// generation that failed, a guard killed by a signal or hung, or the solver, within
+    /// [`MAX_RESTARTS`].
     pub fn exited(&mut self, p: &Proc, status: ExitStatus, steps: usize) -> Option<String> {
         let hung = self.hung.remove(&p.pid());
         let live_agent = self.agent_watch.as_ref().is_none_or(|w| w.generation == p.generation) || hung.is_some();
         let supervised = match p.role {
             Role::Agent => live_agent && !status.success(),
-            Role::Guard | Role::Solver => true,
+            // A guard that stopped on its own error (a diverged replica, say) ends the run: a
+            // replacement would take over the grid and hide it. Killed or hung, it is replaced.
+            Role::Guard => hung.is_some() || status.signal().is_some(),
+            Role::Solver => true,
             _ => false,
         };
         if !self.enabled || !supervised || self.restarts.get(p.role.name()).copied().unwrap_or(0) >= MAX_RESTARTS {
