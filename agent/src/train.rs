@@ -265,18 +265,22 @@ pub fn swap_in_checkpoint(out: &Path, progress: &Progress, write: impl FnOnce(&P
     std::fs::create_dir_all(&tmp)?;
     write(&tmp)?;
     atomic::write_bytes(&tmp.join(CK_PROGRESS), serde_json::to_string_pretty(progress)?.as_bytes())?;
+    atomic::sync_tree(&tmp)?;
     let ck = out.join(CHECKPOINT);
     let _ = std::fs::remove_dir_all(&old);
     if ck.exists() {
         std::fs::rename(&ck, &old)?;
     }
     std::fs::rename(&tmp, &ck)?;
+    atomic::sync_dir(out)?;
     let _ = std::fs::remove_dir_all(&old);
     Ok(())
 }
 
 /// The checkpoint to resume from (`checkpoint.old/` after a crash between the two renames) and its progress.
 pub fn latest_checkpoint(out: &Path) -> Result<(PathBuf, Progress)> {
+    // What a kill during a write left: the checkpoint folder is renamed whole, files atomically.
+    atomic::remove_stale(out)?;
     let mut ck = out.join(CHECKPOINT);
     if !ck.exists() && out.join("checkpoint.old").exists() {
         ck = out.join("checkpoint.old");

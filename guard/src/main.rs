@@ -44,6 +44,13 @@ struct Args {
     /// Training: the checkpoint folder to resume the assessor from.
     #[arg(long, value_name = "CKDIR", requires = "learn")]
     resume_from: Option<PathBuf>,
+    /// Take over a run in progress from the first state received (the supervisor restarts a
+    /// guard that died this way).
+    #[arg(long)]
+    resume: bool,
+    /// The simulator loops over the period (`sa2co-sim --repeat`).
+    #[arg(long)]
+    repeat: bool,
 }
 
 /// The parts of a run's config.json the guard needs (it is written by `sa2co train`).
@@ -82,6 +89,8 @@ fn main() -> anyhow::Result<()> {
         agent_deadline: Duration::from_micros(a.agent_deadline_us),
         solver_deadline: Duration::from_micros(a.solver_deadline_us),
         spin: a.spin,
+        resume: a.resume,
+        repeat: a.repeat,
     };
     serve(args, &sc, assessor, training)?;
     Ok(())

@@ -76,7 +76,7 @@ pub fn train(cfg: &TrainConfig, sc: &Scenario, out: &Path, resume: bool, mut on_
     let mut agent_args: Vec<String> = base.iter().cloned().chain([s("--generation"), s("0"), s("--learn"), out.display().to_string()]).collect();
     resume_args(&mut agent_args);
     procs.0.push(spawn(Role::Agent, 0, &sibling("sa2co-agent")?, &agent_args, None)?);
-    wait_ready(&life_sub, &mut procs, run)?;
+    wait_ready(&life_sub, &mut procs, run, |_, _| {})?;
     start(&telemetry, &life_pub, &sim_bell, run)?;
 
     let mut reports: BTreeMap<(u32, u32), [f64; 2]> = BTreeMap::new();

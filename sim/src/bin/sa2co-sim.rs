@@ -8,6 +8,7 @@
 //! between episodes, and after every episode numbered a multiple of `--pause-every` waits for the
 //! launcher's go-ahead while the agent and guard write a checkpoint.
 
+use iceoryx2::port::update_connections::UpdateConnections;
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, open_topic, Ipc, Role, RunId};
 use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown};
@@ -19,7 +20,7 @@ use std::process::ExitCode;
 
 type Res<T> = Result<T, String>;
 
-const USAGE: &str = "usage: sa2co-sim --run HEX --scenario FILE [--period train|test] [--steps N] [--realtime-ms P] [--command-timeout-ms T] [--spin] [--episodes N --first-episode E --pause-every K]";
+const USAGE: &str = "usage: sa2co-sim --run HEX --scenario FILE [--period train|test] [--steps N] [--realtime-ms P] [--command-timeout-ms T] [--repeat] [--spin] [--episodes N --first-episode E --pause-every K]";
 
 struct Args {
     run: RunId,
@@ -31,6 +32,8 @@ struct Args {
     realtime_ms: u64,
     /// How long to wait for the guard's command before giving up on the run.
     command_timeout_ms: u64,
+    /// Loop over the period, SoE carried on, for runs longer than it (the soak test).
+    repeat: bool,
     spin: bool,
     /// Times the period runs (training); episodes are numbered from `first_episode` + 1.
     episodes: u64,
@@ -50,6 +53,7 @@ fn parse_args() -> Res<Args> {
         steps: 0,
         realtime_ms: 0,
         command_timeout_ms: 10_000,
+        repeat: false,
         spin: false,
         episodes: 1,
         first_episode: 0,
@@ -65,6 +69,7 @@ fn parse_args() -> Res<Args> {
             "--steps" => a.steps = number(value()?)? as usize,
             "--realtime-ms" => a.realtime_ms = number(value()?)?,
             "--command-timeout-ms" => a.command_timeout_ms = number(value()?)?,
+            "--repeat" => a.repeat = true,
             "--spin" => a.spin = true,
             "--episodes" => a.episodes = number(value()?)?,
             "--first-episode" => a.first_episode = number(value()?)?,
@@ -74,7 +79,7 @@ fn parse_args() -> Res<Args> {
     }
     a.run = run.ok_or_else(|| format!("--run is required; {USAGE}"))?;
     a.scenario = scenario.ok_or_else(|| format!("--scenario is required; {USAGE}"))?;
-    if a.episodes == 0 || (a.episodes > 1 && a.steps != 0) {
+    if a.episodes == 0 || (a.episodes > 1 && (a.steps != 0 || a.repeat)) {
         return Err(format!("--episodes must be at least 1, and several episodes run whole periods (no --steps); {USAGE}"));
     }
     Ok(a)
@@ -118,11 +123,17 @@ fn run(a: Args) -> Res<()> {
     let stop = Shutdown::install().map_err(|e| e.to_string())?;
     let sc = Scenario::load(&a.scenario).map_err(|e| format!("loading scenario {}: {e}", a.scenario.display()))?;
     let mut env = Env::new(&sc, a.period).map_err(|e| e.to_string())?;
-    let hours = if a.steps == 0 { env.hours() } else { a.steps };
-    if hours > env.hours() {
-        return Err(format!("--steps {hours}: the {} period of {} has {} hours", a.period, sc.name, env.hours()));
-    }
-    let steps = hours * a.episodes as usize;
+    let (hours, steps) = match (a.repeat, a.steps) {
+        (true, 0) => (env.hours(), env.hours()),
+        (true, n) => (env.hours(), n),
+        (false, n) => {
+            let hours = if n == 0 { env.hours() } else { n };
+            if hours > env.hours() {
+                return Err(format!("--steps {hours}: the {} period of {} has {} hours (--repeat loops over it)", a.period, sc.name, env.hours()));
+            }
+            (hours, hours * a.episodes as usize)
+        }
+    };
     let layout = env.layout();
     let (n_obs, n_ess) = (layout.len(), layout.n_ess);
     let e = |x: service::Error| x.to_string();
@@ -180,13 +191,25 @@ fn run(a: Args) -> Res<()> {
         agent.ring().map_err(e)?;
         let mut refused = 0;
         let deadline = now_ns() + a.command_timeout_ms * 1_000_000;
-        let Some(cmd) = inbox.until(Some(deadline), &stop, || command_for(&command_sub, a.run, t, n_ess, &mut refused)).map_err(e)? else {
+        // Guard gone: nothing is executed until an assessed command comes (a restarted guard
+        // takes over from the state in hand, delivered to it as history when it connects).
+        let poll = || {
+            let c = command_for(&command_sub, a.run, t, n_ess, &mut refused)?;
+            if c.is_none() {
+                state_pub.update_connections().map_err(service::context("connecting a new subscriber to the state"))?;
+            }
+            Ok(c)
+        };
+        let Some(cmd) = inbox.until(Some(deadline), &stop, poll).map_err(e)? else {
             if stop.requested() {
                 return Ok(());
             }
             return Err(format!("no assessed command for step {t} within {} ms: is the guard running?", a.command_timeout_ms));
         };
         let r = env.step(&cmd.p).map_err(|x| format!("step {t}: the grid refused the guard's command: {x}"))?;
+        if a.repeat && env.done() {
+            env.rewind();
+        }
         env.observe(&mut next);
         let done = u32::from(t + 1 == steps as u64);
         let source = cmd.header.source;
@@ -225,7 +248,7 @@ fn run(a: Args) -> Res<()> {
         };
         service::send(&telemetry_pub, tel, &[&cmd.p, env.soe()]).map_err(e)?;
         std::mem::swap(&mut obs, &mut next);
-        if r.hour + 1 == hours && done == 0 {
+        if !a.repeat && r.hour + 1 == hours && done == 0 {
             let episode = a.first_episode + (t + 1) / hours as u64;
             if a.pause_every > 0 && episode % a.pause_every == 0 && launcher_says(LIFE_CONTINUE)?.is_none() {
                 return Ok(());
@@ -244,5 +267,41 @@ fn main() -> ExitCode {
             eprintln!("sa2co-sim: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sa2co_ipc::PROTOCOL_VERSION;
+
+    /// Everything on the command topic that is not this run's assessed command for this step,
+    /// with one power per ESS, is refused and counted; the right one is taken.
+    #[test]
+    fn only_the_assessed_command_for_this_run_and_step_is_executed() {
+        let run = RunId::fresh();
+        let node = service::node(Role::Guard, run).unwrap();
+        let topic = open_topic::<topic::Command>(&node, run).unwrap();
+        let sub = topic.subscriber_builder().create().unwrap();
+        let publisher = service::publisher::<topic::Command>(&topic, 5).unwrap();
+        let good = CommandHeader { meta: Meta::new(run.0, 3), assessed: ASSESSED, ..Default::default() };
+        let bad = [
+            (CommandHeader { meta: Meta::new(run.0 ^ 1, 3), ..good }, 4),
+            (CommandHeader { meta: Meta { protocol: PROTOCOL_VERSION + 1, ..good.meta }, ..good }, 4),
+            (CommandHeader { assessed: 0, ..good }, 4),
+            (CommandHeader { meta: Meta::new(run.0, 2), ..good }, 4),
+            (good, 5),
+        ];
+        let mut refused = 0;
+        for (h, n) in bad {
+            service::send(&publisher, h, &[&vec![0.0; n]]).unwrap();
+            // The buffer holds four: read as they come.
+            assert!(command_for(&sub, run, 3, 4, &mut refused).unwrap().is_none());
+        }
+        assert_eq!(refused, 5);
+        service::send(&publisher, good, &[&[0.1, 0.2, 0.3, 0.4]]).unwrap();
+        let c = command_for(&sub, run, 3, 4, &mut refused).unwrap().expect("the assessed command");
+        assert_eq!(c.p, [0.1, 0.2, 0.3, 0.4]);
+        assert_eq!(refused, 5);
     }
 }
