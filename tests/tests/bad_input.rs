@@ -44,12 +44,13 @@ fn bad_proposals_are_refused_with_their_reason_and_the_fallback_executes() {
 #[test]
 fn proposals_of_another_run_or_protocol_are_ignored_and_named() {
     let reference = refused_reference();
-    for (mode, said) in [("foreign-run", "it is for run "), ("protocol", "it speaks protocol version 2, this guard 1")] {
+    let v = sa2co_ipc::PROTOCOL_VERSION;
+    for (mode, said) in [("foreign-run", "it is for run ".to_string()), ("protocol", format!("it speaks protocol version {}, this guard {v}", v + 1))] {
         let f = run_mode(mode);
         let s = &f.summary;
         assert_eq!(s["steps"], STEPS, "{mode}: {}", f.stderr);
         assert_eq!(s["fallback_reasons"]["agent_late"], STEPS, "{mode}: an ignored proposal is a missing one: {s}");
-        assert!(f.stderr.contains("ignored a proposal from pid") && f.stderr.contains(said), "{mode}: {}", f.stderr);
+        assert!(f.stderr.contains("ignored a proposal from pid") && f.stderr.contains(&said), "{mode}: {}", f.stderr);
         assert!(f.stderr.contains("(further ones are not reported)"), "{mode}: the guard says it stops reporting");
         assert_same(&f.trace, &reference);
     }
