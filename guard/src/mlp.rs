@@ -136,7 +136,7 @@ mod tests {
             [t("a.l1.weight", vec![3, 2], vec![0.0; 6]), t("a.l1.bias", vec![3], vec![0.0; 3]), t("a.l2.weight", vec![1, 2], vec![0.0; 2]), t("a.l2.bias", vec![1], vec![0.0])];
         let e = Mlp::from_tensors("a.", 2, &ts).unwrap_err().to_string();
         assert!(e.contains("a.l2 takes 2 inputs"), "{e}");
-        let e = Mlp::from_tensors("a.", 3, &ts).unwrap_err().to_string();
-        assert!(e.contains("lacks tensor a.l3.weight"), "{e}");
+        let e = Mlp::from_tensors("a.", 2, &ts[..2]).unwrap_err().to_string();
+        assert!(e.contains("lacks tensor a.l2.weight"), "{e}");
     }
 }

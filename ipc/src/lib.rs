@@ -12,7 +12,7 @@
 //!
 //! Every service lives under `sa2co/<run id>/` ([`RunId`]), so two runs on one machine never mix.
 //! Data travels as `[f64]` slices sized by the network, each with a `#[repr(C)]` user header
-//! ([`msg`]) that has its own type name (`sa2co.v1.*`) and starts with [`msg::Meta`]: protocol
+//! ([`msg`]) that has its own type name (`sa2co.vN.*`, N = [`msg::PROTOCOL_VERSION`]) and starts with [`msg::Meta`]: protocol
 //! version, run id, step index and the CLOCK_MONOTONIC send time. A [`msg::Trace`] of
 //! timestamps rides along the chain so each hop's latency is measured directly.
 //!
