@@ -1,4 +1,4 @@
-//! Training in one process (Algorithm 1 for SA2CO, and the SAC and ACPF-SAC baselines).
+//! Training (Algorithm 1 for SA2CO, and the SAC and ACPF-SAC baselines), in one process here.
 //!
 //! Each step: the agent proposes; the assessor judges (SA2CO: the exact AC power flow while the
 //! security network trains, the network once it is frozen; ACPF-SAC: always the exact power
@@ -6,7 +6,8 @@
 //! command); the grid executes; every executed command is checked by the exact power flow.
 //!
 //! What the replay stores: the agent's own proposal `a_t` (not the executed command), with
-//! r_t = −(cost of the executed command / C_W + δ_t), where δ_t = penalty × the number of buses
+//! the reward of eq. 14 for the executed command's cost ([`sa2co_sim::Env::reward`], measured
+//! from the idle feeder's cost when the scenario says so), where δ_t = penalty × the number of buses
 //! the *proposal* puts outside the limits, as judged by the assessor in use (exact count from the
 //! power flow; from the network, the high-risk buses predicted within the margin of a limit).
 //! If δ counted only the executed command, which the guard has already made safe, the agent
