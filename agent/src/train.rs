@@ -316,7 +316,7 @@ pub struct Trainer<'a> {
     out: PathBuf,
     learner: Learner,
     assessor: Assessor,
-    progress: Progress,
+    episodes_done: usize,
     frozen_at_step: Option<u64>,
     pub metrics: Vec<EpisodeMetrics>,
 }
@@ -331,7 +331,7 @@ impl<'a> Trainer<'a> {
         let total_steps = (cfg.episodes * env.hours()) as u64;
         let assessor = cfg.assessor(sc, out)?;
         let learner = Learner::new(obs_dim, act_dim, cfg.sac, cfg.seed, total_steps, device)?;
-        let mut t = Trainer { learner, assessor, cfg, sc, out: out.to_owned(), progress: Progress { episodes_done: 0, env_steps: 0 }, frozen_at_step: None, metrics: Vec::new() };
+        let mut t = Trainer { learner, assessor, cfg, sc, out: out.to_owned(), episodes_done: 0, frozen_at_step: None, metrics: Vec::new() };
         if resume {
             t.restore().with_context(|| format!("resuming from {}", out.display()))?;
         } else {
@@ -341,21 +341,22 @@ impl<'a> Trainer<'a> {
     }
 
     pub fn episodes_done(&self) -> usize {
-        self.progress.episodes_done
+        self.episodes_done
     }
 
     /// Trains until `cfg.episodes`, calling `on_episode` after each; `Break` checkpoints and
     /// stops there, so `--resume` goes on from that episode.
     pub fn run(&mut self, mut on_episode: impl FnMut(&EpisodeMetrics) -> ControlFlow<()>) -> Result<()> {
-        while self.progress.episodes_done < self.cfg.episodes {
+        while self.episodes_done < self.cfg.episodes {
             let m = self.episode()?;
             let flow = on_episode(&m);
             self.metrics.push(m);
-            self.progress.episodes_done += 1;
+            self.episodes_done += 1;
             write_metrics(&self.out, &self.metrics)?;
-            let e = self.progress.episodes_done;
+            let e = self.episodes_done;
             if e % self.cfg.checkpoint_every == 0 || e == self.cfg.episodes || flow.is_break() {
-                swap_in_checkpoint(&self.out, &self.progress, |ck| {
+                let progress = Progress { episodes_done: e, env_steps: self.learner.env_steps };
+                swap_in_checkpoint(&self.out, &progress, |ck| {
                     self.learner.save(ck)?;
                     save_assessor(&self.assessor, self.frozen_at_step, ck)
                 })?;
@@ -369,7 +370,7 @@ impl<'a> Trainer<'a> {
     }
 
     fn episode(&mut self) -> Result<EpisodeMetrics> {
-        let e = self.progress.episodes_done as u64;
+        let e = self.episodes_done as u64;
         self.learner.begin_episode(e);
         if let Assessor::Learning(l) = &mut self.assessor {
             l.begin_episode(e);
@@ -393,7 +394,7 @@ impl<'a> Trainer<'a> {
                 _ => self.assessor.judge(&mut guard, &p),
             };
             if self.frozen_at_step.is_none() && matches!(self.assessor, Assessor::Network { .. }) {
-                self.frozen_at_step = Some(self.progress.env_steps);
+                self.frozen_at_step = Some(self.learner.env_steps);
             }
             let d = guard.decide_with(Some(&p), verdict, &mut opt);
             let r = guard.commit(&d.p_ess_mw)?;
@@ -404,7 +405,6 @@ impl<'a> Trainer<'a> {
             guard.env().observe(&mut next_obs);
             let stored = if self.cfg.algo == Algo::Sac { a } else { Learner::stored_action(&a, &d.p_ess_mw, &bounds) };
             self.learner.learn(&obs, &stored, reward, &next_obs, r.done);
-            self.progress.env_steps += 1;
         }
         m.finish(guard.env().hours(), self.assessor.security_state(), &self.learner.last, t0.elapsed().as_secs_f64());
         Ok(m)
@@ -412,7 +412,7 @@ impl<'a> Trainer<'a> {
 
     fn restore(&mut self) -> Result<()> {
         let (ck, progress) = latest_checkpoint(&self.out)?;
-        self.progress = progress;
+        self.episodes_done = progress.episodes_done;
         self.learner.restore(&ck, progress.env_steps)?;
         self.frozen_at_step = restore_assessor(&mut self.assessor, self.sc, &self.out, &ck)?;
         self.metrics = read_metrics(&self.out, progress.episodes_done)?;

@@ -232,6 +232,15 @@ struct Held {
 }
 
 impl Held {
+    /// The launcher's own ports: telemetry in, lifecycle in and out.
+    fn launcher_ports(&self) -> Result<(TelemetrySub, LifeSub, LifePub)> {
+        Ok((
+            self.telemetry.subscriber_builder().create().map_err(service::context("subscribing to telemetry"))?,
+            self.lifecycle.subscriber_builder().create().map_err(service::context("subscribing to the lifecycle"))?,
+            self.lifecycle.publisher_builder().create().map_err(service::context("creating the lifecycle publisher"))?,
+        ))
+    }
+
     fn open(node: &Node<Ipc>, run: RunId) -> Result<Self> {
         Ok(Held {
             _topics: (
@@ -352,9 +361,7 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
     let run = RunId::fresh();
     let node = launcher_node(run)?;
     let held = Held::open(&node, run)?;
-    let telemetry = held.telemetry.subscriber_builder().create().map_err(service::context("subscribing to telemetry"))?;
-    let life_sub = held.lifecycle.subscriber_builder().create().map_err(service::context("subscribing to the lifecycle"))?;
-    let life_pub = held.lifecycle.publisher_builder().create().map_err(service::context("creating the lifecycle publisher"))?;
+    let (telemetry, life_sub, life_pub) = held.launcher_ports()?;
     let swap_server = held.swap.server_builder().create().map_err(service::context("creating the swap server"))?;
     let sim_bell = Doorbell::new(&held.sim_wake, a.spin)?;
 

@@ -48,9 +48,7 @@ pub fn train(cfg: &TrainConfig, sc: &Scenario, out: &Path, resume: bool, mut on_
     let run = RunId::fresh();
     let node = launcher_node(run)?;
     let held = Held::open(&node, run)?;
-    let telemetry = held.telemetry.subscriber_builder().create().map_err(service::context("subscribing to telemetry"))?;
-    let life_sub = held.lifecycle.subscriber_builder().create().map_err(service::context("subscribing to the lifecycle"))?;
-    let life_pub = held.lifecycle.publisher_builder().create().map_err(service::context("creating the lifecycle publisher"))?;
+    let (telemetry, life_sub, life_pub) = held.launcher_ports()?;
     let sim_bell = Doorbell::new(&held.sim_wake, false)?;
     let agent_bell = Doorbell::new(&held.other_wakes[0], false)?;
     let guard_bell = Doorbell::new(&held.other_wakes[1], false)?;
