@@ -21,7 +21,7 @@ fn setup() -> (Sac, PrioritizedReplay) {
     for _ in 0..10_000 {
         let o: Vec<f32> = (0..OBS).map(|_| rng.gen()).collect();
         let a: Vec<f32> = (0..ACT).map(|_| rng.gen_range(-1.0..1.0)).collect();
-        replay.push(&o, &a, rng.gen(), &o, false);
+        replay.push(&o, &a, rng.gen(), 0.0, &o, false);
     }
     (sac, replay)
 }
@@ -30,7 +30,7 @@ fn update(c: &mut Criterion) {
     let (mut sac, mut replay) = setup();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let mut batch = Batch::default();
-    c.bench_function("sac_update/b64_h512", |b| b.iter(|| sac.train_step(&mut replay, 0.4, &mut rng, &mut batch)));
+    c.bench_function("sac_update/b64_h512", |b| b.iter(|| sac.train_step(&mut replay, 0.4, 0.0, &mut rng, &mut batch)));
     let obs = vec![0.5; OBS];
     c.bench_function("sac_act/h512", |b| b.iter(|| sac.act(&obs, true)));
     // What deployment runs: the same actor in plain Rust (sa2co_guard::mlp).

@@ -4,7 +4,7 @@
 
 use crate::action_to_power;
 use crate::policy::{Observation, Policy};
-use crate::train::{Learner, TrainConfig, POLICY};
+use crate::train::{Learner, Progress, TrainConfig, POLICY};
 use anyhow::Context;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -121,9 +121,10 @@ pub fn serve_learning(a: AgentArgs, dir: &Path, first_episode: u64, resume_from:
     let sc = Scenario::load(&cfg.scenario).with_context(|| format!("loading scenario {}", cfg.scenario.display()))?;
     let env = Env::new(&sc, PeriodName::Train)?;
     let (layout, hours) = (env.layout(), env.hours() as u64);
-    let mut learner = Learner::new(layout.len(), layout.n_ess, cfg.sac, cfg.seed, cfg.episodes as u64 * hours, tch::Device::Cpu)?;
+    anyhow::ensure!(!cfg.algo.unguarded(), "{}: {:?} executes its own proposals; the co-simulation trains the guarded algorithms", dir.display(), cfg.algo);
+    let mut learner = Learner::new(layout.len(), layout.n_ess, cfg.sac, cfg.seed, cfg.episodes as u64 * hours, tch::Device::Cpu, None)?;
     if let Some(ck) = resume_from {
-        learner.restore(ck, first_episode * hours)?;
+        learner.restore(ck, &Progress { episodes_done: first_episode as usize, env_steps: first_episode * hours, lambda: None })?;
     }
     let mut ports = Ports::open(a)?;
     let transitions = open_topic::<topic::Transition>(&ports.node, a.run)?;
@@ -198,7 +199,7 @@ fn learn_arrived(
             return Err(Error(format!("transition of step {}: {} values for {n_obs} observations and {n_ess} ESS", h.meta.step, v.len())));
         }
         let stored = Learner::stored_action(&p.action, &v[n_obs..n_obs + n_ess], &p.bounds);
-        learner.learn(&p.obs, &stored, h.reward, &v[n_obs + n_ess..], h.done == 1);
+        learner.learn(&p.obs, &stored, h.reward, 0.0, &v[n_obs + n_ess..], h.done == 1);
         *learned += 1;
         if h.done == 1 {
             let mut m = Lifecycle::new(ports.run.0, h.meta.step, LIFE_EPISODE, Role::Agent, (first_episode + (h.meta.step + 1) / hours) as u32);

@@ -4,6 +4,9 @@
 //! items get the largest priority seen so far, so each is replayed at least once soon). The bias
 //! this introduces is corrected with importance-sampling weights w_i = (N·P(i))^−β, normalised by
 //! the largest weight in the batch; β is annealed towards 1 by the caller.
+//!
+//! Each item keeps its constraint cost beside its reward (CSAC: buses outside the limits), so a
+//! Lagrange multiplier that moves during training prices every stored transition at its present value.
 
 use rand::Rng;
 use std::path::Path;
@@ -63,6 +66,7 @@ pub struct Batch {
     pub obs: Vec<f32>,
     pub act: Vec<f32>,
     pub rew: Vec<f32>,
+    pub cost: Vec<f32>,
     pub next_obs: Vec<f32>,
     pub done: Vec<f32>,
     pub weight: Vec<f32>,
@@ -78,6 +82,7 @@ pub struct PrioritizedReplay {
     obs: Vec<f32>,
     act: Vec<f32>,
     rew: Vec<f32>,
+    cost: Vec<f32>,
     next_obs: Vec<f32>,
     done: Vec<f32>,
     tree: SumTree,
@@ -97,6 +102,7 @@ impl PrioritizedReplay {
             obs: vec![0.0; cap * obs_dim],
             act: vec![0.0; cap * act_dim],
             rew: vec![0.0; cap],
+            cost: vec![0.0; cap],
             next_obs: vec![0.0; cap * obs_dim],
             done: vec![0.0; cap],
             tree: SumTree::new(cap),
@@ -115,12 +121,13 @@ impl PrioritizedReplay {
     }
 
     /// Stores a transition, overwriting the oldest once full.
-    pub fn push(&mut self, obs: &[f32], act: &[f32], rew: f32, next_obs: &[f32], done: bool) {
+    pub fn push(&mut self, obs: &[f32], act: &[f32], rew: f32, cost: f32, next_obs: &[f32], done: bool) {
         let i = self.next;
         let (o, a) = (self.obs_dim, self.act_dim);
         self.obs[i * o..(i + 1) * o].copy_from_slice(obs);
         self.act[i * a..(i + 1) * a].copy_from_slice(act);
         self.rew[i] = rew;
+        self.cost[i] = cost;
         self.next_obs[i * o..(i + 1) * o].copy_from_slice(next_obs);
         self.done[i] = f32::from(u8::from(done));
         self.tree.set(i, self.max_priority.powf(self.alpha));
@@ -141,6 +148,7 @@ impl PrioritizedReplay {
         out.obs.clear();
         out.act.clear();
         out.rew.clear();
+        out.cost.clear();
         out.next_obs.clear();
         out.done.clear();
         out.weight.clear();
@@ -153,6 +161,7 @@ impl PrioritizedReplay {
             out.obs.extend_from_slice(&self.obs[i * o..(i + 1) * o]);
             out.act.extend_from_slice(&self.act[i * a..(i + 1) * a]);
             out.rew.push(self.rew[i]);
+            out.cost.push(self.cost[i]);
             out.next_obs.extend_from_slice(&self.next_obs[i * o..(i + 1) * o]);
             out.done.push(self.done[i]);
             let w = (self.len as f64 * self.probability(i)).powf(-beta);
@@ -183,6 +192,7 @@ impl PrioritizedReplay {
         let floats = [self.max_priority, self.alpha, self.eps];
         let named: Vec<(&str, Tensor)> = vec![
             ("act", Tensor::from_slice(&self.act[..n * a])),
+            ("cost", Tensor::from_slice(&self.cost[..n])),
             ("done", Tensor::from_slice(&self.done[..n])),
             ("floats", Tensor::from_slice(&floats)),
             ("ints", Tensor::from_slice(&ints)),
@@ -212,6 +222,7 @@ impl PrioritizedReplay {
         r.next_obs[..n * o].copy_from_slice(&f32s("next_obs")?);
         r.act[..n * a].copy_from_slice(&f32s("act")?);
         r.rew[..n].copy_from_slice(&f32s("rew")?);
+        r.cost[..n].copy_from_slice(&f32s("cost")?);
         r.done[..n].copy_from_slice(&f32s("done")?);
         for (i, p) in Vec::<f64>::try_from(get("leaves")?)?.into_iter().enumerate() {
             r.tree.set(i, p);
@@ -228,7 +239,7 @@ mod tests {
     fn filled(priorities: &[f32], alpha: f64) -> PrioritizedReplay {
         let mut r = PrioritizedReplay::new(priorities.len(), 1, 1, alpha);
         for k in 0..priorities.len() {
-            r.push(&[k as f32], &[0.0], 0.0, &[0.0], false);
+            r.push(&[k as f32], &[0.0], 0.0, 0.0, &[0.0], false);
         }
         let idx: Vec<usize> = (0..priorities.len()).collect();
         r.update_priorities(&idx, priorities);
@@ -278,13 +289,13 @@ mod tests {
     #[test]
     fn save_and_load_keep_contents_and_priorities() {
         let mut r = filled(&[1.0, 2.0, 3.0], 0.6);
-        r.push(&[7.0], &[0.5], 1.5, &[8.0], true);
+        r.push(&[7.0], &[0.5], 1.5, 2.0, &[8.0], true);
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("replay.safetensors");
         r.save(&p).unwrap();
         let back = PrioritizedReplay::load(&p).unwrap();
         assert_eq!((back.len, back.next, back.max_priority), (r.len, r.next, r.max_priority));
-        assert_eq!((back.obs.clone(), back.rew.clone(), back.done.clone()), (r.obs.clone(), r.rew.clone(), r.done.clone()));
+        assert_eq!((back.obs.clone(), back.rew.clone(), back.cost.clone(), back.done.clone()), (r.obs.clone(), r.rew.clone(), r.cost.clone(), r.done.clone()));
         for i in 0..r.len {
             assert_eq!(back.probability(i), r.probability(i));
         }
@@ -294,7 +305,7 @@ mod tests {
     fn ring_buffer_overwrites_the_oldest() {
         let mut r = PrioritizedReplay::new(3, 1, 1, 0.6);
         for k in 0..5 {
-            r.push(&[k as f32], &[0.0], k as f32, &[0.0], false);
+            r.push(&[k as f32], &[0.0], k as f32, 0.0, &[0.0], false);
         }
         assert_eq!(r.len(), 3);
         let mut rew = r.rew.clone();

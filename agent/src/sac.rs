@@ -211,15 +211,16 @@ impl Sac {
     }
 
     /// One gradient step on critics, actor and temperature from a prioritised batch (observations
-    /// already normalised). Returns the per-item TD errors for the new priorities.
-    pub fn update(&mut self, b: &Batch) -> (UpdateStats, Vec<f32>) {
+    /// already normalised), on the reward r − λ·c (λ = `penalty`, 0 but for CSAC). Returns the
+    /// per-item TD errors for the new priorities.
+    pub fn update(&mut self, b: &Batch, penalty: f64) -> (UpdateStats, Vec<f32>) {
         let n = b.rew.len() as i64;
         let dev = self.device;
         let t = |v: &[f32], cols: usize| Tensor::from_slice(v).to_device(dev).view([n, cols as i64]);
         let obs = t(&b.obs, self.obs_dim);
         let act = t(&b.act, self.act_dim);
         let next = t(&b.next_obs, self.obs_dim);
-        let rew = t(&b.rew, 1);
+        let rew = if penalty == 0.0 { t(&b.rew, 1) } else { t(&b.rew, 1) - penalty * t(&b.cost, 1) };
         let done = t(&b.done, 1);
         let w = t(&b.weight, 1);
         let alpha = self.log_alpha.exp().detach();
@@ -269,7 +270,7 @@ impl Sac {
 
     /// Samples a prioritised batch of raw transitions, normalises it with the present
     /// statistics, takes one update, and hands the TD errors back as new priorities.
-    pub fn train_step(&mut self, replay: &mut PrioritizedReplay, beta: f64, rng: &mut impl rand::Rng, batch: &mut Batch) -> UpdateStats {
+    pub fn train_step(&mut self, replay: &mut PrioritizedReplay, beta: f64, penalty: f64, rng: &mut impl rand::Rng, batch: &mut Batch) -> UpdateStats {
         replay.sample(self.cfg.batch, beta, rng, batch);
         let mut row = Vec::with_capacity(self.obs_dim);
         let mut raw = vec![0.0f64; self.obs_dim];
@@ -282,7 +283,7 @@ impl Sac {
                 chunk.copy_from_slice(&row);
             }
         }
-        let (stats, td) = self.update(batch);
+        let (stats, td) = self.update(batch, penalty);
         replay.update_priorities(&batch.idx, &td);
         stats
     }

@@ -1,9 +1,14 @@
-//! Training (Algorithm 1 for SA2CO, and the SAC and ACPF-SAC baselines), in one process here.
+//! Training (Algorithm 1 for SA2CO, and the SAC, ACPF-SAC and CSAC baselines), in one process here.
 //!
 //! Each step: the agent proposes; the assessor judges (SA2CO: the exact AC power flow while the
 //! security network trains, the network once it is frozen; ACPF-SAC: always the exact power
-//! flow; SAC: nothing); an unsafe proposal is replaced by the optimiser's command (or the hold
-//! command); the grid executes; every executed command is checked by the exact power flow.
+//! flow; SAC and CSAC: nothing); an unsafe proposal is replaced by the optimiser's command (or
+//! the hold command); the grid executes; every executed command is checked by the exact power flow.
+//!
+//! CSAC treats the voltage limits as a constraint instead of a fixed penalty (a constrained MDP,
+//! SAC-Lagrangian): its reward is eq. 14's cost term alone, its constraint cost c_t the number of
+//! buses the executed command puts outside the limits (the exact power flow), and the critics learn
+//! r − λ·c with a multiplier λ raised by dual ascent on each episode's measured cost ([`CsacConfig`]).
 //!
 //! What the replay stores: the agent's own proposal `a_t` (not the executed command), with
 //! the reward of eq. 14 for the executed command's cost ([`sa2co_sim::Env::reward`], measured
@@ -46,6 +51,14 @@ pub enum Algo {
     Sa2co,
     AcpfSac,
     Sac,
+    Csac,
+}
+
+impl Algo {
+    /// Executes its own proposals as they are: no assessor, no optimiser.
+    pub fn unguarded(self) -> bool {
+        matches!(self, Algo::Sac | Algo::Csac)
+    }
 }
 
 impl std::str::FromStr for Algo {
@@ -55,7 +68,8 @@ impl std::str::FromStr for Algo {
             "sa2co" => Ok(Algo::Sa2co),
             "acpf-sac" => Ok(Algo::AcpfSac),
             "sac" => Ok(Algo::Sac),
-            _ => Err(format!("unknown algorithm '{s}' (sa2co, acpf-sac, sac)")),
+            "csac" => Ok(Algo::Csac),
+            _ => Err(format!("unknown algorithm '{s}' (sa2co, acpf-sac, sac, csac)")),
         }
     }
 }
@@ -69,6 +83,29 @@ pub struct TrainConfig {
     pub checkpoint_every: usize,
     pub sac: SacConfig,
     pub security: SecurityConfig,
+    /// CSAC's constraint and multiplier (kept for every algorithm, used by CSAC alone).
+    #[serde(default)]
+    pub csac: CsacConfig,
+}
+
+/// CSAC's constraint: the expected constraint cost of an episode, Σ_t c_t over its 480 hours with
+/// c_t the buses outside the limits, at most `cost_limit`. After each episode the policy acted in
+/// (not the uniform-random warm-up, whose violations say nothing of the policy)
+/// λ ← max(0, λ + `lambda_lr` × (episode cost − `cost_limit`)). λ starts at `lambda_init`, the
+/// per-bus penalty SAC and SA2CO use (eq. 14's δ), so CSAC begins as SAC does and differs only in
+/// that its price of a violation adapts. The limit is a small budget rather than zero, since with
+/// zero λ can only rise.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CsacConfig {
+    pub cost_limit: f64,
+    pub lambda_lr: f64,
+    pub lambda_init: f64,
+}
+
+impl Default for CsacConfig {
+    fn default() -> Self {
+        CsacConfig { cost_limit: 2.0, lambda_lr: 0.02, lambda_init: 1.0 }
+    }
 }
 
 impl TrainConfig {
@@ -83,7 +120,7 @@ impl TrainConfig {
     pub fn assessor(&self, sc: &Scenario, out: &Path) -> Result<Assessor> {
         Ok(match self.algo {
             Algo::Sa2co => Assessor::Learning(Box::new(Learning::new(sc, self.security, &out.join(SECURITY), self.seed)?)),
-            Algo::AcpfSac | Algo::Sac => Assessor::Exact,
+            Algo::AcpfSac | Algo::Sac | Algo::Csac => Assessor::Exact,
         })
     }
 }
@@ -120,6 +157,9 @@ pub struct EpisodeMetrics {
     pub critic_loss: f64,
     pub steps_per_s: f64,
     pub wall_s: f64,
+    /// CSAC's multiplier after the episode (0 for the other algorithms).
+    #[serde(default)]
+    pub lambda: f64,
 }
 
 impl EpisodeMetrics {
@@ -139,6 +179,7 @@ impl EpisodeMetrics {
             critic_loss: 0.0,
             steps_per_s: 0.0,
             wall_s: 0.0,
+            lambda: 0.0,
         }
     }
 
@@ -175,6 +216,18 @@ impl EpisodeMetrics {
 pub struct Progress {
     pub episodes_done: usize,
     pub env_steps: u64,
+    /// CSAC's multiplier at the checkpoint.
+    #[serde(default)]
+    pub lambda: Option<f64>,
+}
+
+/// CSAC's multiplier and the constraint cost of the episode under way.
+#[derive(Debug, Clone, Copy)]
+struct Lagrange {
+    cfg: CsacConfig,
+    lambda: f64,
+    episode_cost: f64,
+    episode_steps: u64,
 }
 
 /// The agent's side of training: SAC, its replay, and its random streams.
@@ -189,11 +242,13 @@ pub struct Learner {
     batch: Batch,
     pub last: UpdateStats,
     device: tch::Device,
+    lagrange: Option<Lagrange>,
 }
 
 impl Learner {
-    /// Initial weights come from libtorch's generator, seeded here from `seed` alone.
-    pub fn new(obs_dim: usize, act_dim: usize, cfg: SacConfig, seed: u64, total_steps: u64, device: tch::Device) -> Result<Self> {
+    /// Initial weights come from libtorch's generator, seeded here from `seed` alone. `csac`:
+    /// learn r − λ·c with a multiplier (CSAC), else the reward alone.
+    pub fn new(obs_dim: usize, act_dim: usize, cfg: SacConfig, seed: u64, total_steps: u64, device: tch::Device, csac: Option<CsacConfig>) -> Result<Self> {
         tch::manual_seed(seed as i64);
         Ok(Learner {
             sac: Sac::new(obs_dim, act_dim, cfg, device)?,
@@ -206,6 +261,7 @@ impl Learner {
             batch: Batch::default(),
             last: UpdateStats::default(),
             device,
+            lagrange: csac.map(|cfg| Lagrange { cfg, lambda: cfg.lambda_init, episode_cost: 0.0, episode_steps: 0 }),
         })
     }
 
@@ -231,16 +287,33 @@ impl Learner {
         a.iter().zip(executed).zip(bounds).map(|((&x, &pe), &(lo, hi))| if x.is_finite() { x } else { power_to_action(pe, lo, hi) }).collect()
     }
 
-    /// Stores a transition and takes one SAC update once the replay holds enough.
-    pub fn learn(&mut self, obs: &[f64], action: &[f64], reward: f64, next_obs: &[f64], done: bool) {
+    /// Stores a transition (with its constraint cost, 0 but for CSAC) and takes one SAC update
+    /// once the replay holds enough; the end of an episode moves CSAC's multiplier.
+    pub fn learn(&mut self, obs: &[f64], action: &[f64], reward: f64, cost: f64, next_obs: &[f64], done: bool) {
         let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-        self.replay.push(&f(obs), &f(action), reward as f32, &f(next_obs), done);
+        self.replay.push(&f(obs), &f(action), reward as f32, cost as f32, &f(next_obs), done);
         self.env_steps += 1;
         if self.replay.len() >= self.cfg.warmup.max(self.cfg.batch) {
             let frac = self.env_steps as f64 / self.total_steps as f64;
             let beta = self.cfg.per_beta0 + (1.0 - self.cfg.per_beta0) * frac.min(1.0);
-            self.last = self.sac.train_step(&mut self.replay, beta, &mut self.rng, &mut self.batch);
+            let penalty = self.lambda();
+            self.last = self.sac.train_step(&mut self.replay, beta, penalty, &mut self.rng, &mut self.batch);
         }
+        if let Some(l) = &mut self.lagrange {
+            l.episode_cost += cost;
+            l.episode_steps += 1;
+            if done {
+                if self.env_steps - l.episode_steps >= self.cfg.warmup as u64 {
+                    l.lambda = (l.lambda + l.cfg.lambda_lr * (l.episode_cost - l.cfg.cost_limit)).max(0.0);
+                }
+                (l.episode_cost, l.episode_steps) = (0.0, 0);
+            }
+        }
+    }
+
+    /// CSAC's multiplier λ (0 for the other algorithms).
+    pub fn lambda(&self) -> f64 {
+        self.lagrange.map_or(0.0, |l| l.lambda)
     }
 
     /// The learner's part of a checkpoint.
@@ -249,10 +322,15 @@ impl Learner {
         self.replay.save(&ck.join(CK_REPLAY))
     }
 
-    pub fn restore(&mut self, ck: &Path, env_steps: u64) -> Result<()> {
+    /// Checkpoints are taken at episode ends, so CSAC's episode cost starts again from 0.
+    pub fn restore(&mut self, ck: &Path, progress: &Progress) -> Result<()> {
         self.sac = Sac::load(&ck.join(CK_SAC), self.device)?;
         self.replay = PrioritizedReplay::load(&ck.join(CK_REPLAY))?;
-        self.env_steps = env_steps;
+        self.env_steps = progress.env_steps;
+        if let Some(l) = &mut self.lagrange {
+            l.lambda = progress.lambda.with_context(|| format!("{}: a CSAC checkpoint without its multiplier", ck.display()))?;
+            (l.episode_cost, l.episode_steps) = (0.0, 0);
+        }
         Ok(())
     }
 }
@@ -330,7 +408,8 @@ impl<'a> Trainer<'a> {
         let (obs_dim, act_dim) = (env.layout().len(), sc.ess.len());
         let total_steps = (cfg.episodes * env.hours()) as u64;
         let assessor = cfg.assessor(sc, out)?;
-        let learner = Learner::new(obs_dim, act_dim, cfg.sac, cfg.seed, total_steps, device)?;
+        let csac = (cfg.algo == Algo::Csac).then_some(cfg.csac);
+        let learner = Learner::new(obs_dim, act_dim, cfg.sac, cfg.seed, total_steps, device, csac)?;
         let mut t = Trainer { learner, assessor, cfg, sc, out: out.to_owned(), episodes_done: 0, frozen_at_step: None, metrics: Vec::new() };
         if resume {
             t.restore().with_context(|| format!("resuming from {}", out.display()))?;
@@ -355,7 +434,7 @@ impl<'a> Trainer<'a> {
             write_metrics(&self.out, &self.metrics)?;
             let e = self.episodes_done;
             if e % self.cfg.checkpoint_every == 0 || e == self.cfg.episodes || flow.is_break() {
-                let progress = Progress { episodes_done: e, env_steps: self.learner.env_steps };
+                let progress = Progress { episodes_done: e, env_steps: self.learner.env_steps, lambda: self.learner.lagrange.map(|l| l.lambda) };
                 swap_in_checkpoint(&self.out, &progress, |ck| {
                     self.learner.save(ck)?;
                     save_assessor(&self.assessor, self.frozen_at_step, ck)
@@ -389,33 +468,68 @@ impl<'a> Trainer<'a> {
             for (k, pk) in p.iter_mut().enumerate() {
                 *pk = action_to_power(a[k], bounds[k].0, bounds[k].1);
             }
-            let (verdict, bad) = match self.cfg.algo {
-                Algo::Sac => (Reason::Safe, 0),
-                _ => self.assessor.judge(&mut guard, &p),
-            };
+            let unguarded = self.cfg.algo.unguarded();
+            let (verdict, bad) = if unguarded { (Reason::Safe, 0) } else { self.assessor.judge(&mut guard, &p) };
             if self.frozen_at_step.is_none() && matches!(self.assessor, Assessor::Network { .. }) {
                 self.frozen_at_step = Some(self.learner.env_steps);
             }
             let d = guard.decide_with(Some(&p), verdict, &mut opt);
             let r = guard.commit(&d.p_ess_mw)?;
-            // Plain SAC, unguarded, is penalised for what it executed, which is its proposal.
-            let bad = if self.cfg.algo == Algo::Sac { r.violations } else { bad };
+            // Unguarded, SAC and CSAC are judged by what they executed, which is their proposal.
+            let bad = if unguarded { r.violations } else { bad };
+            // Eq. 14 for every algorithm's learning curve; CSAC learns from the cost term and its constraint.
             let reward = guard.env().reward(r.hour, r.cost_gbp, bad);
             m.record(reward, r.cost_gbp, verdict, d.source, d.hold_reason, r.violations);
             guard.env().observe(&mut next_obs);
-            let stored = if self.cfg.algo == Algo::Sac { a } else { Learner::stored_action(&a, &d.p_ess_mw, &bounds) };
-            self.learner.learn(&obs, &stored, reward, &next_obs, r.done);
+            let stored = if unguarded { a } else { Learner::stored_action(&a, &d.p_ess_mw, &bounds) };
+            match self.cfg.algo {
+                Algo::Csac => self.learner.learn(&obs, &stored, guard.env().reward(r.hour, r.cost_gbp, 0), r.violations as f64, &next_obs, r.done),
+                _ => self.learner.learn(&obs, &stored, reward, 0.0, &next_obs, r.done),
+            }
         }
         m.finish(guard.env().hours(), self.assessor.security_state(), &self.learner.last, t0.elapsed().as_secs_f64());
+        m.lambda = self.learner.lambda();
         Ok(m)
     }
 
     fn restore(&mut self) -> Result<()> {
         let (ck, progress) = latest_checkpoint(&self.out)?;
         self.episodes_done = progress.episodes_done;
-        self.learner.restore(&ck, progress.env_steps)?;
+        self.learner.restore(&ck, &progress)?;
         self.frozen_at_step = restore_assessor(&mut self.assessor, self.sc, &self.out, &ck)?;
         self.metrics = read_metrics(&self.out, progress.episodes_done)?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The multiplier follows dual ascent on the episode's summed constraint cost, clipped at 0,
+    /// stays put through the warm-up, and only CSAC's learner has one.
+    #[test]
+    fn lagrange_multiplier_follows_dual_ascent() {
+        let cfg = SacConfig { hidden: 8, warmup: 3, buffer: 100, ..SacConfig::default() };
+        let csac = CsacConfig { cost_limit: 2.0, lambda_lr: 0.1, lambda_init: 1.0 };
+        let mut l = Learner::new(2, 1, cfg, 0, 100, tch::Device::Cpu, Some(csac)).unwrap();
+        let episode = |l: &mut Learner, costs: &[f64]| {
+            for (t, &c) in costs.iter().enumerate() {
+                l.learn(&[0.0, 1.0], &[0.5], -1.0, c, &[1.0, 0.0], t + 1 == costs.len());
+            }
+        };
+        episode(&mut l, &[9.0, 9.0, 9.0]);
+        assert_eq!(l.lambda(), 1.0, "the warm-up episode does not move λ");
+        episode(&mut l, &[3.0, 0.0, 4.0]);
+        assert!((l.lambda() - (1.0 + 0.1 * (7.0 - 2.0))).abs() < 1e-12, "λ {}", l.lambda());
+        episode(&mut l, &[0.0, 0.0, 1.0]);
+        assert!((l.lambda() - (1.5 + 0.1 * (1.0 - 2.0))).abs() < 1e-12, "λ {}", l.lambda());
+        for _ in 0..20 {
+            episode(&mut l, &[0.0; 3]);
+        }
+        assert_eq!(l.lambda(), 0.0, "λ never goes below zero");
+        let mut sac = Learner::new(2, 1, cfg, 0, 100, tch::Device::Cpu, None).unwrap();
+        episode(&mut sac, &[3.0, 0.0, 4.0]);
+        assert_eq!(sac.lambda(), 0.0);
     }
 }

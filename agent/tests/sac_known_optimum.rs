@@ -61,10 +61,10 @@ fn sac_per_reaches_the_hand_optimum_within_10_percent() {
         for (o, a, r, n, d) in tr {
             sac.norm.update(&o);
             let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-            replay.push(&f(&o), &[a as f32], r as f32, &f(&n), d);
+            replay.push(&f(&o), &[a as f32], r as f32, 0.0, &f(&n), d);
             if replay.len() >= cfg.warmup {
                 let beta = cfg.per_beta0 + (1.0 - cfg.per_beta0) * ep as f64 / episodes as f64;
-                sac.train_step(&mut replay, beta, &mut rng, &mut batch);
+                sac.train_step(&mut replay, beta, 0.0, &mut rng, &mut batch);
             }
         }
     }

@@ -17,6 +17,32 @@ pub struct SolveInput {
     /// Price at the ESS buses and grid price, £/MWh.
     pub c_e: f64,
     pub c_r: f64,
+    /// The agent's proposal when it is finite and has one power per ESS: what
+    /// [`Fallback::Project`] keeps close to.
+    pub proposal: Option<Vec<f64>>,
+}
+
+/// What the optimiser minimises when it replaces an unsafe proposal (eq. 26 is `Cost`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Fallback {
+    /// Eq. 26: the cheapest safe command of the hour.
+    #[default]
+    Cost,
+    /// The safe command closest to the agent's proposal (least squares in MW); the cost
+    /// objective when there is no usable proposal (late, or not finite).
+    Project,
+}
+
+impl std::str::FromStr for Fallback {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "cost" => Ok(Fallback::Cost),
+            "project" => Ok(Fallback::Project),
+            _ => Err(format!("unknown fallback objective '{s}' (cost, project)")),
+        }
+    }
 }
 
 /// Whatever makes a safe command when the agent's is not: the solver process, or the solver
@@ -29,19 +55,28 @@ pub trait Optimiser {
 /// The single-step DistFlow SOCP (eq. 26) in this process.
 pub struct LocalSolver {
     sd: SafeDispatch,
+    fallback: Fallback,
 }
 
 impl LocalSolver {
     pub fn new(sc: &Scenario) -> std::result::Result<Self, sa2co_solver::SolverError> {
+        Self::with_fallback(sc, Fallback::Cost)
+    }
+
+    pub fn with_fallback(sc: &Scenario, fallback: Fallback) -> std::result::Result<Self, sa2co_solver::SolverError> {
         let buses: Vec<usize> = sc.ess.iter().map(|e| e.bus).collect();
-        Ok(LocalSolver { sd: SafeDispatch::new(&sc.network, &buses, sc.limits.vmin_pu, sc.limits.vmax_pu)? })
+        Ok(LocalSolver { sd: SafeDispatch::new(&sc.network, &buses, sc.limits.vmin_pu, sc.limits.vmax_pu)?, fallback })
     }
 }
 
 impl Optimiser for LocalSolver {
     fn solve(&mut self, i: &SolveInput) -> std::result::Result<Vec<f64>, Reason> {
         let hour = HourInput { injections: &i.injections, ess_lo_mw: &i.lo, ess_hi_mw: &i.hi, c_e: i.c_e, c_r: i.c_r };
-        match self.sd.solve(&hour, Objective::Cost) {
+        let objective = match (self.fallback, &i.proposal) {
+            (Fallback::Project, Some(proposal)) => Objective::Project { proposal },
+            _ => Objective::Cost,
+        };
+        match self.sd.solve(&hour, objective) {
             Ok(d) if d.status.is_safe() => Ok(d.p_ess_mw),
             Ok(_) => Err(Reason::SolverInfeasible),
             Err(_) => Err(Reason::SolverFailed),
@@ -154,7 +189,7 @@ impl<'a> Guard<'a> {
 
     pub fn solve_input(&self) -> SolveInput {
         let (lo, hi) = self.env.bounds().into_iter().unzip();
-        SolveInput { injections: self.env.base_injections(), lo, hi, c_e: self.env.price(), c_r: self.env.scenario().tariff.grid_price_gbp_per_mwh }
+        SolveInput { injections: self.env.base_injections(), lo, hi, c_e: self.env.price(), c_r: self.env.scenario().tariff.grid_price_gbp_per_mwh, proposal: None }
     }
 
     /// The switching rule. `proposal` is `None` when the agent missed its deadline.
@@ -169,7 +204,8 @@ impl<'a> Guard<'a> {
         if let (Reason::Safe, Some(p)) = (reason, proposal) {
             return Decision { p_ess_mw: p.to_vec(), source: Source::Agent, reason, hold_reason: Reason::None };
         }
-        let input = self.solve_input();
+        let mut input = self.solve_input();
+        input.proposal = proposal.filter(|p| p.len() == input.lo.len() && p.iter().all(|x| x.is_finite())).map(<[f64]>::to_vec);
         let hold_reason = match opt.solve(&input) {
             Ok(mut p) => {
                 // The solver works to its own tolerance; the grid takes the bounds exactly.

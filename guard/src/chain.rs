@@ -17,7 +17,16 @@ use std::path::Path;
 /// in-process runs share this, so both give the same verdicts.
 pub enum Assessor {
     Exact,
-    Network { net: Box<SecurityNet>, inj: Injections, pred: Vec<f64> },
+    /// With `exact_band`, a proposal whose predicted voltages come within that many p.u. of a
+    /// limit is judged by the exact power flow instead (the network's errors matter only there);
+    /// `exact_checks` counts those.
+    Network {
+        net: Box<SecurityNet>,
+        inj: Injections,
+        pred: Vec<f64>,
+        exact_band: Option<f64>,
+        exact_checks: u64,
+    },
     Learning(Box<Learning>),
 }
 
@@ -38,7 +47,7 @@ impl Assessor {
             sc.name,
             2 * n_bus
         );
-        Ok(Assessor::Network { net: Box::new(net), inj: Injections { p_mw: Vec::new(), q_mvar: Vec::new() }, pred: Vec::new() })
+        Ok(Assessor::Network { net: Box::new(net), inj: Injections { p_mw: Vec::new(), q_mvar: Vec::new() }, pred: Vec::new(), exact_band: None, exact_checks: 0 })
     }
 
     /// The verdict on a proposal for the present hour, and how many buses it puts outside the
@@ -54,11 +63,17 @@ impl Assessor {
             }
             return v;
         }
-        let Assessor::Network { net, inj, pred } = self else { return guard.check_counted(p) };
+        let Assessor::Network { net, inj, pred, exact_band, exact_checks } = self else { return guard.check_counted(p) };
         match guard.admissible(p) {
             Reason::Safe => {
                 guard.env().injections_into(p, inj);
-                let v = net.assess(inj, &guard.env().scenario().limits, pred);
+                let limits = guard.env().scenario().limits;
+                let v = net.assess(inj, &limits, pred);
+                let closest = (v.min_pred_pu - limits.vmin_pu).min(limits.vmax_pu - v.max_pred_pu);
+                if exact_band.is_some_and(|band| !(closest >= band)) {
+                    *exact_checks += 1;
+                    return guard.check_counted(p);
+                }
                 (if v.safe { Reason::Safe } else { Reason::VoltageLimits }, v.flagged)
             }
             r => (r, guard.env().scenario().network.n_bus()),

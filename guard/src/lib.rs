@@ -16,4 +16,4 @@ pub mod risk;
 pub mod security;
 pub mod security_net;
 
-pub use assess::{Decision, Guard, LocalSolver, Optimiser, SolveInput};
+pub use assess::{Decision, Fallback, Guard, LocalSolver, Optimiser, SolveInput};

@@ -2,6 +2,7 @@
 
 mod args;
 mod cosim;
+mod eval;
 mod grid;
 mod judge;
 mod opt;
@@ -38,6 +39,8 @@ enum Cmd {
     Soak(cosim::SoakArgs),
     /// Train an agent in one process (SA2CO: Algorithm 1).
     Train(train::TrainArgs),
+    /// One row of Table III over a period: cost, safety by the exact AC power flow, decision time.
+    Eval(eval::EvalArgs),
     /// Score a frozen security network against the exact AC power flow (RMSE, false negatives/positives).
     GuardEval(judge::GuardEvalArgs),
 }
@@ -55,5 +58,6 @@ fn main() -> anyhow::Result<()> {
         Cmd::Soak(a) => cosim::soak(a),
         Cmd::Train(a) => train::train(a),
         Cmd::GuardEval(a) => judge::guard_eval(a),
+        Cmd::Eval(a) => eval::eval(a),
     }
 }

@@ -4,7 +4,7 @@ use crate::cosim;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use sa2co_agent::sac::SacConfig;
-use sa2co_agent::train::{Algo, EpisodeMetrics, TrainConfig, Trainer};
+use sa2co_agent::train::{Algo, CsacConfig, EpisodeMetrics, TrainConfig, Trainer};
 use sa2co_guard::security::SecurityConfig;
 use sa2co_sim::Scenario;
 use std::ops::ControlFlow;
@@ -16,7 +16,7 @@ use std::sync::Arc;
 pub struct TrainArgs {
     #[arg(long)]
     scenario: PathBuf,
-    /// sa2co, acpf-sac or sac.
+    /// sa2co, acpf-sac, sac or csac (uncontrolled and optimization learn nothing: `sa2co eval` scores them).
     #[arg(long, default_value = "sa2co")]
     algo: Algo,
     /// Episodes of the 480-hour training period (Table II: 300).
@@ -49,6 +49,12 @@ pub struct TrainArgs {
     /// runs them) instead of function calls; the same run folder, the same results.
     #[arg(long)]
     cosim: bool,
+    /// CSAC: the constraint's budget, buses outside the limits summed over an episode.
+    #[arg(long, default_value_t = CsacConfig::default().cost_limit)]
+    cost_limit: f64,
+    /// CSAC: the multiplier's step per unit of episode cost over the budget.
+    #[arg(long, default_value_t = CsacConfig::default().lambda_lr)]
+    lambda_lr: f64,
 }
 
 pub fn train(a: TrainArgs) -> Result<()> {
@@ -59,7 +65,8 @@ pub fn train(a: TrainArgs) -> Result<()> {
         d => anyhow::bail!("--device {d}: expected cpu or cuda"),
     };
     anyhow::ensure!(a.episodes > 0 && a.checkpoint_every > 0, "--episodes and --checkpoint-every must be positive");
-    anyhow::ensure!(!a.cosim || a.algo != Algo::Sac, "--cosim trains the guarded algorithms (sa2co, acpf-sac); plain SAC has no guard to run as a process");
+    anyhow::ensure!(!a.cosim || !a.algo.unguarded(), "--cosim trains the guarded algorithms (sa2co, acpf-sac); SAC and CSAC have no guard to run as a process");
+    anyhow::ensure!(a.cost_limit >= 0.0 && a.lambda_lr >= 0.0, "--cost-limit and --lambda-lr must be non-negative");
     anyhow::ensure!(!a.cosim || device == tch::Device::Cpu, "--cosim trains on the CPU");
     tch::set_num_threads(a.threads);
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
@@ -73,6 +80,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         checkpoint_every: a.checkpoint_every,
         sac: SacConfig { hidden: a.hidden, warmup: a.warmup, ..SacConfig::default() },
         security: SecurityConfig::default(),
+        csac: CsacConfig { cost_limit: a.cost_limit, lambda_lr: a.lambda_lr, ..CsacConfig::default() },
     };
     if a.resume {
         // The run's own settings; only the number of episodes may grow.

@@ -23,6 +23,7 @@ fn config() -> TrainConfig {
         checkpoint_every: 1,
         sac: SacConfig { hidden: 32, warmup: 200, ..SacConfig::default() },
         security: SecurityConfig::default(),
+        csac: Default::default(),
     }
 }
 

@@ -119,7 +119,7 @@ pub fn train(cfg: &TrainConfig, sc: &Scenario, out: &Path, resume: bool, mut on_
             metrics.push(std::mem::replace(&mut m, EpisodeMetrics::new(episode + 2)));
             episode += 1;
             write_metrics(out, &metrics)?;
-            let progress = Progress { episodes_done: episode, env_steps: (episode * hours) as u64 };
+            let progress = Progress { episodes_done: episode, env_steps: (episode * hours) as u64, lambda: None };
             if episode % cfg.checkpoint_every == 0 || episode == cfg.episodes || flow.is_break() {
                 swap_in_checkpoint(out, &progress, |_| {
                     let last_step = ((episode - first) * hours - 1) as u64;

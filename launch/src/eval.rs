@@ -1,0 +1,420 @@
+//! `sa2co eval`: one row of Table III over a period, in one process.
+//!
+//! Every row decides its commands its own way (the idle feeder; the perfect-foresight day-ahead
+//! optimisation; a trained actor executed as it is, SAC and CSAC; a trained actor behind the
+//! guard, ACPF-SAC and SA2CO), and then every row's executed commands are replayed through a
+//! fresh environment: cost, voltages and unsafe hours come from that replay's exact AC power flow
+//! alone, the same ground truth for all six.
+
+use anyhow::{bail, ensure, Context, Result};
+use sa2co_agent::policy::{Observation, Policy, Trained};
+use sa2co_agent::train::{Algo, POLICY};
+use sa2co_guard::chain::Assessor;
+use sa2co_guard::learning::SECURITY;
+use sa2co_guard::{Fallback, Guard, LocalSolver};
+use sa2co_ipc::{Reason, Source};
+use sa2co_sim::env::{rollout, RunSummary};
+use sa2co_sim::{atomic, Env, PeriodName, Scenario};
+use sa2co_solver::period::perfect_foresight;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::time::Instant;
+
+/// A row of Table III.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Row {
+    Uncontrolled,
+    Optimization,
+    Rl(Algo),
+}
+
+impl FromStr for Row {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "uncontrolled" => Ok(Row::Uncontrolled),
+            "optimization" => Ok(Row::Optimization),
+            _ => s.parse::<Algo>().map(Row::Rl).map_err(|_| format!("unknown algorithm '{s}' (uncontrolled, optimization, sac, acpf-sac, csac, sa2co)")),
+        }
+    }
+}
+
+impl std::fmt::Display for Row {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Row::Uncontrolled => f.write_str("uncontrolled"),
+            Row::Optimization => f.write_str("optimization"),
+            Row::Rl(a) => f.write_str(serde_json::to_value(a).ok().as_ref().and_then(|v| v.as_str()).unwrap_or("?")),
+        }
+    }
+}
+
+/// What judges SA2CO's proposals at deployment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GuardMode {
+    /// The frozen security network alone (the paper's SA2CO).
+    Network,
+    /// The network, and the exact power flow for proposals it predicts near a limit.
+    Hybrid,
+    /// The exact AC power flow for every proposal (what ACPF-SAC trains with).
+    Exact,
+}
+
+impl FromStr for GuardMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "network" => Ok(GuardMode::Network),
+            "hybrid" => Ok(GuardMode::Hybrid),
+            "exact" => Ok(GuardMode::Exact),
+            _ => Err(format!("unknown guard mode '{s}' (network, hybrid, exact)")),
+        }
+    }
+}
+
+/// Hybrid guard: the exact power flow judges proposals whose predicted voltages come within this
+/// much of a limit: a fifth of the ±0.05 p.u. band, about 2.5 times the network's test-period RMSE.
+pub const DEFAULT_EXACT_BAND_PU: f64 = 0.01;
+
+#[derive(clap::Args, Clone)]
+pub struct EvalArgs {
+    /// Scenario file (TOML), e.g. scenarios/ieee33.toml.
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// uncontrolled, optimization, sac, acpf-sac, csac or sa2co.
+    #[arg(long)]
+    pub algo: Row,
+    /// A run folder of `sa2co train` (its policy/ and, for SA2CO, security/). Default for sa2co:
+    /// the model shipped for the scenario, models/<scenario file stem>-sa2co.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// train or test.
+    #[arg(long, default_value = "test")]
+    pub period: PeriodName,
+    /// SA2CO's guard: network, hybrid (network + exact power flow near the limits) or exact.
+    #[arg(long, default_value = "network")]
+    pub guard_mode: GuardMode,
+    /// Hybrid guard: predicted voltages this close to a limit (p.u.) are checked exactly.
+    #[arg(long, default_value_t = DEFAULT_EXACT_BAND_PU)]
+    pub exact_band: f64,
+    /// What the optimiser minimises when it replaces a proposal: cost (eq. 26) or project (closest to the proposal).
+    #[arg(long, default_value = "cost")]
+    pub fallback: Fallback,
+    /// Write the report as JSON to FILE (atomically).
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Write every hour (price, load, renewables, powers, SoE, high-risk voltages) as CSV to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub trace: Option<PathBuf>,
+}
+
+/// One row's result over the period; names as in `sa2co run`'s summary where they mean the same.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EvalReport {
+    pub scenario: String,
+    pub algo: Row,
+    pub period: String,
+    pub checkpoint: Option<String>,
+    /// SA2CO and ACPF-SAC only.
+    pub guard_mode: Option<GuardMode>,
+    pub exact_band_pu: Option<f64>,
+    pub fallback: Option<Fallback>,
+    pub hours: usize,
+    /// By the replay's exact AC power flow and eq. 1.
+    pub cost_per_day: f64,
+    pub uncontrolled_cost_per_day: f64,
+    pub improvement_pct: f64,
+    /// Executed hours with a bus outside the limits, and bus-hours outside.
+    pub unsafe_executed: usize,
+    pub violations: usize,
+    pub min_vm_pu: f64,
+    pub max_vm_pu: f64,
+    /// Proposals the guard did not pass (any reason), and where the executed commands came from.
+    pub unsafe_proposals: usize,
+    pub agent_commands: usize,
+    pub overrides: usize,
+    pub holds: usize,
+    /// Hours in which the optimiser found no command inside the limits.
+    pub infeasible: usize,
+    /// Hybrid guard: proposals the exact power flow judged.
+    pub exact_checks: usize,
+    /// Per decision (observation to command: actor, assessment, optimiser when it runs), µs;
+    /// for optimization, per day-ahead solve (24 hours at once).
+    pub decision_us_p50: Option<f64>,
+    pub decision_us_p99: Option<f64>,
+    pub decision_us_max: Option<f64>,
+    pub wall_s: f64,
+}
+
+/// One executed hour, from the replay.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TraceRow {
+    pub hour: usize,
+    pub time: String,
+    pub price: f64,
+    pub load_mw: f64,
+    pub wt_mw: f64,
+    pub pv_mw: f64,
+    pub source: String,
+    pub cost_gbp: f64,
+    pub min_vm_pu: f64,
+    pub max_vm_pu: f64,
+    pub violations: usize,
+    pub p_ess_mw: Vec<f64>,
+    /// After the hour.
+    pub soe: Vec<f64>,
+    /// |V| of the high-risk buses ([`sa2co_guard::risk::high_risk_buses`] order).
+    pub vm_risk: Vec<f64>,
+}
+
+/// How a row decided: its commands, their sources, and its decision times.
+struct Decided {
+    commands: Vec<Vec<f64>>,
+    sources: Vec<Option<Source>>,
+    unsafe_proposals: usize,
+    infeasible: usize,
+    exact_checks: usize,
+    decision_ns: Vec<f64>,
+}
+
+/// The run folder's policy, or the shipped model for SA2CO.
+pub fn checkpoint_dir(a: &EvalArgs) -> Result<Option<PathBuf>> {
+    let Row::Rl(algo) = a.algo else {
+        ensure!(a.checkpoint.is_none(), "--checkpoint: {} has nothing trained to load", a.algo);
+        return Ok(None);
+    };
+    let dir = match (&a.checkpoint, algo) {
+        (Some(d), _) => d.clone(),
+        (None, Algo::Sa2co) => {
+            let stem = a.scenario.file_stem().and_then(|s| s.to_str()).unwrap_or("scenario");
+            let root = a.scenario.parent().and_then(Path::parent).unwrap_or(Path::new("."));
+            root.join("models").join(format!("{stem}-sa2co"))
+        }
+        (None, _) => bail!("--algo {}: give the run folder of `sa2co train --algo {}` with --checkpoint DIR", a.algo, a.algo),
+    };
+    ensure!(dir.join(POLICY).join("sac.json").is_file(), "{}: no trained policy in it ({}/sac.json)", dir.display(), POLICY);
+    Ok(Some(dir))
+}
+
+pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow>)> {
+    ensure!(a.exact_band.is_finite() && a.exact_band >= 0.0, "--exact-band must be a non-negative number of p.u., got {}", a.exact_band);
+    let ck = checkpoint_dir(a)?;
+    let t0 = Instant::now();
+    let guarded = matches!(a.algo, Row::Rl(Algo::Sa2co | Algo::AcpfSac));
+    let mode = match a.algo {
+        Row::Rl(Algo::Sa2co) => Some(a.guard_mode),
+        Row::Rl(Algo::AcpfSac) => Some(GuardMode::Exact),
+        _ => None,
+    };
+    let d = match (a.algo, &ck) {
+        (Row::Uncontrolled, _) => idle(sc, a.period)?,
+        (Row::Optimization, _) => optimization(sc, a.period)?,
+        (Row::Rl(_), Some(dir)) => {
+            let policy = Trained::load(&dir.join(POLICY))?;
+            match mode {
+                None => unguarded(sc, a.period, policy)?,
+                Some(m) => {
+                    let mut assessor = match m {
+                        GuardMode::Exact => Assessor::Exact,
+                        GuardMode::Network | GuardMode::Hybrid => {
+                            let sec = dir.join(SECURITY);
+                            ensure!(
+                                sec.join("security.json").is_file(),
+                                "{}: no frozen security network (it did not freeze in training); --guard-mode exact judges without one",
+                                sec.display()
+                            );
+                            Assessor::load(Some(&sec), sc)?
+                        }
+                    };
+                    if let (GuardMode::Hybrid, Assessor::Network { exact_band, .. }) = (m, &mut assessor) {
+                        *exact_band = Some(a.exact_band);
+                    }
+                    let opt = LocalSolver::with_fallback(sc, a.fallback).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
+                    guarded_run(sc, a.period, policy, assessor, opt)?
+                }
+            }
+        }
+        (Row::Rl(_), None) => unreachable!("checkpoint_dir gives every RL row a folder"),
+    };
+    let (sum, trace) = replay(sc, a.period, &d)?;
+    let mut idle_env = Env::new(sc, a.period)?;
+    let zero = vec![0.0; sc.ess.len()];
+    let unc = rollout(&mut idle_env, |_| zero.clone())?;
+    let count = |s: Source| d.sources.iter().filter(|x| **x == Some(s)).count();
+    let mut ns = d.decision_ns.clone();
+    ns.sort_by(f64::total_cmp);
+    let pct = |q: f64| (!ns.is_empty()).then(|| ns[((q * (ns.len() - 1) as f64).round() as usize).min(ns.len() - 1)] / 1e3);
+    let report = EvalReport {
+        scenario: sc.name.clone(),
+        algo: a.algo,
+        period: a.period.to_string(),
+        checkpoint: ck.map(|p| p.display().to_string()),
+        guard_mode: mode,
+        exact_band_pu: (mode == Some(GuardMode::Hybrid)).then_some(a.exact_band),
+        fallback: guarded.then_some(a.fallback),
+        hours: sum.steps,
+        cost_per_day: sum.cost_per_day_gbp,
+        uncontrolled_cost_per_day: unc.cost_per_day_gbp,
+        improvement_pct: 100.0 * (unc.cost_per_day_gbp - sum.cost_per_day_gbp) / unc.cost_per_day_gbp.abs(),
+        unsafe_executed: sum.hours_outside_limits,
+        violations: sum.violations,
+        min_vm_pu: sum.min_vm_pu,
+        max_vm_pu: sum.max_vm_pu,
+        unsafe_proposals: d.unsafe_proposals,
+        agent_commands: count(Source::Agent),
+        overrides: count(Source::Optimiser),
+        holds: count(Source::Hold),
+        infeasible: d.infeasible,
+        exact_checks: d.exact_checks,
+        decision_us_p50: pct(0.5),
+        decision_us_p99: pct(0.99),
+        decision_us_max: pct(1.0),
+        wall_s: t0.elapsed().as_secs_f64(),
+    };
+    Ok((report, trace))
+}
+
+fn idle(sc: &Scenario, period: PeriodName) -> Result<Decided> {
+    let hours = Env::new(sc, period)?.hours();
+    Ok(Decided { commands: vec![vec![0.0; sc.ess.len()]; hours], sources: vec![None; hours], unsafe_proposals: 0, infeasible: 0, exact_checks: 0, decision_ns: Vec::new() })
+}
+
+fn optimization(sc: &Scenario, period: PeriodName) -> Result<Decided> {
+    let mut env = Env::new(sc, period)?;
+    let run = perfect_foresight(&mut env, |_, _| {})?;
+    let commands: Vec<Vec<f64>> = run.days.iter().flat_map(|d| d.p_ess_mw.iter().cloned()).collect();
+    let infeasible = run.days.iter().filter(|d| d.status != "optimal").map(|d| d.p_ess_mw.len()).sum();
+    let decision_ns = run.days.iter().map(|d| d.solve_ms * 1e6).collect();
+    Ok(Decided { sources: vec![None; commands.len()], commands, unsafe_proposals: 0, infeasible, exact_checks: 0, decision_ns })
+}
+
+/// SAC and CSAC: the actor's command executed as it is (the replay counts what it breaks).
+fn unguarded(sc: &Scenario, period: PeriodName, mut policy: Trained) -> Result<Decided> {
+    let mut env = Env::new(sc, period)?;
+    let layout = env.layout();
+    let (mut obs, mut p) = (Vec::new(), vec![0.0; sc.ess.len()]);
+    let mut d = Decided { commands: Vec::new(), sources: Vec::new(), unsafe_proposals: 0, infeasible: 0, exact_checks: 0, decision_ns: Vec::new() };
+    while !env.done() {
+        env.observe(&mut obs);
+        let t = Instant::now();
+        policy.act(&Observation { step: env.hour() as u64, obs: &obs, layout }, &mut p);
+        d.decision_ns.push(t.elapsed().as_nanos() as f64);
+        let r = env.step(&p)?;
+        d.unsafe_proposals += usize::from(r.violations > 0);
+        d.commands.push(p.clone());
+        d.sources.push(Some(Source::Agent));
+    }
+    Ok(d)
+}
+
+/// ACPF-SAC and SA2CO: the actor proposes, the assessor judges, the switching rule decides.
+fn guarded_run(sc: &Scenario, period: PeriodName, mut policy: Trained, mut assessor: Assessor, mut opt: LocalSolver) -> Result<Decided> {
+    let mut guard = Guard::new(sc, period)?;
+    let layout = guard.env().layout();
+    let (mut obs, mut p) = (Vec::new(), vec![0.0; sc.ess.len()]);
+    let mut d = Decided { commands: Vec::new(), sources: Vec::new(), unsafe_proposals: 0, infeasible: 0, exact_checks: 0, decision_ns: Vec::new() };
+    while !guard.env().done() {
+        guard.env().observe(&mut obs);
+        let t = Instant::now();
+        policy.act(&Observation { step: guard.env().hour() as u64, obs: &obs, layout }, &mut p);
+        let decision = assessor.decide(&mut guard, Some(&p), &mut opt);
+        d.decision_ns.push(t.elapsed().as_nanos() as f64);
+        d.unsafe_proposals += usize::from(decision.reason != Reason::Safe);
+        d.infeasible += usize::from(decision.source == Source::Hold && decision.hold_reason == Reason::SolverInfeasible);
+        guard.commit(&decision.p_ess_mw)?;
+        d.commands.push(decision.p_ess_mw);
+        d.sources.push(Some(decision.source));
+    }
+    if let Assessor::Network { exact_checks, .. } = assessor {
+        d.exact_checks = exact_checks as usize;
+    }
+    Ok(d)
+}
+
+/// Executes the commands through a fresh environment: the ground truth of every row.
+fn replay(sc: &Scenario, period: PeriodName, d: &Decided) -> Result<(RunSummary, Vec<TraceRow>)> {
+    let mut env = Env::new(sc, period)?;
+    let layout = env.layout();
+    let risk = sa2co_guard::risk::high_risk_buses(sc)?;
+    let start = sc.period(period).start();
+    let mut sum = RunSummary::new();
+    let mut trace = Vec::with_capacity(d.commands.len());
+    let mut obs = Vec::new();
+    ensure!(d.commands.len() == env.hours(), "{} commands for a {}-hour period", d.commands.len(), env.hours());
+    for (p, src) in d.commands.iter().zip(&d.sources) {
+        env.observe(&mut obs);
+        let price = env.price();
+        let r = env.step(p).with_context(|| format!("replaying hour {}", env.hour()))?;
+        sum.record(&r);
+        trace.push(TraceRow {
+            hour: r.hour,
+            time: (start + chrono::Duration::hours(r.hour as i64)).format("%Y-%m-%dT%H:%MZ").to_string(),
+            price,
+            load_mw: obs[layout.load()].iter().sum(),
+            wt_mw: obs[layout.wt()].iter().sum(),
+            pv_mw: obs[layout.pv()].iter().sum(),
+            source: src.map_or("-", |s| s.name()).to_string(),
+            cost_gbp: r.cost_gbp,
+            min_vm_pu: r.min_vm_pu,
+            max_vm_pu: r.max_vm_pu,
+            violations: r.violations,
+            p_ess_mw: p.clone(),
+            soe: env.soe().to_vec(),
+            vm_risk: risk.iter().map(|&i| env.voltages()[i]).collect(),
+        });
+    }
+    Ok((sum, trace))
+}
+
+/// The trace as CSV, one column per ESS power, SoE and high-risk bus.
+pub fn write_trace(path: &Path, sc: &Scenario, trace: &[TraceRow]) -> Result<()> {
+    let risk = sa2co_guard::risk::high_risk_buses(sc)?;
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut head: Vec<String> =
+        ["hour", "time", "price_gbp_per_mwh", "load_mw", "wt_mw", "pv_mw", "source", "cost_gbp", "min_vm_pu", "max_vm_pu", "violations"].map(String::from).to_vec();
+    head.extend(sc.ess.iter().map(|e| format!("p_mw_{}", e.name)));
+    head.extend(sc.ess.iter().map(|e| format!("soe_{}", e.name)));
+    head.extend(risk.iter().map(|&i| format!("vm_bus{}", sc.network.buses[i].id)));
+    w.write_record(&head)?;
+    for r in trace {
+        let mut rec = vec![r.hour.to_string(), r.time.clone()];
+        rec.extend([r.price, r.load_mw, r.wt_mw, r.pv_mw].map(|x| x.to_string()));
+        rec.push(r.source.clone());
+        rec.extend([r.cost_gbp, r.min_vm_pu, r.max_vm_pu].map(|x| x.to_string()));
+        rec.push(r.violations.to_string());
+        rec.extend(r.p_ess_mw.iter().chain(&r.soe).chain(&r.vm_risk).map(|x| x.to_string()));
+        w.write_record(&rec)?;
+    }
+    atomic::write_bytes(path, &w.into_inner()?)?;
+    Ok(())
+}
+
+pub fn eval(a: EvalArgs) -> Result<()> {
+    let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let (r, trace) = evaluate(&a, &sc)?;
+    if let Some(f) = &a.json {
+        atomic::write_bytes(f, serde_json::to_string_pretty(&r)?.as_bytes())?;
+    }
+    if let Some(f) = &a.trace {
+        write_trace(f, &sc, &trace)?;
+    }
+    let mode = r.guard_mode.map(|m| format!(", guard {m:?}").to_lowercase()).unwrap_or_default();
+    println!("{} / {} period, {} ({} hours){mode}", r.scenario, r.period, r.algo, r.hours);
+    if let Some(c) = &r.checkpoint {
+        println!("  checkpoint {c}");
+    }
+    println!("  cost {:.2} GBP/day; uncontrolled {:.2}; improvement {:.2} %", r.cost_per_day, r.uncontrolled_cost_per_day, r.improvement_pct);
+    println!("  unsafe executed {} hours ({} bus-hours), by the exact AC power flow; voltage {:.4} .. {:.4} p.u.", r.unsafe_executed, r.violations, r.min_vm_pu, r.max_vm_pu);
+    println!("  commands: agent {}, optimiser {}, hold {}; unsafe proposals {}; infeasible hours {}", r.agent_commands, r.overrides, r.holds, r.unsafe_proposals, r.infeasible);
+    if r.exact_band_pu.is_some() {
+        println!("  hybrid guard: {} proposals checked by the exact power flow", r.exact_checks);
+    }
+    if let (Some(p50), Some(p99)) = (r.decision_us_p50, r.decision_us_p99) {
+        let per = if r.algo == Row::Optimization { "day-ahead solve" } else { "decision" };
+        println!("  per {per}: p50 {p50:.1} µs, p99 {p99:.1} µs");
+    }
+    Ok(())
+}
