@@ -141,7 +141,8 @@ pub struct EpisodeMetrics {
     pub episode: usize,
     pub reward: f64,
     pub cost_per_day: f64,
-    /// Proposals the assessor judged unsafe (or, for SAC, proposals that broke a limit).
+    /// Proposals the assessor judged unsafe (none for SAC and CSAC, which nothing assesses:
+    /// their unsafe proposals are their unsafe executed commands).
     pub unsafe_proposals: usize,
     /// Steps executed with the optimiser's command.
     pub overrides: usize,
@@ -445,6 +446,11 @@ impl<'a> Trainer<'a> {
             }
         }
         self.learner.sac.save_policy(&self.out.join(POLICY))?;
+        if let Assessor::Learning(l) = &self.assessor {
+            if let Some(net) = l.freeze_unconverged(&self.sc.limits)? {
+                eprintln!("the security network did not converge in {} episodes; frozen as it stands (held-out RMSE {:.1e} p.u.)", self.cfg.episodes, net.meta.rmse_pu);
+            }
+        }
         Ok(())
     }
 

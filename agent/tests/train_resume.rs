@@ -32,13 +32,11 @@ fn deterministic(m: &EpisodeMetrics) -> String {
     format!("{m:?}")
 }
 
+/// One test for both: libtorch's generator is global, so two tests in parallel threads would
+/// draw from each other's stream.
 #[test]
 fn resumed_run_equals_uninterrupted_run() {
     resumes_exactly(Algo::Sa2co);
-}
-
-#[test]
-fn resumed_csac_run_equals_uninterrupted_run() {
     resumes_exactly(Algo::Csac);
 }
 

@@ -290,6 +290,35 @@ mod tests {
         assert_eq!((d.source, d.p_ess_mw), (Source::Optimiser, idle.clone()));
     }
 
+    /// At the first hour where charging every ESS at full power breaks V_min (an evening of the
+    /// training period), both fallbacks give a safe command, and `project`'s is the closer one to
+    /// the proposal (it minimises exactly that distance), while `cost`'s is the cheaper one.
+    #[test]
+    fn project_fallback_stays_closest_to_the_proposal() {
+        let sc = scenario();
+        let mut g = Guard::new(&sc, PeriodName::Train).unwrap();
+        let idle = vec![0.0; sc.ess.len()];
+        let full = |g: &Guard| -> Vec<f64> { g.env().bounds().iter().map(|b| b.1).collect() };
+        while g.check(&full(&g)) == Reason::Safe {
+            g.commit(&idle).unwrap();
+        }
+        let full = full(&g);
+        let mut cost = LocalSolver::with_fallback(&sc, Fallback::Cost).unwrap();
+        let mut project = LocalSolver::with_fallback(&sc, Fallback::Project).unwrap();
+        let dc = g.decide_with(Some(&full), Reason::VoltageLimits, &mut cost);
+        let dp = g.decide_with(Some(&full), Reason::VoltageLimits, &mut project);
+        assert_eq!((dc.source, dp.source), (Source::Optimiser, Source::Optimiser));
+        let dist = |p: &[f64]| p.iter().zip(&full).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+        assert!(dist(&dp.p_ess_mw) <= dist(&dc.p_ess_mw) + 1e-9, "project {:?} vs cost {:?}", dp.p_ess_mw, dc.p_ess_mw);
+        assert!(dist(&dp.p_ess_mw) > 0.0);
+        let mut hour_cost = |p: &[f64]| {
+            assert_eq!(g.check(p), Reason::Safe, "{p:?} is safe by the exact power flow");
+            sa2co_sim::env::hour_cost(sc.tariff.grid_price_gbp_per_mwh, g.env().solution().slack_p_mw, g.env().price(), p)
+        };
+        let (c_cost, c_project) = (hour_cost(&dc.p_ess_mw), hour_cost(&dp.p_ess_mw));
+        assert!(c_cost <= c_project + 1e-6, "cost fallback {c_cost} £ vs project {c_project} £");
+    }
+
     #[test]
     fn the_replica_refuses_a_diverged_grid() {
         let sc = scenario();

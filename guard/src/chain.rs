@@ -150,3 +150,39 @@ pub fn run(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// With a band wider than any voltage can lie from a limit, the hybrid guard judges every
+    /// proposal by the exact power flow, so its verdicts and counts are the exact assessor's.
+    #[test]
+    fn a_wide_hybrid_band_is_the_exact_power_flow() {
+        let sc = Scenario::load(&sa2co_sim::data_dir().join("../scenarios/ieee33.toml")).unwrap();
+        let dir = sa2co_sim::data_dir().join("../models/ieee33-sa2co/security");
+        let mut hybrid = Assessor::load(Some(&dir), &sc).unwrap();
+        if let Assessor::Network { exact_band, .. } = &mut hybrid {
+            *exact_band = Some(1.0);
+        }
+        let mut exact = Assessor::Exact;
+        let mut guard = Guard::new(&sc, PeriodName::Train).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (mut judged, mut unsafe_seen) = (0, 0);
+        for _ in 0..120 {
+            let bounds = guard.env().bounds();
+            for _ in 0..4 {
+                let p: Vec<f64> = bounds.iter().map(|&(lo, hi)| if rng.gen_bool(0.3) { hi } else { rng.gen_range(lo..=hi) }).collect();
+                let v = exact.judge(&mut guard, &p);
+                assert_eq!(hybrid.judge(&mut guard, &p), v);
+                judged += 1;
+                unsafe_seen += usize::from(v.0 != Reason::Safe);
+            }
+            guard.commit(&vec![0.0; bounds.len()]).unwrap();
+        }
+        assert!(unsafe_seen > 0, "the draws include unsafe proposals");
+        let Assessor::Network { exact_checks, .. } = hybrid else { unreachable!() };
+        assert_eq!(exact_checks, judged);
+    }
+}

@@ -84,6 +84,16 @@ impl Learning {
         (verdict, bad)
     }
 
+    /// At the end of a training run that ended before the network converged: freezes it as it
+    /// stands (its held-out RMSE and margin go into `security.json` as always), so the run still
+    /// yields a deployable SA2CO; `None` when it has seen too little to be calibrated at all.
+    pub fn freeze_unconverged(&self, limits: &sa2co_sim::scenario::Limits) -> Result<Option<SecurityNet>> {
+        if self.trainer.holdout_errors().is_none() {
+            return Ok(None);
+        }
+        Ok(Some(self.trainer.save_frozen(&self.dir, limits)?))
+    }
+
     pub(crate) fn take_frozen(&mut self) -> Option<SecurityNet> {
         self.frozen.take()
     }

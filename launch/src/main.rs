@@ -3,9 +3,11 @@
 mod args;
 mod cosim;
 mod eval;
+mod figures;
 mod grid;
 mod judge;
 mod opt;
+mod reproduce;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -41,6 +43,8 @@ enum Cmd {
     Train(train::TrainArgs),
     /// One row of Table III over a period: cost, safety by the exact AC power flow, decision time.
     Eval(eval::EvalArgs),
+    /// Table III, its ablations and the figures: trains every algorithm per seed, scores each over the test period.
+    Reproduce(reproduce::ReproduceArgs),
     /// Score a frozen security network against the exact AC power flow (RMSE, false negatives/positives).
     GuardEval(judge::GuardEvalArgs),
 }
@@ -59,5 +63,6 @@ fn main() -> anyhow::Result<()> {
         Cmd::Train(a) => train::train(a),
         Cmd::GuardEval(a) => judge::guard_eval(a),
         Cmd::Eval(a) => eval::eval(a),
+        Cmd::Reproduce(a) => reproduce::reproduce(a),
     }
 }

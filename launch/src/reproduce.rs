@@ -1,0 +1,486 @@
+//! `sa2co reproduce`: Table III, its ablations and the figures for one scenario, from training
+//! runs to `results/<scenario>/`.
+//!
+//! Each learning algorithm is trained once per seed by `sa2co train` as a child process (one core
+//! each, `--jobs` at once; a complete run folder is reused and a stopped one resumed, so the
+//! command can be run again after an interruption), then every run and both baselines are scored
+//! by `sa2co eval` over the test period. Everything written says which command, revision and
+//! machine made it.
+
+use crate::eval::{evaluate, write_trace, EvalArgs, EvalReport, GuardMode, Row, TraceRow, DEFAULT_EXACT_BAND_PU};
+use crate::figures;
+use anyhow::{bail, Context, Result};
+use sa2co_agent::train::{read_metrics, Algo, EpisodeMetrics, TrainConfig, CHECKPOINT, POLICY};
+use sa2co_guard::Fallback;
+use sa2co_sim::{atomic, PeriodName, Scenario};
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args)]
+pub struct ReproduceArgs {
+    /// Scenario file (TOML), e.g. scenarios/ieee33.toml.
+    #[arg(long)]
+    scenario: PathBuf,
+    /// Training seeds per algorithm: 0..SEEDS.
+    #[arg(long, default_value_t = 5)]
+    seeds: u64,
+    /// Episodes per training run (Table II: 300).
+    #[arg(long, default_value_t = 300)]
+    episodes: usize,
+    /// Learning algorithms to train and score; uncontrolled and optimization always run.
+    #[arg(long, value_delimiter = ',', default_value = "sac,csac,acpf-sac,sa2co")]
+    algos: Vec<Algo>,
+    /// Hidden units per layer of actor and critics (Table II: 512), passed to `sa2co train`.
+    #[arg(long, default_value_t = 512)]
+    hidden: i64,
+    /// Uniform-random steps before learning starts, passed to `sa2co train`.
+    #[arg(long, default_value_t = 1000)]
+    warmup: usize,
+    /// Training runs at once (each takes one core).
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+    /// Training run folders (default runs/reproduce/<scenario>): complete ones are reused, stopped ones resumed.
+    #[arg(long)]
+    runs: Option<PathBuf>,
+    /// Tables, figures and per-run reports (default results/<scenario>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// mean ± std over a row's runs (sample std; 0 for one run), with the extremes.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Stat {
+    pub mean: f64,
+    pub std: f64,
+    pub min: f64,
+    pub max: f64,
+    pub n: usize,
+}
+
+impl Stat {
+    pub fn of(xs: &[f64]) -> Option<Stat> {
+        let n = xs.len();
+        if n == 0 {
+            return None;
+        }
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let var = if n > 1 { xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64 } else { 0.0 };
+        Some(Stat { mean, std: var.sqrt(), min: xs.iter().cloned().fold(f64::INFINITY, f64::min), max: xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max), n })
+    }
+
+    fn show(s: Option<Stat>, digits: usize) -> String {
+        match s {
+            None => "–".into(),
+            Some(s) if s.n == 1 || s.std == 0.0 => format!("{:.*}", digits, s.mean),
+            Some(s) => format!("{:.*} ± {:.*}", digits, s.mean, digits, s.std),
+        }
+    }
+}
+
+/// One training run: its folder and what its metrics say.
+pub struct TrainedRun {
+    pub algo: Algo,
+    pub seed: u64,
+    pub dir: PathBuf,
+    pub metrics: Vec<EpisodeMetrics>,
+}
+
+impl TrainedRun {
+    fn training_min(&self) -> f64 {
+        self.metrics.iter().map(|m| m.wall_s).sum::<f64>() / 60.0
+    }
+    /// Unsafe proposals over training: judged by the guard, or, unguarded, executed.
+    pub fn unsafe_proposals(m: &EpisodeMetrics, algo: Algo) -> usize {
+        if algo.unguarded() {
+            m.unsafe_executed
+        } else {
+            m.unsafe_proposals
+        }
+    }
+}
+
+/// A row of Table III (or of the ablation table).
+#[derive(Debug, Clone, Serialize)]
+pub struct TableRow {
+    pub algorithm: String,
+    pub runs: usize,
+    pub episodes: Option<usize>,
+    pub training_min: Option<Stat>,
+    pub decision_us_p50: Option<Stat>,
+    pub decision_us_p99: Option<Stat>,
+    pub cost_per_day: Option<Stat>,
+    pub improvement_pct: Option<Stat>,
+    /// Over all episodes of a training run.
+    pub unsafe_executed_training: Option<Stat>,
+    pub unsafe_proposals_training: Option<Stat>,
+    /// Test period, hours.
+    pub unsafe_executed_test: Option<Stat>,
+    pub overrides_test: Option<Stat>,
+    pub infeasible_test: Option<Stat>,
+    pub exact_checks_test: Option<Stat>,
+    pub min_vm_pu: f64,
+    pub max_vm_pu: f64,
+}
+
+fn row(algorithm: &str, reports: &[&EvalReport], trained: &[&TrainedRun]) -> TableRow {
+    let st = |f: &dyn Fn(&EvalReport) -> Option<f64>| Stat::of(&reports.iter().filter_map(|r| f(r)).collect::<Vec<_>>());
+    let tr = |f: &dyn Fn(&TrainedRun) -> f64| Stat::of(&trained.iter().map(|t| f(t)).collect::<Vec<_>>());
+    TableRow {
+        algorithm: algorithm.into(),
+        runs: reports.len(),
+        episodes: trained.first().map(|t| t.metrics.len()),
+        training_min: tr(&|t| t.training_min()),
+        decision_us_p50: st(&|r| r.decision_us_p50),
+        decision_us_p99: st(&|r| r.decision_us_p99),
+        cost_per_day: st(&|r| Some(r.cost_per_day)),
+        improvement_pct: st(&|r| Some(r.improvement_pct)),
+        unsafe_executed_training: tr(&|t| t.metrics.iter().map(|m| m.unsafe_executed).sum::<usize>() as f64),
+        unsafe_proposals_training: tr(&|t| t.metrics.iter().map(|m| TrainedRun::unsafe_proposals(m, t.algo)).sum::<usize>() as f64),
+        unsafe_executed_test: st(&|r| Some(r.unsafe_executed as f64)),
+        overrides_test: st(&|r| Some(r.overrides as f64)),
+        infeasible_test: st(&|r| Some(r.infeasible as f64)),
+        exact_checks_test: st(&|r| (r.exact_band_pu.is_some()).then_some(r.exact_checks as f64)),
+        min_vm_pu: reports.iter().map(|r| r.min_vm_pu).fold(f64::INFINITY, f64::min),
+        max_vm_pu: reports.iter().map(|r| r.max_vm_pu).fold(f64::NEG_INFINITY, f64::max),
+    }
+}
+
+/// Markdown of a table; `exact_checks` adds the hybrid guard's count (the ablation table).
+fn markdown(rows: &[TableRow], exact_checks: bool) -> String {
+    let mut s = String::from("| Algorithm | Runs | Training (min) | Decision p50 / p99 (µs) | Cost (£/day) | Improvement (%) | Unsafe executed, training | Unsafe proposals, training | Unsafe executed, test (h) | Overrides, test | Infeasible, test (h) |");
+    s += if exact_checks { " Exact checks, test |" } else { "" };
+    s += " Voltage range (p.u.) |\n";
+    s += &"|---".repeat(12 + usize::from(exact_checks));
+    s += "|\n";
+    for r in rows {
+        let runs = match r.episodes {
+            Some(e) => format!("{} × {e} ep", r.runs),
+            None => r.runs.to_string(),
+        };
+        let cells = [
+            r.algorithm.clone(),
+            runs,
+            Stat::show(r.training_min, 1),
+            format!("{} / {}", Stat::show(r.decision_us_p50, 1), Stat::show(r.decision_us_p99, 1)),
+            Stat::show(r.cost_per_day, 2),
+            Stat::show(r.improvement_pct, 2),
+            Stat::show(r.unsafe_executed_training, 1),
+            Stat::show(r.unsafe_proposals_training, 1),
+            Stat::show(r.unsafe_executed_test, 1),
+            Stat::show(r.overrides_test, 1),
+            Stat::show(r.infeasible_test, 1),
+        ];
+        let _ = write!(s, "| {} |", cells.join(" | "));
+        if exact_checks {
+            let _ = write!(s, " {} |", Stat::show(r.exact_checks_test, 1));
+        }
+        let _ = writeln!(s, " {:.4} – {:.4} |", r.min_vm_pu, r.max_vm_pu);
+    }
+    s
+}
+
+fn csv_of(rows: &[TableRow]) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let cols = [
+        "training_min",
+        "decision_us_p50",
+        "decision_us_p99",
+        "cost_per_day",
+        "improvement_pct",
+        "unsafe_executed_training",
+        "unsafe_proposals_training",
+        "unsafe_executed_test",
+        "overrides_test",
+        "infeasible_test",
+        "exact_checks_test",
+    ];
+    let mut head = vec!["algorithm".to_string(), "runs".into(), "episodes".into()];
+    for c in cols {
+        head.push(format!("{c}_mean"));
+        head.push(format!("{c}_std"));
+    }
+    head.extend(["min_vm_pu".into(), "max_vm_pu".into()]);
+    w.write_record(&head)?;
+    for r in rows {
+        let v = serde_json::to_value(r)?;
+        let mut rec = vec![r.algorithm.clone(), r.runs.to_string(), r.episodes.map(|e| e.to_string()).unwrap_or_default()];
+        for c in cols {
+            for k in ["mean", "std"] {
+                rec.push(v[c].get(k).map(|x| x.to_string()).unwrap_or_default());
+            }
+        }
+        rec.extend([r.min_vm_pu.to_string(), r.max_vm_pu.to_string()]);
+        w.write_record(&rec)?;
+    }
+    Ok(w.into_inner()?)
+}
+
+/// A run folder's state: how `sa2co train` continues it.
+enum RunState {
+    Complete,
+    Resume,
+    Fresh,
+}
+
+fn run_state(dir: &Path, algo: Algo, seed: u64, episodes: usize, hidden: i64, warmup: usize) -> Result<RunState> {
+    if !dir.join("config.json").is_file() {
+        return Ok(RunState::Fresh);
+    }
+    let cfg = TrainConfig::load(dir)?;
+    if cfg.algo != algo || cfg.seed != seed || cfg.sac.hidden != hidden || cfg.sac.warmup != warmup {
+        bail!(
+            "{}: a run of {:?} seed {} (hidden {}, warm-up {}), not {algo:?} seed {seed} (hidden {hidden}, warm-up {warmup}); move it or give another --runs",
+            dir.display(),
+            cfg.algo,
+            cfg.seed,
+            cfg.sac.hidden,
+            cfg.sac.warmup
+        );
+    }
+    if cfg.episodes > episodes {
+        bail!("{}: a run of {} episodes, more than --episodes {episodes}; give --episodes {} or another --runs", dir.display(), cfg.episodes, cfg.episodes);
+    }
+    let done = if dir.join("metrics.csv").is_file() { read_metrics(dir, usize::MAX)?.len() } else { 0 };
+    Ok(match (done == episodes && cfg.episodes == episodes && dir.join(POLICY).join("sac.json").is_file(), dir.join(CHECKPOINT).is_dir()) {
+        (true, _) => RunState::Complete,
+        (false, true) => RunState::Resume,
+        (false, false) => RunState::Fresh,
+    })
+}
+
+/// Trains every missing run, `jobs` at once, each logging to `<run folder>.log`.
+fn train_all(a: &ReproduceArgs, runs: &Path) -> Result<()> {
+    let me = std::env::current_exe().context("locating the sa2co binary")?;
+    let mut todo = Vec::new();
+    for seed in 0..a.seeds {
+        for &algo in &a.algos {
+            let dir = runs.join(format!("{}-s{seed}", Row::Rl(algo)));
+            match run_state(&dir, algo, seed, a.episodes, a.hidden, a.warmup)? {
+                RunState::Complete => {}
+                s => todo.push((algo, seed, dir, matches!(s, RunState::Resume))),
+            }
+        }
+    }
+    let total = todo.len();
+    if total > 0 {
+        eprintln!("sa2co reproduce: {total} training runs of {} episodes, {} at once (logs beside each run folder)", a.episodes, a.jobs.max(1));
+    }
+    let mut running: Vec<(Child, String, Instant)> = Vec::new();
+    let mut failed = Vec::new();
+    let mut done = 0;
+    let mut queue = todo.into_iter();
+    loop {
+        while running.len() < a.jobs.max(1) {
+            let Some((algo, seed, dir, resume)) = queue.next() else { break };
+            std::fs::create_dir_all(runs)?;
+            let log = std::fs::File::create(dir.with_extension("log")).with_context(|| format!("creating {}.log", dir.display()))?;
+            let mut cmd = Command::new(&me);
+            cmd.arg("train").arg("--scenario").arg(&a.scenario).args(["--algo", &Row::Rl(algo).to_string(), "--episodes", &a.episodes.to_string(), "--seed", &seed.to_string()]);
+            cmd.arg("--out").arg(&dir).args(["--hidden", &a.hidden.to_string(), "--warmup", &a.warmup.to_string()]);
+            if resume {
+                cmd.arg("--resume");
+            }
+            let child = cmd.stdout(log.try_clone()?).stderr(log).stdin(Stdio::null()).spawn().context("starting sa2co train")?;
+            running.push((child, dir.display().to_string(), Instant::now()));
+        }
+        if running.is_empty() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(500));
+        let mut k = 0;
+        while k < running.len() {
+            if let Some(st) = running[k].0.try_wait()? {
+                let (_, name, t0) = running.swap_remove(k);
+                done += 1;
+                if st.success() {
+                    eprintln!("  [{done}/{total}] trained {name} in {:.1} min", t0.elapsed().as_secs_f64() / 60.0);
+                } else {
+                    eprintln!("  [{done}/{total}] {name} failed ({st}); see {name}.log");
+                    failed.push(name);
+                }
+            } else {
+                k += 1;
+            }
+        }
+    }
+    if !failed.is_empty() {
+        bail!("training failed for {} (logs beside them); run the same command again to resume them", failed.join(", "));
+    }
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct Manifest {
+    command: String,
+    git_revision: String,
+    git_dirty: bool,
+    machine: String,
+    cores: usize,
+    finished_utc: String,
+    scenario: String,
+    seeds: u64,
+    episodes: usize,
+    algos: Vec<String>,
+    runs_folder: String,
+    /// Why a row may differ from the paper's schedule (Table II: 300 episodes, 5 seeds here).
+    notes: Vec<String>,
+}
+
+fn git(args: &[&str]) -> Option<String> {
+    let o = Command::new("git").args(args).output().ok()?;
+    o.status.success().then(|| String::from_utf8_lossy(&o.stdout).trim().to_string())
+}
+
+fn machine() -> String {
+    let cpu =
+        std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|s| s.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|s| s.trim().to_string()));
+    let mem = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| s.lines().next().and_then(|l| l.split_whitespace().nth(1)).and_then(|kb| kb.parse::<f64>().ok()));
+    format!("{}, {:.0} GiB", cpu.unwrap_or_else(|| "unknown CPU".into()), mem.unwrap_or(0.0) / 1048576.0)
+}
+
+fn eval_args(a: &ReproduceArgs, algo: Row, checkpoint: Option<PathBuf>) -> EvalArgs {
+    EvalArgs {
+        scenario: a.scenario.clone(),
+        algo,
+        checkpoint,
+        period: PeriodName::Test,
+        guard_mode: GuardMode::Network,
+        exact_band: DEFAULT_EXACT_BAND_PU,
+        fallback: Fallback::Cost,
+        json: None,
+        trace: None,
+    }
+}
+
+pub fn reproduce(a: ReproduceArgs) -> Result<()> {
+    let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let runs = a.runs.clone().unwrap_or_else(|| PathBuf::from(format!("runs/reproduce/{}", sc.name)));
+    let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("results/{}", sc.name)));
+    train_all(&a, &runs)?;
+
+    let mut trained = Vec::new();
+    for seed in 0..a.seeds {
+        for &algo in &a.algos {
+            let dir = runs.join(format!("{}-s{seed}", Row::Rl(algo)));
+            trained.push(TrainedRun { algo, seed, metrics: read_metrics(&dir, a.episodes)?, dir });
+        }
+    }
+    std::fs::create_dir_all(out.join("eval"))?;
+    // (row, variant: "" or an ablation's name, report)
+    let mut reports: Vec<(String, &'static str, EvalReport)> = Vec::new();
+    let mut traces: Vec<(String, Vec<TraceRow>)> = Vec::new();
+    let mut score = |row: String, seed: Option<u64>, variant: &'static str, args: EvalArgs, keep_trace: bool| -> Result<()> {
+        let label = format!("{row}{}{}{variant}", seed.map(|s| format!("-s{s}")).unwrap_or_default(), if variant.is_empty() { "" } else { "-" });
+        let (r, t) = evaluate(&args, &sc).with_context(|| format!("evaluating {label}"))?;
+        eprintln!("  {label}: {:.2} £/day ({:+.2} %), {} unsafe executed", r.cost_per_day, r.improvement_pct, r.unsafe_executed);
+        atomic::write_bytes(&out.join("eval").join(format!("{label}.json")), serde_json::to_string_pretty(&r)?.as_bytes())?;
+        if keep_trace {
+            write_trace(&runs.join(format!("trace-{label}.csv")), &sc, &t)?;
+            traces.push((row.clone(), t));
+        }
+        reports.push((row, variant, r));
+        Ok(())
+    };
+    eprintln!("sa2co reproduce: scoring over the test period");
+    score("uncontrolled".into(), None, "", eval_args(&a, Row::Uncontrolled, None), true)?;
+    score("optimization".into(), None, "", eval_args(&a, Row::Optimization, None), true)?;
+    for t in &trained {
+        let (row, base) = (Row::Rl(t.algo).to_string(), eval_args(&a, Row::Rl(t.algo), Some(t.dir.clone())));
+        score(row.clone(), Some(t.seed), "", base.clone(), t.seed == 0)?;
+        if t.algo == Algo::Sa2co {
+            score(row.clone(), Some(t.seed), "hybrid", EvalArgs { guard_mode: GuardMode::Hybrid, ..base.clone() }, false)?;
+            score(row.clone(), Some(t.seed), "exact", EvalArgs { guard_mode: GuardMode::Exact, ..base.clone() }, false)?;
+            score(row.clone(), Some(t.seed), "project", EvalArgs { fallback: Fallback::Project, ..base }, false)?;
+        }
+    }
+    let shipped = crate::eval::checkpoint_dir(&eval_args(&a, Row::Rl(Algo::Sa2co), None)).ok().flatten();
+    if let Some(dir) = &shipped {
+        score("sa2co-shipped".into(), None, "", eval_args(&a, Row::Rl(Algo::Sa2co), Some(dir.clone())), false)?;
+    }
+
+    let variant = |row: &str, v: &str| -> Vec<&EvalReport> { reports.iter().filter(|(r, x, _)| r == row && *x == v).map(|(_, _, r)| r).collect() };
+    let pick = |row: &str| variant(row, "");
+    let runs_of = |algo: Algo| -> Vec<&TrainedRun> { trained.iter().filter(|t| t.algo == algo).collect() };
+    let name = |algo: Algo| match algo {
+        Algo::Sac => "SAC",
+        Algo::AcpfSac => "ACPF-SAC",
+        Algo::Csac => "CSAC",
+        Algo::Sa2co => "SA2CO",
+    };
+    let mut table = vec![row("Uncontrolled", &pick("uncontrolled"), &[]), row("Optimization (perfect foresight)", &pick("optimization"), &[])];
+    for algo in [Algo::Sac, Algo::AcpfSac, Algo::Csac, Algo::Sa2co] {
+        if a.algos.contains(&algo) {
+            table.push(row(name(algo), &pick(&Row::Rl(algo).to_string()), &runs_of(algo)));
+        }
+    }
+    if let Some(dir) = &shipped {
+        let cfg = TrainConfig::load(dir)?;
+        let metrics = read_metrics(dir, cfg.episodes)?;
+        let t = TrainedRun { algo: Algo::Sa2co, seed: cfg.seed, dir: dir.clone(), metrics };
+        table.push(row(&format!("SA2CO, shipped model ({})", dir.display()), &pick("sa2co-shipped"), &[&t]));
+    }
+    write_table(&out, "table3", &table, false)?;
+
+    if a.algos.contains(&Algo::Sa2co) {
+        let (sa, with) = (runs_of(Algo::Sa2co), |v: &str| variant("sa2co", v));
+        let abl = vec![
+            row("network guard, cost fallback (SA2CO)", &with(""), &sa),
+            row(&format!("network + exact check within {DEFAULT_EXACT_BAND_PU} p.u. of a limit"), &with("hybrid"), &sa),
+            row("exact AC power flow guard", &with("exact"), &sa),
+            row("network guard, project fallback", &with("project"), &sa),
+        ];
+        write_table(&out, "ablations", &abl, true)?;
+    }
+
+    let curves: Vec<(String, Vec<Vec<EpisodeMetrics>>)> =
+        a.algos.iter().map(|&algo| (name(algo).to_string(), runs_of(algo).iter().map(|t| t.metrics.clone()).collect())).filter(|(_, v): &(String, Vec<_>)| !v.is_empty()).collect();
+    let unsafe_curves: Vec<(String, Vec<Vec<f64>>)> = a
+        .algos
+        .iter()
+        .map(|&algo| (name(algo).to_string(), runs_of(algo).iter().map(|t| t.metrics.iter().map(|m| TrainedRun::unsafe_proposals(m, algo) as f64).collect()).collect()))
+        .collect();
+    let pretty = |label: &str| -> String {
+        match label.parse::<Row>() {
+            Ok(Row::Rl(algo)) => name(algo).to_string(),
+            Ok(Row::Uncontrolled) => "Uncontrolled".into(),
+            Ok(Row::Optimization) => "Optimization".into(),
+            _ => label.to_string(),
+        }
+    };
+    let traces: Vec<(String, Vec<TraceRow>)> = traces.into_iter().map(|(l, t)| (pretty(&l), t)).collect();
+    let dispatch = traces.iter().rev().find(|(l, _)| l == "SA2CO").or_else(|| traces.last()).map(|(l, t)| (l.clone(), t.clone()));
+    let figs = figures::draw_all(&sc, &out, &curves, &unsafe_curves, &traces, dispatch.as_ref())?;
+
+    let manifest = Manifest {
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        git_revision: git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into()),
+        git_dirty: git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty()),
+        machine: machine(),
+        cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        finished_utc: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .ok()
+            .and_then(|d| chrono::DateTime::from_timestamp(d.as_secs() as i64, 0))
+            .map_or_else(|| "unknown".into(), |t| t.format("%Y-%m-%dT%H:%M:%SZ").to_string()),
+        scenario: a.scenario.display().to_string(),
+        seeds: a.seeds,
+        episodes: a.episodes,
+        algos: a.algos.iter().map(|&x| Row::Rl(x).to_string()).collect(),
+        runs_folder: runs.display().to_string(),
+        notes: figs,
+    };
+    atomic::write_bytes(&out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
+    println!("{}", markdown(&table, false));
+    println!("results in {} (table3.md/.csv/.json, ablations, figures, eval/, manifest.json)", out.display());
+    Ok(())
+}
+
+fn write_table(out: &Path, stem: &str, rows: &[TableRow], exact_checks: bool) -> Result<()> {
+    atomic::write_bytes(&out.join(format!("{stem}.md")), markdown(rows, exact_checks).as_bytes())?;
+    atomic::write_bytes(&out.join(format!("{stem}.csv")), &csv_of(rows)?)?;
+    atomic::write_bytes(&out.join(format!("{stem}.json")), serde_json::to_string_pretty(rows)?.as_bytes())?;
+    Ok(())
+}
