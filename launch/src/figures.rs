@@ -23,6 +23,13 @@ fn draw_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("drawing a figure: {e:?}")
 }
 
+/// The legend box of a chart (primary and secondary series alike).
+macro_rules! legend {
+    ($chart:expr, $pos:expr, $size:expr) => {
+        $chart.configure_series_labels().position($pos).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", $size)).draw().map_err(draw_err)?
+    };
+}
+
 /// A figure drawn the same way on any backend.
 trait Figure {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>;
@@ -110,14 +117,7 @@ impl Figure for Curves<'_> {
                 .label(label)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 15))
-            .draw()
-            .map_err(draw_err)?;
+        legend!(chart, SeriesLabelPosition::LowerRight, 15);
         Ok(())
     }
 }
@@ -220,13 +220,7 @@ impl Figure for Days<'_> {
                 }
             }
             if j == 0 {
-                top.configure_series_labels()
-                    .position(SeriesLabelPosition::UpperLeft)
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 13))
-                    .draw()
-                    .map_err(draw_err)?;
+                legend!(top, SeriesLabelPosition::UpperLeft, 13);
             }
             let mut bottom = ChartBuilder::on(&cols[n + j])
                 .margin(8)
@@ -260,14 +254,7 @@ impl Figure for Days<'_> {
                 }
             }
             if j == 0 {
-                bottom
-                    .configure_series_labels()
-                    .position(SeriesLabelPosition::UpperLeft)
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 12))
-                    .draw()
-                    .map_err(draw_err)?;
+                legend!(bottom, SeriesLabelPosition::UpperLeft, 12);
             }
         }
         Ok(())
@@ -330,14 +317,7 @@ impl Figure for Voltages<'_> {
                 .collect();
             chart.draw_series(boxes).map_err(draw_err)?.label(*name).legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], c.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .map_err(draw_err)?;
+        legend!(chart, SeriesLabelPosition::UpperRight, 14);
         Ok(())
     }
 }

@@ -1,10 +1,11 @@
 //! `sa2co train`: training in one process or through the four (`--cosim`), with a progress bar and a run folder.
 
 use crate::cosim;
+use crate::eval::Row;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use sa2co_agent::sac::SacConfig;
-use sa2co_agent::train::{Algo, CsacConfig, EpisodeMetrics, TrainConfig, Trainer};
+use sa2co_agent::train::{CsacConfig, EpisodeMetrics, TrainConfig, Trainer};
 use sa2co_guard::security::SecurityConfig;
 use sa2co_sim::Scenario;
 use std::ops::ControlFlow;
@@ -18,7 +19,7 @@ pub struct TrainArgs {
     scenario: PathBuf,
     /// sa2co, acpf-sac, sac or csac (uncontrolled and optimization learn nothing: `sa2co eval` scores them).
     #[arg(long, default_value = "sa2co")]
-    algo: Algo,
+    algo: Row,
     /// Episodes of the 480-hour training period (Table II: 300).
     #[arg(long, default_value_t = 300)]
     episodes: usize,
@@ -58,6 +59,7 @@ pub struct TrainArgs {
 }
 
 pub fn train(a: TrainArgs) -> Result<()> {
+    let Row::Rl(algo) = a.algo else { anyhow::bail!("--algo {}: nothing to train; `sa2co eval --algo {}` scores it", a.algo, a.algo) };
     let device = match a.device.as_str() {
         "cpu" => tch::Device::Cpu,
         "cuda" if tch::Cuda::is_available() => tch::Device::Cuda(0),
@@ -65,16 +67,16 @@ pub fn train(a: TrainArgs) -> Result<()> {
         d => anyhow::bail!("--device {d}: expected cpu or cuda"),
     };
     anyhow::ensure!(a.episodes > 0 && a.checkpoint_every > 0, "--episodes and --checkpoint-every must be positive");
-    anyhow::ensure!(!a.cosim || !a.algo.unguarded(), "--cosim trains the guarded algorithms (sa2co, acpf-sac); SAC and CSAC have no guard to run as a process");
+    anyhow::ensure!(!a.cosim || !algo.unguarded(), "--cosim trains the guarded algorithms (sa2co, acpf-sac); SAC and CSAC have no guard to run as a process");
     anyhow::ensure!(a.cost_limit >= 0.0 && a.lambda_lr >= 0.0, "--cost-limit and --lambda-lr must be non-negative");
     anyhow::ensure!(!a.cosim || device == tch::Device::Cpu, "--cosim trains on the CPU");
     tch::set_num_threads(a.threads);
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
-    let algo_name = serde_json::to_value(a.algo)?.as_str().unwrap_or("algo").to_owned();
+    let algo_name = a.algo.to_string();
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{}-{}-s{}", sc.name, algo_name, a.seed)));
     let mut cfg = TrainConfig {
         scenario: a.scenario.clone(),
-        algo: a.algo,
+        algo,
         episodes: a.episodes,
         seed: a.seed,
         checkpoint_every: a.checkpoint_every,

@@ -169,4 +169,6 @@ fn eval_refuses_what_it_cannot_score() {
     assert!(run(&["--algo", "uncontrolled", "--checkpoint", "/tmp"]).contains("nothing trained"));
     assert!(run(&["--algo", "ppo"]).contains("unknown algorithm 'ppo'"));
     assert!(run(&["--algo", "sa2co", "--guard-mode", "maybe"]).contains("unknown guard mode"));
+    let o = Command::new(bin("sa2co")).args(["train", "--algo", "optimization", "--scenario"]).arg(scenario()).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("nothing to train"));
 }
