@@ -60,20 +60,28 @@ fn mean_std(runs: &[Vec<f64>], e: usize) -> (f64, f64) {
     (m, v.sqrt())
 }
 
-/// Per-episode curves of several algorithms, mean ± std over seeds.
+/// Per-episode curves of several algorithms, mean ± std over seeds; with `zoom`, a second panel
+/// from a fifth of the schedule on, where the first episodes' scale would flatten the rest.
 struct Curves<'a> {
     title: String,
     y_label: &'a str,
     series: Vec<(String, Vec<Vec<f64>>)>,
     band: bool,
+    zoom: bool,
+    legend_at: SeriesLabelPosition,
 }
 
-impl Figure for Curves<'_> {
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
-        let episodes = self.series.iter().flat_map(|(_, r)| r.iter().map(Vec::len)).max().unwrap_or(1);
+impl Curves<'_> {
+    fn episodes(&self) -> usize {
+        self.series.iter().flat_map(|(_, r)| r.iter().map(Vec::len)).max().unwrap_or(1)
+    }
+
+    /// Episodes `first..=last` (1-based) on one panel.
+    fn panel<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>, first: usize, caption: &str) -> Result<()> {
+        let last = self.episodes();
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for (_, runs) in &self.series {
-            for e in 0..episodes {
+            for e in first - 1..last {
                 let (m, s) = mean_std(runs, e);
                 let s = if self.band { s } else { 0.0 };
                 if m.is_finite() {
@@ -86,25 +94,26 @@ impl Figure for Curves<'_> {
             (lo, hi) = (lo.min(0.0) - 1.0, hi.max(0.0) + 1.0);
         }
         let pad = 0.03 * (hi - lo);
-        let mut chart = ChartBuilder::on(root)
-            .caption(&self.title, ("sans-serif", 22))
+        let mut chart = ChartBuilder::on(area)
+            .caption(caption, ("sans-serif", 18))
             .margin(12)
             .x_label_area_size(45)
             .y_label_area_size(70)
-            .build_cartesian_2d(1f64..episodes as f64, (lo - pad)..(hi + pad))
+            .build_cartesian_2d(first as f64..last.max(first + 1) as f64, (lo - pad)..(hi + pad))
             .map_err(draw_err)?;
         chart
             .configure_mesh()
             .x_desc("training episode (480 h each)")
             .y_desc(self.y_label)
             .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_label_formatter(&|y| if (hi - lo) >= 20.0 { format!("{y:.0}") } else { format!("{y:.1}") })
             .light_line_style(LIGHT)
             .label_style(("sans-serif", 15))
             .draw()
             .map_err(draw_err)?;
         for (i, (name, runs)) in self.series.iter().enumerate() {
             let c = color(i);
-            let stats: Vec<(f64, f64, f64)> = (0..episodes).map(|e| (e as f64 + 1.0, mean_std(runs, e).0, mean_std(runs, e).1)).filter(|p| p.1.is_finite()).collect();
+            let stats: Vec<(f64, f64, f64)> = (first - 1..last).map(|e| (e as f64 + 1.0, mean_std(runs, e).0, mean_std(runs, e).1)).filter(|p| p.1.is_finite()).collect();
             if self.band && runs.len() > 1 {
                 let mut poly: Vec<(f64, f64)> = stats.iter().map(|&(x, m, s)| (x, m + s)).collect();
                 poly.extend(stats.iter().rev().map(|&(x, m, s)| (x, m - s)));
@@ -117,8 +126,23 @@ impl Figure for Curves<'_> {
                 .label(label)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
         }
-        legend!(chart, SeriesLabelPosition::LowerRight, 15);
+        legend!(chart, self.legend_at.clone(), 14);
         Ok(())
+    }
+}
+
+impl Figure for Curves<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let (title, body) = root.split_vertically(36);
+        title.titled(&self.title, ("sans-serif", 22)).map_err(draw_err)?;
+        let first_zoomed = (self.episodes() / 5).max(2);
+        if self.zoom && self.episodes() > first_zoomed {
+            let (left, right) = body.split_horizontally(body.dim_in_pixel().0 / 2);
+            self.panel(&left, 1, "all episodes")?;
+            self.panel(&right, first_zoomed, &format!("from episode {first_zoomed}"))
+        } else {
+            self.panel(&body, 1, "")
+        }
     }
 }
 
@@ -336,11 +360,16 @@ pub fn draw_all(
     if !rewards.is_empty() {
         let series = rewards.iter().map(|(n, runs)| (n.clone(), runs.iter().map(|r| r.iter().map(|m| m.reward).collect()).collect())).collect();
         let title = format!("{}: training reward per episode (eq. 14)", sc.name);
-        render(&Curves { title, y_label: "episode reward", series, band: true }, out, "fig4_reward", (1000, 600))?;
+        render(&Curves { title, y_label: "episode reward", series, band: true, zoom: true, legend_at: SeriesLabelPosition::LowerRight }, out, "fig4_reward", (1500, 600))?;
         notes.push("fig4_reward: eq. 14 summed over each 480-hour training episode, mean ± sample std over seeds".into());
         let series = unsafe_per_episode.to_vec();
         let title = format!("{}: unsafe proposals per training episode", sc.name);
-        render(&Curves { title, y_label: "proposals breaking a voltage limit", series, band: false }, out, "fig7_unsafe_training", (1000, 600))?;
+        render(
+            &Curves { title, y_label: "proposals breaking a voltage limit", series, band: false, zoom: false, legend_at: SeriesLabelPosition::UpperRight },
+            out,
+            "fig7_unsafe_training",
+            (1000, 600),
+        )?;
         notes.push("fig7_unsafe_training: per episode, proposals judged unsafe by the guard (ACPF-SAC, SA2CO: then replaced) or, unguarded, executed commands that broke a limit (SAC, CSAC); mean over seeds".into());
     }
     if let Some((name, trace)) = dispatch {
