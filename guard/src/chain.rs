@@ -38,6 +38,18 @@ impl Assessor {
         Ok(Self::network(SecurityNet::load(dir)?, sc).map_err(|e| anyhow::anyhow!("the security network in {}: {e}", dir.display()))?)
     }
 
+    /// The hybrid guard: with a network, proposals predicted within `band` p.u. of a limit go to
+    /// the exact power flow (`None`: the network alone). Refused without a network to hybridise.
+    pub fn with_exact_band(mut self, band: Option<f64>) -> anyhow::Result<Self> {
+        let Some(b) = band else { return Ok(self) };
+        anyhow::ensure!(b.is_finite() && b >= 0.0, "the exact-check band must be a non-negative number of p.u., got {b}");
+        match &mut self {
+            Assessor::Network { exact_band, .. } => *exact_band = Some(b),
+            _ => anyhow::bail!("an exact-check band needs a security network to go with (the exact power flow already checks everything)"),
+        }
+        Ok(self)
+    }
+
     pub(crate) fn network(net: SecurityNet, sc: &Scenario) -> anyhow::Result<Self> {
         let n_bus = sc.network.n_bus();
         let (inputs, worst) = (net.meta.in_mean.len(), net.meta.risk_bus.iter().max());

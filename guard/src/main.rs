@@ -31,6 +31,10 @@ struct Args {
     /// AC power flow; the optimiser's commands are still checked exactly.
     #[arg(long, value_name = "DIR")]
     security: Option<PathBuf>,
+    /// With --security: proposals the network predicts within PU of a limit are judged by the
+    /// exact AC power flow instead (the hybrid guard).
+    #[arg(long, value_name = "PU", requires = "security")]
+    exact_band: Option<f64>,
     #[arg(long)]
     spin: bool,
     /// Training (`sa2co train --cosim`): the run folder, whose config.json says the algorithm,
@@ -65,7 +69,7 @@ fn main() -> anyhow::Result<()> {
     let a = Args::parse();
     anyhow::ensure!(a.agent_deadline_us < a.solver_deadline_us, "--agent-deadline-us ({}) must be below --solver-deadline-us ({})", a.agent_deadline_us, a.solver_deadline_us);
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
-    let mut assessor = Assessor::load(a.security.as_deref(), &sc).context("--security")?;
+    let mut assessor = Assessor::load(a.security.as_deref(), &sc).context("--security")?.with_exact_band(a.exact_band)?;
     let training = match &a.learn {
         None => None,
         Some(dir) => {

@@ -66,6 +66,10 @@ pub struct RunArgs {
     /// folder. Default: the `security/` folder beside a trained policy folder when there is one, else exact.
     #[arg(long, value_name = "exact|DIR")]
     guard: Option<GuardSpec>,
+    /// With a network guard: proposals it predicts within PU of a limit are judged by the exact
+    /// AC power flow instead (the hybrid guard; `sa2co reproduce`'s ablation uses 0.01).
+    #[arg(long, value_name = "PU")]
+    exact_band: Option<f64>,
     /// Pin processes to cores, e.g. sim=0,agent=0,guard=0,solver=1 (default: not pinned).
     #[arg(long, default_value = "")]
     cores: Cores,
@@ -396,6 +400,9 @@ fn execute(a: &RunArgs, agent: &AgentSpec, guard: &GuardSpec, planned: usize, st
     if let Some(dir) = guard.dir() {
         guard_args.extend(["--security".into(), dir.display().to_string()]);
     }
+    if let Some(b) = a.exact_band {
+        guard_args.extend(["--exact-band".into(), b.to_string()]);
+    }
     if a.repeat {
         guard_args.push("--repeat".into());
     }
@@ -601,9 +608,10 @@ pub fn run(a: RunArgs) -> Result<()> {
     }
     let guard = a.guard.clone().unwrap_or_else(|| GuardSpec::default_for(agent));
     // Loaded here too, so that a network for another grid is refused before anything starts.
-    let mut assessor = Assessor::load(guard.dir(), &sc).context("--guard")?;
+    let mut assessor = Assessor::load(guard.dir(), &sc).context("--guard")?.with_exact_band(a.exact_band).context("--exact-band")?;
     if let Some(dir) = guard.dir() {
-        eprintln!("sa2co: proposals are judged by the security network in {}", dir.display());
+        let hybrid = a.exact_band.map(|b| format!(", and by the exact power flow within {b} p.u. of a limit")).unwrap_or_default();
+        eprintln!("sa2co: proposals are judged by the security network in {}{hybrid}", dir.display());
     }
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();

@@ -217,7 +217,7 @@ pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow
             match mode {
                 None => unguarded(sc, a.period, policy)?,
                 Some(m) => {
-                    let mut assessor = match m {
+                    let assessor = match m {
                         GuardMode::Exact => Assessor::Exact,
                         GuardMode::Network | GuardMode::Hybrid => {
                             let sec = dir.join(SECURITY);
@@ -226,12 +226,9 @@ pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow
                                 "{}: no frozen security network (it did not freeze in training); --guard-mode exact judges without one",
                                 sec.display()
                             );
-                            Assessor::load(Some(&sec), sc)?
+                            Assessor::load(Some(&sec), sc)?.with_exact_band((m == GuardMode::Hybrid).then_some(a.exact_band))?
                         }
                     };
-                    if let (GuardMode::Hybrid, Assessor::Network { exact_band, .. }) = (m, &mut assessor) {
-                        *exact_band = Some(a.exact_band);
-                    }
                     let opt = LocalSolver::with_fallback(sc, a.fallback).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
                     guarded_run(sc, a.period, policy, assessor, opt)?
                 }

@@ -40,6 +40,7 @@ pub fn soak(a: SoakArgs) -> anyhow::Result<()> {
         period: PeriodName::Test,
         agent: Some(a.agent),
         guard: None,
+        exact_band: None,
         cores: Default::default(),
         realtime: None,
         days: None,
