@@ -181,7 +181,13 @@ fn hybrid_guard_through_the_processes_equals_eval() {
     let (run_json, eval_json) = (tmp.path().join("run.json"), tmp.path().join("eval.json"));
     let o = Command::new(bin("sa2co")).args(["run", "--exact-band", "0.01", "--scenario"]).arg(scenario()).arg("--json").arg(&run_json).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = Command::new(bin("sa2co")).args(["eval", "--algo", "sa2co", "--guard-mode", "hybrid", "--exact-band", "0.01", "--scenario"]).arg(scenario()).arg("--json").arg(&eval_json).output().unwrap();
+    let o = Command::new(bin("sa2co"))
+        .args(["eval", "--algo", "sa2co", "--guard-mode", "hybrid", "--exact-band", "0.01", "--scenario"])
+        .arg(scenario())
+        .arg("--json")
+        .arg(&eval_json)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (r, e) = (json(&run_json), json(&eval_json));
     assert!((r["cost_per_day"].as_f64().unwrap() - e["cost_per_day"].as_f64().unwrap()).abs() < 1e-9, "run {} vs eval {}", r["cost_per_day"], e["cost_per_day"]);
