@@ -39,10 +39,13 @@ fn train_cli(out: &Path, extra: &[&str]) {
     assert!(o.status.success(), "sa2co train {extra:?} failed:\n{}", String::from_utf8_lossy(&o.stderr));
 }
 
-/// metrics.csv without the wall-clock columns (the last two).
+/// metrics.csv without the wall-clock columns, header included.
 fn metrics(dir: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
-    text.lines().map(|l| l.rsplitn(3, ',').nth(2).unwrap().to_string()).collect()
+    let mut rdr = csv::Reader::from_path(dir.join("metrics.csv")).unwrap();
+    let head = rdr.headers().unwrap().clone();
+    let keep: Vec<usize> = (0..head.len()).filter(|&i| !matches!(&head[i], "steps_per_s" | "wall_s")).collect();
+    let row = |r: &csv::StringRecord| keep.iter().map(|&i| r[i].to_string()).collect::<Vec<_>>().join(",");
+    std::iter::once(row(&head)).chain(rdr.records().map(|r| row(&r.unwrap()))).collect()
 }
 
 fn same_files(a: &Path, b: &Path) {
