@@ -14,6 +14,13 @@ use sa2co_agent::sac::{Sac, SacConfig};
 use sa2co_sim::ess::EssParams;
 
 const PRICE: [f64; 4] = [10.0, 10.0, 50.0, 50.0];
+
+/// libtorch's generator is global: the tests here take turns, so each one's seed gives its stream.
+static TORCH: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn torch_alone() -> std::sync::MutexGuard<'static, ()> {
+    TORCH.lock().unwrap_or_else(|e| e.into_inner())
+}
 const OPTIMUM: f64 = 40.0;
 
 fn ess() -> EssParams {
@@ -48,6 +55,7 @@ fn episode(sac: &Sac, deterministic: bool) -> (f64, Vec<(Vec<f64>, f64, f64, Vec
 
 #[test]
 fn sac_per_reaches_the_hand_optimum_within_10_percent() {
+    let _alone = torch_alone();
     tch::manual_seed(3);
     tch::set_num_threads(1);
     let cfg = SacConfig { hidden: 64, batch: 64, warmup: 256, lr_actor: 1e-3, lr_critic: 1e-3, gamma: 0.99, weight_decay: 0.0, ..SacConfig::default() };
@@ -75,6 +83,7 @@ fn sac_per_reaches_the_hand_optimum_within_10_percent() {
 
 #[test]
 fn checkpoint_round_trip_gives_the_same_policy() {
+    let _alone = torch_alone();
     tch::manual_seed(5);
     let sac = Sac::new(5, 1, SacConfig { hidden: 32, ..SacConfig::default() }, tch::Device::Cpu).unwrap();
     let dir = tempfile::tempdir().unwrap();
@@ -87,6 +96,7 @@ fn checkpoint_round_trip_gives_the_same_policy() {
 
 #[test]
 fn the_plain_rust_actor_acts_as_libtorch_does() {
+    let _alone = torch_alone();
     tch::manual_seed(9);
     let mut sac = Sac::new(5, 2, SacConfig::default(), tch::Device::Cpu).unwrap();
     for t in 0..4 {
