@@ -488,10 +488,11 @@ impl<'a> Trainer<'a> {
             m.record(reward, r.cost_gbp, verdict, d.source, d.hold_reason, r.violations);
             guard.env().observe(&mut next_obs);
             let stored = if unguarded { a } else { Learner::stored_action(&a, &d.p_ess_mw, &bounds) };
-            match self.cfg.algo {
-                Algo::Csac => self.learner.learn(&obs, &stored, guard.env().reward(r.hour, r.cost_gbp, 0), r.violations as f64, &next_obs, r.done),
-                _ => self.learner.learn(&obs, &stored, reward, 0.0, &next_obs, r.done),
-            }
+            let (learned, cost) = match self.cfg.algo {
+                Algo::Csac => (guard.env().reward(r.hour, r.cost_gbp, 0), r.violations as f64),
+                _ => (reward, 0.0),
+            };
+            self.learner.learn(&obs, &stored, learned, cost, &next_obs, r.done);
         }
         m.finish(guard.env().hours(), self.assessor.security_state(), &self.learner.last, t0.elapsed().as_secs_f64());
         m.lambda = self.learner.lambda();

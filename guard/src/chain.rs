@@ -174,10 +174,7 @@ mod tests {
     fn a_wide_hybrid_band_is_the_exact_power_flow() {
         let sc = Scenario::load(&sa2co_sim::data_dir().join("../scenarios/ieee33.toml")).unwrap();
         let dir = sa2co_sim::data_dir().join("../models/ieee33-sa2co/security");
-        let mut hybrid = Assessor::load(Some(&dir), &sc).unwrap();
-        if let Assessor::Network { exact_band, .. } = &mut hybrid {
-            *exact_band = Some(1.0);
-        }
+        let mut hybrid = Assessor::load(Some(&dir), &sc).unwrap().with_exact_band(Some(1.0)).unwrap();
         let mut exact = Assessor::Exact;
         let mut guard = Guard::new(&sc, PeriodName::Train).unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);

@@ -584,10 +584,15 @@ fn planned_steps(a: &RunArgs, sc: &Scenario) -> Result<usize> {
     Ok(n)
 }
 
+/// Where the SA2CO model shipped for a scenario file lives: `models/<file stem>-sa2co`, beside the scenarios folder.
+pub fn shipped_model(scenario: &Path) -> PathBuf {
+    let stem = scenario.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+    scenario.parent().unwrap_or(Path::new(".")).join("..").join("models").join(format!("{stem}-sa2co"))
+}
+
 /// The policy shipped in `models/` for a scenario file, if there is one.
 fn shipped_agent(scenario: &Path) -> Result<AgentSpec> {
-    let stem = scenario.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
-    let dir = scenario.parent().unwrap_or(Path::new(".")).join("..").join("models").join(format!("{stem}-sa2co")).join("policy");
+    let dir = shipped_model(scenario).join("policy");
     let spec = if dir.join("sac.json").is_file() { dir.to_string_lossy().into_owned() } else { "rule".to_owned() };
     spec.parse().map_err(anyhow::Error::msg)
 }

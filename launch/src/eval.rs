@@ -188,11 +188,7 @@ pub fn checkpoint_dir(a: &EvalArgs) -> Result<Option<PathBuf>> {
     };
     let dir = match (&a.checkpoint, algo) {
         (Some(d), _) => d.clone(),
-        (None, Algo::Sa2co) => {
-            let stem = a.scenario.file_stem().and_then(|s| s.to_str()).unwrap_or("scenario");
-            let root = a.scenario.parent().and_then(Path::parent).unwrap_or(Path::new("."));
-            root.join("models").join(format!("{stem}-sa2co"))
-        }
+        (None, Algo::Sa2co) => crate::cosim::shipped_model(&a.scenario),
         (None, _) => bail!("--algo {}: give the run folder of `sa2co train --algo {}` with --checkpoint DIR", a.algo, a.algo),
     };
     ensure!(dir.join(POLICY).join("sac.json").is_file(), "{}: no trained policy in it ({}/sac.json)", dir.display(), POLICY);

@@ -113,7 +113,13 @@ impl Curves<'_> {
             .map_err(draw_err)?;
         for (i, (name, runs)) in self.series.iter().enumerate() {
             let c = color(i);
-            let stats: Vec<(f64, f64, f64)> = (first - 1..last).map(|e| (e as f64 + 1.0, mean_std(runs, e).0, mean_std(runs, e).1)).filter(|p| p.1.is_finite()).collect();
+            let stats: Vec<(f64, f64, f64)> = (first - 1..last)
+                .map(|e| {
+                    let (m, s) = mean_std(runs, e);
+                    (e as f64 + 1.0, m, s)
+                })
+                .filter(|p| p.1.is_finite())
+                .collect();
             if self.band && runs.len() > 1 {
                 let mut poly: Vec<(f64, f64)> = stats.iter().map(|&(x, m, s)| (x, m + s)).collect();
                 poly.extend(stats.iter().rev().map(|&(x, m, s)| (x, m - s)));
