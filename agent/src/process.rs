@@ -5,7 +5,8 @@
 
 use crate::action_to_power;
 use crate::policy::{Observation, Policy};
-use crate::train::{Learner, Progress, TrainConfig, POLICY};
+use crate::train::{Learner, Progress, TrainConfig};
+use sa2co_store::{Checkpoint, RunFolder};
 use anyhow::Context;
 use sa2co_ipc::agent::{AgentSession, Side};
 use sa2co_ipc::args::AgentArgs;
@@ -91,9 +92,10 @@ impl Learning<'_> {
                 return Err(Error(format!("checkpoint after step {} requested before its transition arrived", m.meta.step)));
             }
             let save = || -> anyhow::Result<()> {
-                self.learner.save(&self.dir.join("checkpoint.tmp"))?;
+                let run = RunFolder::new(self.dir);
+                self.learner.save(&run.checkpoint_tmp())?;
                 if m.generation as usize == self.episodes {
-                    self.learner.sac.save_policy(&self.dir.join(POLICY))?;
+                    self.learner.sac.save_policy(run.policy().dir())?;
                 }
                 Ok(())
             };
@@ -116,7 +118,7 @@ pub fn serve_learning(a: AgentArgs, dir: &Path, first_episode: u64, resume_from:
     anyhow::ensure!(!cfg.algo.unguarded(), "{}: {:?} executes its own proposals; the co-simulation trains the guarded algorithms", dir.display(), cfg.algo);
     let mut learner = Learner::new(layout.len(), layout.n_ess, cfg.sac, cfg.seed, cfg.episodes as u64 * hours, tch::Device::Cpu, None)?;
     if let Some(ck) = resume_from {
-        learner.restore(ck, &Progress { episodes_done: first_episode as usize, env_steps: first_episode * hours, lambda: None })?;
+        learner.restore(&Checkpoint::new(ck), &Progress { episodes_done: first_episode as usize, env_steps: first_episode * hours, lambda: None })?;
     }
     let mut session = open(a).learning().open()?;
     let run = a.run.0;

@@ -201,7 +201,7 @@ impl PrioritizedReplay {
             ("obs", Tensor::from_slice(&self.obs[..n * o])),
             ("rew", Tensor::from_slice(&self.rew[..n])),
         ];
-        sa2co_sim::atomic::write_with(path, |tmp| Tensor::write_safetensors(&named, tmp))?;
+        sa2co_store::atomic::write_with(path, |tmp| Tensor::write_safetensors(&named, tmp))?;
         Ok(())
     }
 

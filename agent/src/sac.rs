@@ -9,7 +9,7 @@
 use crate::replay::{Batch, PrioritizedReplay};
 use sa2co_nn::mlp::Mlp;
 use sa2co_nn::optim::AdamW;
-use sa2co_sim::atomic;
+use sa2co_store::{atomic, PolicyFolder};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use tch::{nn, nn::Module, Device, Kind, Tensor};
@@ -30,6 +30,19 @@ pub struct SacConfig {
     pub per_beta0: f64,
     /// Uniform-random steps before the first update.
     pub warmup: usize,
+    /// The critics learn `reward_scale` × eq. 14's reward. With C_W = 100 GBP an hour's cost
+    /// signal is about 0.05, small beside the entropy bonus the temperature starts from: scaling
+    /// it is the usual remedy (Haarnoja et al. 2018, §5). 1 is the paper's setting.
+    #[serde(default = "one")]
+    pub reward_scale: f64,
+    /// The entropy temperature α before its first update (the paper's setting: 1).
+    #[serde(default = "one")]
+    pub alpha_init: f64,
+}
+
+/// Configurations written before a setting existed held its paper value.
+fn one() -> f64 {
+    1.0
 }
 
 impl Default for SacConfig {
@@ -46,6 +59,8 @@ impl Default for SacConfig {
             per_alpha: 0.6,
             per_beta0: 0.4,
             warmup: 1_000,
+            reward_scale: 1.0,
+            alpha_init: 1.0,
         }
     }
 }
@@ -141,7 +156,7 @@ impl Sac {
         target_vs.copy(&critic_vs)?;
         target_vs.freeze();
         let alpha_vs = nn::VarStore::new(device);
-        let log_alpha = alpha_vs.root().var("log_alpha", &[1], nn::Init::Const(0.0));
+        let log_alpha = alpha_vs.root().var("log_alpha", &[1], nn::Init::Const(cfg.alpha_init.ln()));
         let actor_opt = AdamW::new(&actor_vs, cfg.lr_actor, cfg.weight_decay);
         let critic_opt = AdamW::new(&critic_vs, cfg.lr_critic, cfg.weight_decay);
         let alpha_opt = AdamW::new(&alpha_vs, cfg.lr_actor, 0.0);
@@ -221,6 +236,7 @@ impl Sac {
         let act = t(&b.act, self.act_dim);
         let next = t(&b.next_obs, self.obs_dim);
         let rew = if penalty == 0.0 { t(&b.rew, 1) } else { t(&b.rew, 1) - penalty * t(&b.cost, 1) };
+        let rew = if self.cfg.reward_scale == 1.0 { rew } else { rew * self.cfg.reward_scale };
         let done = t(&b.done, 1);
         let w = t(&b.weight, 1);
         let alpha = self.log_alpha.exp().detach();
@@ -288,17 +304,18 @@ impl Sac {
         stats
     }
 
-    /// Writes the policy alone (`actor.safetensors` + `sac.json`): what deployment loads.
+    /// Writes the policy alone (the actor and its metadata, [`PolicyFolder`]): what deployment loads.
     pub fn save_policy(&self, dir: &Path) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir)?;
-        atomic::write_with(&dir.join("actor.safetensors"), |tmp| self.actor_vs.save(tmp))?;
+        let files = PolicyFolder::new(dir);
+        atomic::write_with(&files.actor(), |tmp| self.actor_vs.save(tmp))?;
         let meta = Checkpoint { obs_dim: self.obs_dim, act_dim: self.act_dim, cfg: self.cfg, norm: self.norm.clone(), updates: self.updates };
-        atomic::write_bytes(&dir.join("sac.json"), serde_json::to_string_pretty(&meta)?.as_bytes())?;
+        atomic::write_bytes(&files.meta(), serde_json::to_string_pretty(&meta)?.as_bytes())?;
         Ok(())
     }
 
     /// Writes everything training needs to continue exactly: policy, critics, targets,
-    /// temperature and the optimisers' moments (`train_state.safetensors`).
+    /// temperature and the optimisers' moments ([`PolicyFolder::train_state`]).
     pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
         self.save_policy(dir)?;
         let mut named: Vec<(String, Tensor)> = Vec::new();
@@ -309,22 +326,23 @@ impl Sac {
         named.extend(self.critic_opt.state("opt_critic"));
         named.extend(self.alpha_opt.state("opt_alpha"));
         named.sort_by(|a, b| a.0.cmp(&b.0));
-        atomic::write_with(&dir.join("train_state.safetensors"), |tmp| Tensor::write_safetensors(&named, tmp))?;
+        atomic::write_with(&PolicyFolder::new(dir).train_state(), |tmp| Tensor::write_safetensors(&named, tmp))?;
         Ok(())
     }
 
     /// Loads a policy written by [`save_policy`](Self::save_policy) or [`save`](Self::save),
-    /// and, when `train_state.safetensors` is there, the rest of the training state.
+    /// and, when the training state is there, the rest of it.
     pub fn load(dir: &Path, device: Device) -> anyhow::Result<Self> {
-        let path = dir.join("sac.json");
+        let files = PolicyFolder::new(dir);
+        let path = files.meta();
         let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         let meta: Checkpoint = serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         let mut sac = Sac::new(meta.obs_dim, meta.act_dim, meta.cfg, device)?;
-        let p = dir.join("actor.safetensors");
+        let p = files.actor();
         sac.actor_vs.load(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
         sac.norm = meta.norm;
         sac.updates = meta.updates;
-        let p = dir.join("train_state.safetensors");
+        let p = files.train_state();
         if p.exists() {
             let saved: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?.into_iter().collect();
             tch::no_grad(|| -> anyhow::Result<()> {

@@ -34,11 +34,11 @@ use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sa2co_guard::assess::{restore_assessor, save_assessor};
-use sa2co_guard::learning::{Learning, SECURITY};
+use sa2co_guard::learning::Learning;
 use sa2co_guard::security::SecurityConfig;
 use sa2co_guard::{Assessor, Guard, LocalSolver, Mode};
 use sa2co_ipc::{Reason, Source};
-use sa2co_sim::atomic;
+use sa2co_store::{atomic, Checkpoint, RunFolder};
 use sa2co_sim::{PeriodName, Scenario};
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
@@ -121,7 +121,7 @@ impl Default for CsacConfig {
 impl TrainConfig {
     /// `config.json` of a run folder.
     pub fn load(dir: &Path) -> Result<Self> {
-        let path = dir.join(CONFIG);
+        let path = RunFolder::new(dir).config();
         let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
         serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
     }
@@ -129,21 +129,11 @@ impl TrainConfig {
     /// What judges proposals while this algorithm trains; SA2CO's network freezes into `out/security/`.
     pub fn assessor(&self, sc: &Scenario, out: &Path) -> Result<Assessor> {
         Ok(match self.algo {
-            Algo::Sa2co => Assessor::Learning(Box::new(Learning::new(sc, self.security, &out.join(SECURITY), self.seed)?)),
+            Algo::Sa2co => Assessor::Learning(Box::new(Learning::new(sc, self.security, RunFolder::new(out).security().dir(), self.seed)?)),
             Algo::AcpfSac | Algo::Sac | Algo::Csac => Assessor::Exact,
         })
     }
 }
-
-/// The run folder's layout, shared by in-process and co-simulated training.
-pub const CONFIG: &str = "config.json";
-pub const METRICS: &str = "metrics.csv";
-pub const POLICY: &str = "policy";
-pub const CHECKPOINT: &str = "checkpoint";
-/// Inside a checkpoint: the learner's part and where the run stands (the assessor's part: [`sa2co_guard::learning`]).
-pub const CK_SAC: &str = "sac";
-pub const CK_REPLAY: &str = "replay.safetensors";
-pub const CK_PROGRESS: &str = "progress.json";
 
 /// One row of `metrics.csv`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -329,54 +319,38 @@ impl Learner {
     }
 
     /// The learner's part of a checkpoint.
-    pub fn save(&self, ck: &Path) -> Result<()> {
-        self.sac.save(&ck.join(CK_SAC))?;
-        self.replay.save(&ck.join(CK_REPLAY))
+    pub fn save(&self, ck: &Checkpoint) -> Result<()> {
+        self.sac.save(ck.sac().dir())?;
+        self.replay.save(&ck.replay())
     }
 
     /// Checkpoints are taken at episode ends, so CSAC's episode cost starts again from 0.
-    pub fn restore(&mut self, ck: &Path, progress: &Progress) -> Result<()> {
-        self.sac = Sac::load(&ck.join(CK_SAC), self.device)?;
-        self.replay = PrioritizedReplay::load(&ck.join(CK_REPLAY))?;
+    pub fn restore(&mut self, ck: &Checkpoint, progress: &Progress) -> Result<()> {
+        self.sac = Sac::load(ck.sac().dir(), self.device)?;
+        self.replay = PrioritizedReplay::load(&ck.replay())?;
         self.env_steps = progress.env_steps;
         if let Some(l) = &mut self.lagrange {
-            l.lambda = progress.lambda.with_context(|| format!("{}: a CSAC checkpoint without its multiplier", ck.display()))?;
+            l.lambda = progress.lambda.with_context(|| format!("{}: a CSAC checkpoint without its multiplier", ck.dir().display()))?;
             (l.episode_cost, l.episode_steps) = (0.0, 0);
         }
         Ok(())
     }
 }
 
-/// Writes a checkpoint through `write(tmp)` into `checkpoint.tmp/`, then swaps it in for
-/// `checkpoint/`, so a crash at any moment leaves one whole checkpoint.
-pub fn swap_in_checkpoint(out: &Path, progress: &Progress, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let tmp = out.join("checkpoint.tmp");
-    let old = out.join("checkpoint.old");
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp)?;
-    write(&tmp)?;
-    atomic::write_bytes(&tmp.join(CK_PROGRESS), serde_json::to_string_pretty(progress)?.as_bytes())?;
-    atomic::sync_tree(&tmp)?;
-    let ck = out.join(CHECKPOINT);
-    let _ = std::fs::remove_dir_all(&old);
-    if ck.exists() {
-        std::fs::rename(&ck, &old)?;
-    }
-    std::fs::rename(&tmp, &ck)?;
-    atomic::sync_dir(out)?;
-    let _ = std::fs::remove_dir_all(&old);
-    Ok(())
+/// Writes a checkpoint through `write`, with the run's progress, and swaps it in whole
+/// ([`RunFolder::swap_in_checkpoint`]).
+pub fn swap_in_checkpoint(out: &Path, progress: &Progress, write: impl FnOnce(&Checkpoint) -> Result<()>) -> Result<()> {
+    RunFolder::new(out).swap_in_checkpoint(|ck| {
+        write(ck)?;
+        atomic::write_bytes(&ck.progress(), serde_json::to_string_pretty(progress)?.as_bytes())?;
+        Ok(())
+    })
 }
 
-/// The checkpoint to resume from (`checkpoint.old/` after a crash between the two renames) and its progress.
-pub fn latest_checkpoint(out: &Path) -> Result<(PathBuf, Progress)> {
-    // What a kill during a write left: the checkpoint folder is renamed whole, files atomically.
-    atomic::remove_stale(out)?;
-    let mut ck = out.join(CHECKPOINT);
-    if !ck.exists() && out.join("checkpoint.old").exists() {
-        ck = out.join("checkpoint.old");
-    }
-    let path = ck.join(CK_PROGRESS);
+/// The checkpoint to resume from and its progress.
+pub fn latest_checkpoint(out: &Path) -> Result<(Checkpoint, Progress)> {
+    let ck = RunFolder::new(out).latest_checkpoint()?;
+    let path = ck.progress();
     let progress = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("no checkpoint: {}", path.display()))?)?;
     Ok((ck, progress))
 }
@@ -387,13 +361,13 @@ pub fn write_metrics(out: &Path, metrics: &[EpisodeMetrics]) -> Result<()> {
     for m in metrics {
         w.serialize(m)?;
     }
-    atomic::write_bytes(&out.join(METRICS), &w.into_inner()?)?;
+    atomic::write_bytes(&RunFolder::new(out).metrics(), &w.into_inner()?)?;
     Ok(())
 }
 
 /// The first `episodes` rows of a run's `metrics.csv`.
 pub fn read_metrics(out: &Path, episodes: usize) -> Result<Vec<EpisodeMetrics>> {
-    let path = out.join(METRICS);
+    let path = RunFolder::new(out).metrics();
     let mut rdr = csv::Reader::from_path(&path).with_context(|| format!("reading {}", path.display()))?;
     let mut m = rdr.deserialize().collect::<Result<Vec<EpisodeMetrics>, _>>().with_context(|| format!("parsing {}", path.display()))?;
     m.truncate(episodes);
@@ -427,7 +401,7 @@ impl<'a> Trainer<'a> {
         if resume {
             t.restore().with_context(|| format!("resuming from {}", out.display()))?;
         } else {
-            atomic::write_bytes(&out.join(CONFIG), serde_json::to_string_pretty(&t.cfg)?.as_bytes())?;
+            atomic::write_bytes(&RunFolder::new(out).config(), serde_json::to_string_pretty(&t.cfg)?.as_bytes())?;
         }
         Ok(t)
     }
@@ -457,7 +431,7 @@ impl<'a> Trainer<'a> {
                 return Ok(());
             }
         }
-        self.learner.sac.save_policy(&self.out.join(POLICY))?;
+        self.learner.sac.save_policy(RunFolder::new(&self.out).policy().dir())?;
         if let Assessor::Learning(l) = self.guard.assessor() {
             if let Some(net) = l.freeze_unconverged(&self.sc.limits)? {
                 eprintln!("the security network did not converge in {} episodes; frozen as it stands (held-out RMSE {:.1e} p.u.)", self.cfg.episodes, net.meta.rmse_pu);
@@ -510,7 +484,7 @@ impl<'a> Trainer<'a> {
         let (ck, progress) = latest_checkpoint(&self.out)?;
         self.episodes_done = progress.episodes_done;
         self.learner.restore(&ck, &progress)?;
-        restore_assessor(self.guard.assessor_mut(), self.sc, &self.out, &ck)?;
+        restore_assessor(self.guard.assessor_mut(), self.sc, &RunFolder::new(&self.out), &ck)?;
         self.metrics = read_metrics(&self.out, progress.episodes_done)?;
         Ok(())
     }

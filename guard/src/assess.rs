@@ -2,13 +2,14 @@
 //! flow, SA2CO's frozen security-assessment network (optionally with the exact power flow near the
 //! limits), or, while SA2CO trains, the exact power flow teaching that network until it freezes.
 
-use crate::learning::{Learning, LearningProgress, CK_GUARD, SECURITY};
+use crate::learning::{Learning, LearningProgress};
 use crate::replica::Replica;
 use crate::security_net::SecurityNet;
 use anyhow::{Context, Result};
 use sa2co_ipc::Reason;
 use sa2co_sim::powerflow::Injections;
-use sa2co_sim::{atomic, Scenario};
+use sa2co_sim::Scenario;
+use sa2co_store::{atomic, Checkpoint, RunFolder};
 use std::path::Path;
 
 /// The assessor's verdict on one proposal.
@@ -124,7 +125,7 @@ impl Assessor {
 }
 
 /// The assessor's part of a checkpoint: where a learning assessor stands and its trainer's state.
-pub fn save_assessor(a: &Assessor, ck: &Path) -> Result<()> {
+pub fn save_assessor(a: &Assessor, ck: &Checkpoint) -> Result<()> {
     let frozen_at_step = a.frozen_at_step();
     let steps = match a {
         Assessor::Learning(l) => {
@@ -133,17 +134,18 @@ pub fn save_assessor(a: &Assessor, ck: &Path) -> Result<()> {
         }
         _ => 0,
     };
-    atomic::write_bytes(&ck.join(CK_GUARD), serde_json::to_string_pretty(&LearningProgress { steps, frozen_at_step })?.as_bytes())?;
+    atomic::write_bytes(&ck.guard(), serde_json::to_string_pretty(&LearningProgress { steps, frozen_at_step })?.as_bytes())?;
     Ok(())
 }
 
 /// Restores what [`save_assessor`] wrote; a network frozen before the checkpoint is loaded from `out/security/`.
-pub fn restore_assessor(a: &mut Assessor, sc: &Scenario, out: &Path, ck: &Path) -> Result<()> {
-    let path = ck.join(CK_GUARD);
+pub fn restore_assessor(a: &mut Assessor, sc: &Scenario, out: &RunFolder, ck: &Checkpoint) -> Result<()> {
+    let path = ck.guard();
     let p: LearningProgress = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)?;
     if p.frozen_at_step.is_some() {
-        let dir = out.join(SECURITY);
-        *a = Assessor::network(SecurityNet::load(&dir)?, sc, p.frozen_at_step).with_context(|| format!("the security network in {}", dir.display()))?;
+        let dir = out.security();
+        let dir = dir.dir();
+        *a = Assessor::network(SecurityNet::load(dir)?, sc, p.frozen_at_step).with_context(|| format!("the security network in {}", dir.display()))?;
     } else if let Assessor::Learning(l) = a {
         l.restore_state(p.steps, ck)?;
     }

@@ -10,13 +10,9 @@ use rand_chacha::ChaCha8Rng;
 use sa2co_ipc::Reason;
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::Scenario;
+use sa2co_store::Checkpoint;
 use std::path::{Path, PathBuf};
 
-/// In a run folder: where the network freezes.
-pub const SECURITY: &str = "security";
-/// In a checkpoint: the trainer's state, and where the assessor stands.
-pub const CK_SECURITY: &str = "security_state.safetensors";
-pub const CK_GUARD: &str = "guard.json";
 
 /// SA2CO's assessor while it trains (Algorithm 1 lines 8–13): the exact power flow judges each
 /// proposal and its voltages teach the security network; once the network is good enough
@@ -96,13 +92,13 @@ impl Learning {
     }
 
     /// The trainer's state, into a checkpoint folder.
-    pub(crate) fn save_state(&self, ck: &Path) -> Result<()> {
-        self.trainer.save_state(&ck.join(CK_SECURITY))
+    pub(crate) fn save_state(&self, ck: &Checkpoint) -> Result<()> {
+        self.trainer.save_state(&ck.security_trainer())
     }
 
     /// Back to where [`save_state`](Self::save_state) left it, `steps` judged.
-    pub(crate) fn restore_state(&mut self, steps: u64, ck: &Path) -> Result<()> {
+    pub(crate) fn restore_state(&mut self, steps: u64, ck: &Checkpoint) -> Result<()> {
         self.steps = steps;
-        self.trainer.load_state(&ck.join(CK_SECURITY))
+        self.trainer.load_state(&ck.security_trainer())
     }
 }

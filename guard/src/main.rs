@@ -2,7 +2,8 @@
 
 use anyhow::Context;
 use sa2co_guard::assess::restore_assessor;
-use sa2co_guard::learning::{Learning, SECURITY};
+use sa2co_guard::learning::Learning;
+use sa2co_store::{Checkpoint, RunFolder};
 use sa2co_guard::process::{serve, GuardArgs, Training};
 use sa2co_guard::security::SecurityConfig;
 use sa2co_guard::{Assessor, Mode};
@@ -28,14 +29,15 @@ fn main() -> anyhow::Result<()> {
     let training = match &a.learn {
         None => None,
         Some(dir) => {
-            let path = dir.join("config.json");
+            let run = RunFolder::new(dir);
+            let path = run.config();
             let cfg: TrainPart = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)
                 .with_context(|| format!("parsing {}", path.display()))?;
             if cfg.algo == "sa2co" {
-                assessor = Assessor::Learning(Box::new(Learning::new(&sc, cfg.security, &dir.join(SECURITY), cfg.seed)?));
+                assessor = Assessor::Learning(Box::new(Learning::new(&sc, cfg.security, run.security().dir(), cfg.seed)?));
             }
             if let Some(ck) = &a.resume_from {
-                restore_assessor(&mut assessor, &sc, dir, ck)?;
+                restore_assessor(&mut assessor, &sc, &run, &Checkpoint::new(ck))?;
             }
             let hours = sa2co_sim::Env::new(&sc, period)?.hours() as u64;
             Some(Training { dir: dir.clone(), hours, first_episode: a.first_episode })

@@ -338,7 +338,7 @@ pub fn serve(a: GuardArgs, sc: &Scenario, assessor: Assessor, training: Option<T
 fn serve_checkpoints(life_sub: &LifeSub, life_pub: &LifePub, run: RunId, tr: &Training, assessor: &Assessor) -> Result<(), Error> {
     while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
         if m.is(run.0, LifeKind::Checkpoint) {
-            crate::assess::save_assessor(assessor, &tr.dir.join("checkpoint.tmp")).map_err(|e| Error(format!("writing the guard's checkpoint: {e:#}")))?;
+            crate::assess::save_assessor(assessor, &sa2co_store::RunFolder::new(&tr.dir).checkpoint_tmp()).map_err(|e| Error(format!("writing the guard's checkpoint: {e:#}")))?;
             life_pub
                 .send_copy(Lifecycle::new(run.0, m.meta.step, LifeKind::Checkpointed, Role::Guard, m.generation))
                 .map_err(service::context("answering the checkpoint request"))?;

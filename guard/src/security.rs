@@ -14,7 +14,7 @@
 use crate::security_net::{SecurityMeta, SecurityNet};
 use rand::Rng;
 use sa2co_nn::optim::AdamW;
-use sa2co_sim::atomic;
+use sa2co_store::{atomic, SecurityFolder};
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::scenario::Limits;
 use serde::{Deserialize, Serialize};
@@ -288,8 +288,9 @@ impl SecurityTrainer {
     pub fn save_frozen(&self, dir: &Path, limits: &Limits) -> anyhow::Result<SecurityNet> {
         let net = self.freeze(limits)?;
         std::fs::create_dir_all(dir)?;
-        atomic::write_with(&dir.join("security.safetensors"), |tmp| self.vs.save(tmp))?;
-        atomic::write_bytes(&dir.join("security.json"), serde_json::to_string_pretty(&net.meta)?.as_bytes())?;
+        let files = SecurityFolder::new(dir);
+        atomic::write_with(&files.weights(), |tmp| self.vs.save(tmp))?;
+        atomic::write_bytes(&files.meta(), serde_json::to_string_pretty(&net.meta)?.as_bytes())?;
         Ok(net)
     }
 }

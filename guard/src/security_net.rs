@@ -66,10 +66,11 @@ impl SecurityNet {
 
     /// Loads `security.json` and `security.safetensors` from a folder.
     pub fn load(dir: &Path) -> Result<Self> {
-        let mp = dir.join("security.json");
+        let files = sa2co_store::SecurityFolder::new(dir);
+        let mp = files.meta();
         let meta: SecurityMeta =
             serde_json::from_str(&std::fs::read_to_string(&mp).with_context(|| format!("reading {}", mp.display()))?).with_context(|| format!("parsing {}", mp.display()))?;
-        let wp = dir.join("security.safetensors");
+        let wp = files.weights();
         Self::from_tensors(meta, &Mlp::read_safetensors(&wp)?).with_context(|| format!("loading {}", wp.display()))
     }
 

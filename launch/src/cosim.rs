@@ -23,7 +23,6 @@ mod summary;
 mod supervise;
 mod swap;
 
-pub use spec::shipped_model;
 
 use anyhow::{ensure, Context, Result};
 use procs::Cores;
@@ -259,10 +258,10 @@ pub fn run(a: RunArgs) -> Result<()> {
     if let Some(path) = &a.json {
         let mut text = serde_json::to_string_pretty(&s)?;
         text.push('\n');
-        sa2co_sim::atomic::write_bytes(path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+        sa2co_store::atomic::write_bytes(path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &a.trace {
-        sa2co_sim::atomic::write_bytes(path, summary::trace_csv(&out.steps).as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+        sa2co_store::atomic::write_bytes(path, summary::trace_csv(&out.steps).as_bytes()).with_context(|| format!("writing {}", path.display()))?;
     }
     ensure!(!s.interrupted, "interrupted after {} of {} steps", s.steps, s.steps_planned);
     Ok(())

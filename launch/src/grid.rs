@@ -133,7 +133,7 @@ pub(crate) struct PeriodReport<T: Serialize> {
 }
 
 pub(crate) fn report<T: Serialize>(sc: &Scenario, env: &Env, which: PeriodName, result: T) -> PeriodReport<T> {
-    let p = sc.period(which);
+    let p = env.profile().period;
     PeriodReport {
         scenario: sc.name.clone(),
         period: which.to_string(),

@@ -3,11 +3,9 @@
 mod args;
 mod cosim;
 mod eval;
-mod figures;
 mod grid;
 mod judge;
 mod opt;
-mod reproduce;
 mod scenario_new;
 mod train;
 
@@ -43,9 +41,9 @@ enum Cmd {
     /// Train an agent in one process (SA2CO: Algorithm 1).
     Train(train::TrainArgs),
     /// One row of Table III over a period: cost, safety by the exact AC power flow, decision time.
-    Eval(eval::EvalArgs),
+    Eval(sa2co_study::eval::EvalArgs),
     /// Table III, its ablations and the figures: trains every algorithm per seed, scores each over the test period.
-    Reproduce(reproduce::ReproduceArgs),
+    Reproduce(sa2co_study::reproduce::ReproduceArgs),
     /// Score a frozen security network against the exact AC power flow (RMSE, false negatives/positives).
     GuardEval(judge::GuardEvalArgs),
     /// Scenarios: `new` writes one for any MATPOWER feeder.
@@ -67,7 +65,7 @@ fn main() -> anyhow::Result<()> {
         Cmd::Train(a) => train::train(a),
         Cmd::GuardEval(a) => judge::guard_eval(a),
         Cmd::Eval(a) => eval::eval(a),
-        Cmd::Reproduce(a) => reproduce::reproduce(a),
+        Cmd::Reproduce(a) => sa2co_study::reproduce::reproduce(a),
         Cmd::Scenario(c) => scenario_new::run(c),
     }
 }

@@ -75,7 +75,7 @@ pub fn run(cmd: ScenarioCmd) -> Result<()> {
     let text = draft.toml();
     // Read back before writing: what lands on disk is a scenario sa2co accepts.
     draft.scenario(&net, &series)?;
-    sa2co_sim::atomic::write_bytes(&a.out, text.as_bytes()).with_context(|| format!("writing {}", a.out.display()))?;
+    sa2co_store::atomic::write_bytes(&a.out, text.as_bytes()).with_context(|| format!("writing {}", a.out.display()))?;
     println!("wrote {} ({}, {} buses)", a.out.display(), net.name, net.n_bus());
     let dev = |v: &[sa2co_sim::scenario_new::Placed]| v.iter().map(|p| format!("{} ({} kW)", p.bus, p.kw)).collect::<Vec<_>>().join(", ");
     println!("  ESS at {}; {} kWh each", dev(&draft.ess), draft.ess[0].kwh);

@@ -1,10 +1,10 @@
 //! `sa2co train`: training in one process or through the four (`--cosim`), with a progress bar and a run folder.
 
 use crate::cosim;
-use crate::eval::Row;
+use sa2co_study::eval::Row;
+use sa2co_study::learner::LearnerArgs;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use sa2co_agent::sac::SacConfig;
 use sa2co_agent::train::{CsacConfig, EpisodeMetrics, TrainConfig, Trainer};
 use sa2co_guard::security::SecurityConfig;
 use sa2co_sim::Scenario;
@@ -34,12 +34,8 @@ pub struct TrainArgs {
     /// Episodes between checkpoints.
     #[arg(long, default_value_t = 10)]
     checkpoint_every: usize,
-    /// Hidden units per layer of actor and critics (Table II: 512).
-    #[arg(long, default_value_t = 512)]
-    hidden: i64,
-    /// Uniform-random steps before learning starts.
-    #[arg(long, default_value_t = 1000)]
-    warmup: usize,
+    #[command(flatten)]
+    learner: LearnerArgs,
     /// libtorch threads (one is as fast as two for this size, and leaves a core free).
     #[arg(long, default_value_t = 1)]
     threads: i32,
@@ -80,7 +76,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         episodes: a.episodes,
         seed: a.seed,
         checkpoint_every: a.checkpoint_every,
-        sac: SacConfig { hidden: a.hidden, warmup: a.warmup, ..SacConfig::default() },
+        sac: a.learner.sac()?,
         security: SecurityConfig::default(),
         csac: CsacConfig { cost_limit: a.cost_limit, lambda_lr: a.lambda_lr, ..CsacConfig::default() },
     };

@@ -5,7 +5,6 @@
 //! dispatch MDP of Section II.B ([`env`]). Everything else in the workspace calls these; none of
 //! the models is re-derived elsewhere.
 
-pub mod atomic;
 pub mod env;
 pub mod error;
 pub mod ess;

@@ -119,6 +119,8 @@ pub struct GuardParams {
 struct Periods {
     train: DateRange,
     test: DateRange,
+    /// Days held out of training and test, on which settings are chosen.
+    validation: Option<DateRange>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -173,6 +175,8 @@ pub struct Unit {
 pub enum PeriodName {
     Train,
     Test,
+    /// Held out of both: hyper-parameters and the shipped model are chosen here, never on test.
+    Validation,
 }
 
 impl std::str::FromStr for PeriodName {
@@ -181,7 +185,8 @@ impl std::str::FromStr for PeriodName {
         match s {
             "train" => Ok(PeriodName::Train),
             "test" => Ok(PeriodName::Test),
-            _ => Err(format!("unknown period '{s}' (train or test)")),
+            "validation" => Ok(PeriodName::Validation),
+            _ => Err(format!("unknown period '{s}' (train, validation or test)")),
         }
     }
 }
@@ -191,6 +196,7 @@ impl std::fmt::Display for PeriodName {
         f.write_str(match self {
             PeriodName::Train => "train",
             PeriodName::Test => "test",
+            PeriodName::Validation => "validation",
         })
     }
 }
@@ -227,6 +233,7 @@ pub struct Scenario {
     pub guard: GuardParams,
     pub train: Period,
     pub test: Period,
+    pub validation: Option<Period>,
     pub ess: Vec<EssParams>,
     pub wt: Vec<Unit>,
     pub pv: Vec<Unit>,
@@ -337,6 +344,14 @@ impl Scenario {
         };
         let train = period("train", &raw.periods.train)?;
         let test = period("test", &raw.periods.test)?;
+        let validation = raw.periods.validation.as_ref().map(|r| period("validation", r)).transpose()?;
+        if let Some(v) = validation {
+            for (name, p) in [("train", train), ("test", test)] {
+                if v.first <= p.last && p.first <= v.last {
+                    return Err(err(format!("periods.validation ({} .. {}) overlaps periods.{name} ({} .. {}): held-out days must be neither trained nor tested on", v.first, v.last, p.first, p.last)));
+                }
+            }
+        }
         let sc = Scenario {
             file: file.clone(),
             name: raw.name,
@@ -349,27 +364,29 @@ impl Scenario {
             guard: raw.guard,
             train,
             test,
+            validation,
             ess,
             wt,
             pv,
         };
         // Refuse now, not mid-training, a period the data cannot cover.
-        for which in [PeriodName::Train, PeriodName::Test] {
+        for which in [PeriodName::Train, PeriodName::Test, PeriodName::Validation].into_iter().filter(|&w| sc.period(w).is_ok()) {
             sc.profile(which).map_err(|e| err(format!("periods.{which}: {e}")))?;
         }
         Ok(sc)
     }
 
-    pub fn period(&self, which: PeriodName) -> Period {
+    pub fn period(&self, which: PeriodName) -> Result<Period> {
         match which {
-            PeriodName::Train => self.train,
-            PeriodName::Test => self.test,
+            PeriodName::Train => Ok(self.train),
+            PeriodName::Test => Ok(self.test),
+            PeriodName::Validation => self.validation.ok_or_else(|| SimError::Scenario { file: self.file.clone(), msg: "no [periods.validation] in it (held-out days, e.g. the 20 days before training)".into() }),
         }
     }
 
     /// The scaled shapes of a period, with the 23-hour price look-ahead past its end.
     pub fn profile(&self, which: PeriodName) -> Result<Profile> {
-        let period = self.period(which);
+        let period = self.period(which)?;
         let window = self.series.window(period.start(), period.hours() + PRICE_HORIZON - 1)?;
         let lp = self.series.peak(Column::Load);
         let wp = self.series.peak(Column::Wind);

@@ -31,6 +31,8 @@ const IEEE33_COST_SCALE_GBP: f64 = 100.0;
 /// The shipped scenarios' periods and limits.
 const TRAIN: (&str, &str) = ("2019-09-21", "2019-10-10");
 const TEST: (&str, &str) = ("2020-04-13", "2020-08-30");
+/// Held out: the 20 days before training.
+const VALIDATION: (&str, &str) = ("2019-09-01", "2019-09-20");
 const VMIN: f64 = 0.95;
 const VMAX: f64 = 1.05;
 
@@ -191,6 +193,9 @@ impl Draft {
              [periods.test]\n\
              start = \"{s0}\"\n\
              end = \"{s1}\"\n\n\
+             [periods.validation]\n\
+             start = \"{v0}\"\n\
+             end = \"{v1}\"\n\n\
              [ess_defaults]\n\
              soe_min = 0.1\n\
              soe_max = 0.9\n\
@@ -223,6 +228,8 @@ impl Draft {
             t1 = TRAIN.1,
             s0 = TEST.0,
             s1 = TEST.1,
+            v0 = VALIDATION.0,
+            v1 = VALIDATION.1,
         );
         for (k, e) in self.ess.iter().enumerate() {
             let _ = write!(s, "\n[[ess]]\nname = \"ESS{}\"\nbus = {}\np_max_kw = {}\ne_kwh = {}\n", k + 1, e.bus, e.kw, e.kwh);

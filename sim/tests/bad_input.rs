@@ -136,3 +136,26 @@ fn bad_series_files_are_refused_with_the_row() {
     let e = write(&csv.replacen("24.56", "nan", 1));
     assert!(e.contains("line 2") && e.contains("price"), "{e}");
 }
+
+#[test]
+fn the_validation_period_is_held_out_of_training_and_test() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("ok.toml");
+    std::fs::write(&p, base_toml()).unwrap();
+    let sc = Scenario::load(&p).unwrap();
+    // 2019-09-01 .. 2019-09-20: twenty whole days, ending the day before training starts.
+    let v = sc.period(sa2co_sim::PeriodName::Validation).unwrap();
+    assert_eq!(v.hours(), 20 * 24);
+    assert_eq!(v.last.succ_opt().unwrap(), sc.train.first);
+    let e = load_err(&base_toml().replace("start = \"2019-09-01\"\nend = \"2019-09-20\"", "start = \"2019-09-01\"\nend = \"2019-09-21\""));
+    assert!(e.contains("periods.validation") && e.contains("overlaps periods.train"), "{e}");
+    let e = load_err(&base_toml().replace("start = \"2019-09-01\"\nend = \"2019-09-20\"", "start = \"2020-08-30\"\nend = \"2020-08-31\""));
+    assert!(e.contains("overlaps periods.test"), "{e}");
+    // Without one, asking for it is an error that says what is missing.
+    let i = base_toml().find("[periods.validation]").unwrap();
+    let mut without = base_toml();
+    without.replace_range(i..i + "[periods.validation]\nstart = \"2019-09-01\"\nend = \"2019-09-20\"\n".len(), "");
+    std::fs::write(&p, without).unwrap();
+    let e = Scenario::load(&p).unwrap().period(sa2co_sim::PeriodName::Validation).unwrap_err().to_string();
+    assert!(e.contains("ok.toml") && e.contains("no [periods.validation]"), "{e}");
+}

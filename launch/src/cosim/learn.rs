@@ -10,7 +10,8 @@ use super::procs::{describe, sibling, spawn, Procs};
 use super::services::{launcher_node, start, wait_ready, Held, POLL};
 use anyhow::{bail, ensure, Context, Result};
 use sa2co_agent::sac::UpdateStats;
-use sa2co_agent::train::{latest_checkpoint, read_metrics, swap_in_checkpoint, write_metrics, EpisodeMetrics, Progress, TrainConfig, CONFIG};
+use sa2co_agent::train::{latest_checkpoint, read_metrics, swap_in_checkpoint, write_metrics, EpisodeMetrics, Progress, TrainConfig};
+use sa2co_store::{atomic, RunFolder};
 use sa2co_ipc::args::{AgentArgs, GuardArgs, PolicyAgentArgs, SimArgs, SolverArgs};
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, Role, RunId};
@@ -37,9 +38,9 @@ pub fn train(cfg: &TrainConfig, sc: &Scenario, out: &Path, resume: bool, mut on_
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let (first, mut metrics, resume_from) = if resume {
         let (ck, p) = latest_checkpoint(out)?;
-        (p.episodes_done, read_metrics(out, p.episodes_done)?, Some(ck.canonicalize()?))
+        (p.episodes_done, read_metrics(out, p.episodes_done)?, Some(ck.dir().canonicalize()?))
     } else {
-        sa2co_sim::atomic::write_bytes(&out.join(CONFIG), serde_json::to_string_pretty(cfg)?.as_bytes())?;
+        atomic::write_bytes(&RunFolder::new(out).config(), serde_json::to_string_pretty(cfg)?.as_bytes())?;
         (0, Vec::new(), None)
     };
     if first >= cfg.episodes {

@@ -9,6 +9,7 @@ use sa2co_ipc::{Role, RunId};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
+use sa2co_store::{shipped_model, RunFolder, SecurityFolder};
 
 /// What runs as the agent: one of sa2co-agent's policies, or an outside binary, which is given
 /// `--run HEX --generation N [--spin]`.
@@ -84,7 +85,7 @@ impl FromStr for GuardSpec {
             return Ok(GuardSpec::Exact);
         }
         let p = Path::new(s);
-        if !p.join("security.json").is_file() {
+        if !SecurityFolder::new(p).exists() {
             return Err(format!("'{s}': expected 'exact' or a folder with a frozen security network (security.json, security.safetensors)"));
         }
         std::path::absolute(p).map(GuardSpec::Network).map_err(|e| format!("'{s}': {e}"))
@@ -97,7 +98,7 @@ impl GuardSpec {
     pub fn default_for(agent: &AgentSpec) -> Self {
         match agent {
             AgentSpec::Policy(Spec::Checkpoint(dir), _) => {
-                dir.parent().map(|d| d.join("security")).filter(|d| d.join("security.json").is_file()).map_or(GuardSpec::Exact, GuardSpec::Network)
+                dir.parent().map(|d| RunFolder::new(d).security()).filter(SecurityFolder::exists).map_or(GuardSpec::Exact, |s| GuardSpec::Network(s.dir().to_owned()))
             }
             _ => GuardSpec::Exact,
         }
@@ -115,16 +116,10 @@ impl GuardSpec {
     }
 }
 
-/// Where the SA2CO model shipped for a scenario file lives: `models/<file stem>-sa2co`, beside the scenarios folder.
-pub fn shipped_model(scenario: &Path) -> PathBuf {
-    let stem = scenario.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
-    scenario.parent().unwrap_or(Path::new(".")).join("..").join("models").join(format!("{stem}-sa2co"))
-}
-
 /// The policy shipped in `models/` for a scenario file, if there is one.
 pub fn shipped_agent(scenario: &Path) -> Result<AgentSpec> {
-    let dir = shipped_model(scenario).join("policy");
-    let spec = if dir.join("sac.json").is_file() { dir.to_string_lossy().into_owned() } else { "rule".to_owned() };
+    let policy = shipped_model(scenario).policy();
+    let spec = if policy.exists() { policy.dir().to_string_lossy().into_owned() } else { "rule".to_owned() };
     spec.parse().map_err(anyhow::Error::msg)
 }
 

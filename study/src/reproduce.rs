@@ -9,10 +9,12 @@
 
 use crate::eval::{evaluate, write_trace, EvalArgs, EvalReport, GuardMode, Row, TraceRow, DEFAULT_EXACT_BAND_PU};
 use crate::figures;
+use crate::learner::LearnerArgs;
 use anyhow::{bail, Context, Result};
-use sa2co_agent::train::{read_metrics, Algo, EpisodeMetrics, TrainConfig, CHECKPOINT, POLICY};
+use sa2co_agent::train::{read_metrics, Algo, EpisodeMetrics, TrainConfig};
 use sa2co_guard::Fallback;
-use sa2co_sim::{atomic, PeriodName, Scenario};
+use sa2co_sim::{PeriodName, Scenario};
+use sa2co_store::{atomic, RunFolder};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -33,12 +35,9 @@ pub struct ReproduceArgs {
     /// Learning algorithms to train and score; uncontrolled and optimization always run.
     #[arg(long, value_delimiter = ',', default_value = "sac,csac,acpf-sac,sa2co")]
     algos: Vec<Algo>,
-    /// Hidden units per layer of actor and critics (Table II: 512), passed to `sa2co train`.
-    #[arg(long, default_value_t = 512)]
-    hidden: i64,
-    /// Uniform-random steps before learning starts, passed to `sa2co train`.
-    #[arg(long, default_value_t = 1000)]
-    warmup: usize,
+    /// SAC's settings, passed to `sa2co train` (defaults: Table II's).
+    #[command(flatten)]
+    learner: LearnerArgs,
     /// Training runs at once (each takes one core).
     #[arg(long, default_value_t = 2)]
     jobs: usize,
@@ -225,26 +224,27 @@ enum RunState {
     Fresh,
 }
 
-fn run_state(dir: &Path, algo: Algo, seed: u64, episodes: usize, hidden: i64, warmup: usize) -> Result<RunState> {
-    if !dir.join("config.json").is_file() {
+fn run_state(dir: &Path, algo: Algo, seed: u64, episodes: usize, learner: &LearnerArgs) -> Result<RunState> {
+    let run = RunFolder::new(dir);
+    if !run.config().is_file() {
         return Ok(RunState::Fresh);
     }
     let cfg = TrainConfig::load(dir)?;
-    if cfg.algo != algo || cfg.seed != seed || cfg.sac.hidden != hidden || cfg.sac.warmup != warmup {
+    let differs = learner.differences(&cfg.sac);
+    if cfg.algo != algo || cfg.seed != seed || !differs.is_empty() {
         bail!(
-            "{}: a run of {:?} seed {} (hidden {}, warm-up {}), not {algo:?} seed {seed} (hidden {hidden}, warm-up {warmup}); move it or give another --runs",
+            "{}: a run of {:?} seed {}{}, not {algo:?} seed {seed} with these settings; move it or give another --runs",
             dir.display(),
             cfg.algo,
             cfg.seed,
-            cfg.sac.hidden,
-            cfg.sac.warmup
+            if differs.is_empty() { String::new() } else { format!(" made with {}", differs.join(", ")) }
         );
     }
     if cfg.episodes > episodes {
         bail!("{}: a run of {} episodes, more than --episodes {episodes}; give --episodes {} or another --runs", dir.display(), cfg.episodes, cfg.episodes);
     }
-    let done = if dir.join("metrics.csv").is_file() { read_metrics(dir, usize::MAX)?.len() } else { 0 };
-    Ok(match (done == episodes && cfg.episodes == episodes && dir.join(POLICY).join("sac.json").is_file(), dir.join(CHECKPOINT).is_dir()) {
+    let done = if run.metrics().is_file() { read_metrics(dir, usize::MAX)?.len() } else { 0 };
+    Ok(match (done == episodes && cfg.episodes == episodes && run.policy().exists(), run.checkpoint().dir().is_dir()) {
         (true, _) => RunState::Complete,
         (false, true) => RunState::Resume,
         (false, false) => RunState::Fresh,
@@ -258,7 +258,7 @@ fn train_all(a: &ReproduceArgs, runs: &Path) -> Result<()> {
     for seed in 0..a.seeds {
         for &algo in &a.algos {
             let dir = runs.join(format!("{}-s{seed}", Row::Rl(algo)));
-            match run_state(&dir, algo, seed, a.episodes, a.hidden, a.warmup)? {
+            match run_state(&dir, algo, seed, a.episodes, &a.learner)? {
                 RunState::Complete => {}
                 s => todo.push((algo, seed, dir, matches!(s, RunState::Resume))),
             }
@@ -279,7 +279,7 @@ fn train_all(a: &ReproduceArgs, runs: &Path) -> Result<()> {
             let log = std::fs::File::create(dir.with_extension("log")).with_context(|| format!("creating {}.log", dir.display()))?;
             let mut cmd = Command::new(&me);
             cmd.arg("train").arg("--scenario").arg(&a.scenario).args(["--algo", &Row::Rl(algo).to_string(), "--episodes", &a.episodes.to_string(), "--seed", &seed.to_string()]);
-            cmd.arg("--out").arg(&dir).args(["--hidden", &a.hidden.to_string(), "--warmup", &a.warmup.to_string()]);
+            cmd.arg("--out").arg(&dir).args(a.learner.to_args());
             if resume {
                 cmd.arg("--resume");
             }

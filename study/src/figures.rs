@@ -361,7 +361,7 @@ pub fn draw_all(
     traces: &[(String, Vec<TraceRow>)],
     dispatch: Option<&(String, Vec<TraceRow>)>,
 ) -> Result<Vec<String>> {
-    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| anyhow!("the figure font in launch/assets is not a font"))?;
+    plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| anyhow!("the figure font in study/assets is not a font"))?;
     let mut notes = Vec::new();
     if !rewards.is_empty() {
         let series = rewards.iter().map(|(n, runs)| (n.clone(), runs.iter().map(|r| r.iter().map(|m| m.reward).collect()).collect())).collect();

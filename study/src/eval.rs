@@ -1,0 +1,403 @@
+//! `sa2co eval`: one row of Table III over a period, in one process.
+//!
+//! Every row decides its commands its own way (the idle feeder; the perfect-foresight day-ahead
+//! optimisation; a trained actor executed as it is, SAC and CSAC; a trained actor behind the
+//! guard, ACPF-SAC and SA2CO), and then every row's executed commands are replayed through a
+//! fresh environment: cost, voltages and unsafe hours come from that replay's exact AC power flow
+//! alone, the same ground truth for all six.
+
+use anyhow::{bail, ensure, Context, Result};
+use sa2co_agent::policy::{MpcPolicy, Observation, Policy, Trained};
+use sa2co_agent::train::Algo;
+use sa2co_guard::{Assessor, Fallback, Guard, LocalSolver, Mode, Optimiser};
+use sa2co_ipc::{Reason, Source};
+use sa2co_sim::env::{rollout, RunSummary};
+use sa2co_sim::{Env, PeriodName, Scenario};
+use sa2co_store::{atomic, shipped_model, RunFolder};
+use sa2co_solver::mpc::Mpc;
+use sa2co_solver::period::perfect_foresight;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::time::Instant;
+
+/// A row of Table III.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Row {
+    Uncontrolled,
+    Optimization,
+    /// Model-predictive control on persistence forecasts (`sa2co_solver::mpc`).
+    Mpc,
+    Rl(Algo),
+}
+
+impl FromStr for Row {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "uncontrolled" => Ok(Row::Uncontrolled),
+            "optimization" => Ok(Row::Optimization),
+            "mpc" => Ok(Row::Mpc),
+            _ => s.parse::<Algo>().map(Row::Rl).map_err(|_| format!("unknown algorithm '{s}' (uncontrolled, optimization, mpc, sac, acpf-sac, csac, sa2co)")),
+        }
+    }
+}
+
+impl std::fmt::Display for Row {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Row::Uncontrolled => f.write_str("uncontrolled"),
+            Row::Optimization => f.write_str("optimization"),
+            Row::Mpc => f.write_str("mpc"),
+            Row::Rl(a) => f.write_str(serde_json::to_value(a).ok().as_ref().and_then(|v| v.as_str()).unwrap_or("?")),
+        }
+    }
+}
+
+/// What judges SA2CO's proposals at deployment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GuardMode {
+    /// The default: the frozen security network screens, and the exact AC power flow verifies
+    /// every command before it is sent.
+    #[default]
+    Verified,
+    /// The frozen security network alone (the paper's SA2CO): its false negatives are executed.
+    Paper,
+    /// The network, the exact power flow for proposals it predicts near a limit, and the verification.
+    Hybrid,
+    /// The exact AC power flow for every proposal (what ACPF-SAC trains with).
+    Exact,
+}
+
+impl FromStr for GuardMode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "verified" => Ok(GuardMode::Verified),
+            "paper" => Ok(GuardMode::Paper),
+            "hybrid" => Ok(GuardMode::Hybrid),
+            "exact" => Ok(GuardMode::Exact),
+            _ => Err(format!("unknown guard mode '{s}' (verified, paper, hybrid, exact)")),
+        }
+    }
+}
+
+impl GuardMode {
+    /// The guard this mode runs with the security network frozen in `security` (`None`: none).
+    pub fn guard<'a>(self, sc: &'a Scenario, period: PeriodName, security: Option<&Path>, exact_band: f64) -> Result<Guard<'a>> {
+        let network = || -> Result<Assessor> {
+            let sec = security.context("this guard mode needs a frozen security network; --guard-mode exact judges without one")?;
+            ensure!(sec.join("security.json").is_file(), "{}: no frozen security network (it did not freeze in training); --guard-mode exact judges without one", sec.display());
+            Assessor::load(Some(sec), sc)
+        };
+        let (assessor, mode) = match self {
+            GuardMode::Verified => (network()?, Mode::Verified),
+            GuardMode::Paper => (network()?, Mode::Paper),
+            GuardMode::Hybrid => (network()?.with_exact_band(Some(exact_band))?, Mode::Verified),
+            GuardMode::Exact => (Assessor::Exact, Mode::Verified),
+        };
+        Ok(Guard::new(sc, period, assessor, mode)?)
+    }
+}
+
+/// Hybrid guard: the exact power flow judges proposals whose predicted voltages come within this
+/// much of a limit: a fifth of the ±0.05 p.u. band, about 2.5 times the network's test-period RMSE.
+pub const DEFAULT_EXACT_BAND_PU: f64 = 0.01;
+
+#[derive(clap::Args, Clone)]
+pub struct EvalArgs {
+    /// Scenario file (TOML), e.g. scenarios/ieee33.toml.
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// uncontrolled, optimization, mpc, sac, acpf-sac, csac or sa2co.
+    #[arg(long)]
+    pub algo: Row,
+    /// A run folder of `sa2co train` (its policy/ and, for SA2CO, security/). Default for sa2co:
+    /// the model shipped for the scenario, models/<scenario file stem>-sa2co.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// train or test.
+    #[arg(long, default_value = "test")]
+    pub period: PeriodName,
+    /// SA2CO's guard: verified (the network screens, the exact power flow checks every command
+    /// sent), paper (the network alone, as in the paper), hybrid (verified, and the exact power
+    /// flow judges proposals predicted near a limit) or exact.
+    #[arg(long, default_value = "verified")]
+    pub guard_mode: GuardMode,
+    /// Hybrid guard: predicted voltages this close to a limit (p.u.) are checked exactly.
+    #[arg(long, default_value_t = DEFAULT_EXACT_BAND_PU)]
+    pub exact_band: f64,
+    /// What the optimiser minimises when it replaces a proposal: cost (eq. 26) or project (closest to the proposal).
+    #[arg(long, default_value = "cost")]
+    pub fallback: Fallback,
+    /// Write the report as JSON to FILE (atomically).
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// Write every hour (price, load, renewables, powers, SoE, high-risk voltages) as CSV to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub trace: Option<PathBuf>,
+}
+
+/// One row's result over the period; names as in `sa2co run`'s summary where they mean the same.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EvalReport {
+    pub scenario: String,
+    pub algo: Row,
+    pub period: String,
+    pub checkpoint: Option<String>,
+    /// SA2CO and ACPF-SAC only.
+    pub guard_mode: Option<GuardMode>,
+    pub exact_band_pu: Option<f64>,
+    pub fallback: Option<Fallback>,
+    pub hours: usize,
+    /// By the replay's exact AC power flow and eq. 1.
+    pub cost_per_day: f64,
+    pub uncontrolled_cost_per_day: f64,
+    pub improvement_pct: f64,
+    /// Executed hours with a bus outside the limits, and bus-hours outside.
+    pub unsafe_executed: usize,
+    pub violations: usize,
+    pub min_vm_pu: f64,
+    pub max_vm_pu: f64,
+    /// Proposals the guard did not pass (any reason), and where the executed commands came from.
+    pub unsafe_proposals: usize,
+    pub agent_commands: usize,
+    pub overrides: usize,
+    pub holds: usize,
+    /// Hours in which the optimiser found no command inside the limits (for mpc: hours whose
+    /// 24-hour problem, forecast hours included, had no AC-verified schedule, or which the
+    /// solver could not solve: those hours the ESS idle).
+    pub infeasible: usize,
+    /// Exact AC power flows the guard ran (assessment, verification, the fallback's checks).
+    pub exact_checks: usize,
+    /// Proposals the network passed and the verification replaced, and proposals it flagged that
+    /// the exact power flow finds safe (verified and hybrid modes).
+    #[serde(default)]
+    pub false_negatives_caught: usize,
+    #[serde(default)]
+    pub false_positives: usize,
+    /// Per decision (observation to command: actor, assessment, optimiser when it runs), µs;
+    /// for optimization, per day-ahead solve (24 hours at once).
+    pub decision_us_p50: Option<f64>,
+    pub decision_us_p99: Option<f64>,
+    pub decision_us_max: Option<f64>,
+    pub wall_s: f64,
+}
+
+/// One executed hour, from the replay.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TraceRow {
+    pub hour: usize,
+    pub time: String,
+    pub price: f64,
+    pub load_mw: f64,
+    pub wt_mw: f64,
+    pub pv_mw: f64,
+    pub source: String,
+    pub cost_gbp: f64,
+    pub min_vm_pu: f64,
+    pub max_vm_pu: f64,
+    pub violations: usize,
+    pub p_ess_mw: Vec<f64>,
+    /// After the hour.
+    pub soe: Vec<f64>,
+    /// |V| of the high-risk buses ([`sa2co_guard::risk::high_risk_buses`] order).
+    pub vm_risk: Vec<f64>,
+}
+
+/// How a row decided: its commands, their sources, and its decision times.
+#[derive(Default)]
+struct Decided {
+    commands: Vec<Vec<f64>>,
+    sources: Vec<Option<Source>>,
+    unsafe_proposals: usize,
+    infeasible: usize,
+    record: sa2co_guard::Record,
+    decision_ns: Vec<f64>,
+}
+
+/// The run folder's policy, or the shipped model for SA2CO.
+pub fn checkpoint_dir(a: &EvalArgs) -> Result<Option<PathBuf>> {
+    let Row::Rl(algo) = a.algo else {
+        ensure!(a.checkpoint.is_none(), "--checkpoint: {} has nothing trained to load", a.algo);
+        return Ok(None);
+    };
+    let dir = match (&a.checkpoint, algo) {
+        (Some(d), _) => d.clone(),
+        (None, Algo::Sa2co) => shipped_model(&a.scenario).root().to_owned(),
+        (None, _) => bail!("--algo {}: give the run folder of `sa2co train --algo {}` with --checkpoint DIR", a.algo, a.algo),
+    };
+    let policy = RunFolder::new(&dir).policy();
+    ensure!(policy.exists(), "{}: no trained policy in it ({})", dir.display(), policy.meta().display());
+    Ok(Some(dir))
+}
+
+pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow>)> {
+    ensure!(a.exact_band.is_finite() && a.exact_band >= 0.0, "--exact-band must be a non-negative number of p.u., got {}", a.exact_band);
+    let ck = checkpoint_dir(a)?;
+    let t0 = Instant::now();
+    let guarded = matches!(a.algo, Row::Rl(Algo::Sa2co | Algo::AcpfSac));
+    let mode = match a.algo {
+        Row::Rl(Algo::Sa2co) => Some(a.guard_mode),
+        Row::Rl(Algo::AcpfSac) => Some(GuardMode::Exact),
+        _ => None,
+    };
+    let d = match (a.algo, &ck) {
+        (Row::Uncontrolled, _) => idle(sc, a.period)?,
+        (Row::Optimization, _) => optimization(sc, a.period)?,
+        (Row::Mpc, _) => {
+            let mut mpc = MpcPolicy::new(Mpc::for_scenario(sc)?);
+            let mut opt = LocalSolver::new(sc).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
+            let d = decide_all(Guard::new(sc, a.period, Assessor::Exact, Mode::Unguarded)?, &mut mpc, &mut opt)?;
+            Decided { infeasible: mpc.not_optimal + mpc.failed, ..d }
+        }
+        (Row::Rl(_), Some(dir)) => {
+            let run = RunFolder::new(dir);
+            let policy = Trained::load(run.policy().dir())?;
+            let guard = match mode {
+                None => Guard::new(sc, a.period, Assessor::Exact, Mode::Unguarded)?,
+                Some(m) => m.guard(sc, a.period, Some(run.security().dir()), a.exact_band)?,
+            };
+            let mut opt = LocalSolver::with_fallback(sc, a.fallback).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
+            decide_all(guard, &mut { policy }, &mut opt)?
+        }
+        (Row::Rl(_), None) => unreachable!("checkpoint_dir gives every RL row a folder"),
+    };
+    let (sum, trace) = replay(sc, a.period, &d)?;
+    let mut idle_env = Env::new(sc, a.period)?;
+    let zero = vec![0.0; sc.ess.len()];
+    let unc = rollout(&mut idle_env, |_| zero.clone())?;
+    let count = |s: Source| d.sources.iter().filter(|x| **x == Some(s)).count();
+    let mut ns = d.decision_ns.clone();
+    ns.sort_by(f64::total_cmp);
+    let pct = |q: f64| (!ns.is_empty()).then(|| ns[((q * (ns.len() - 1) as f64).round() as usize).min(ns.len() - 1)] / 1e3);
+    let report = EvalReport {
+        scenario: sc.name.clone(),
+        algo: a.algo,
+        period: a.period.to_string(),
+        checkpoint: ck.map(|p| p.display().to_string()),
+        guard_mode: mode,
+        exact_band_pu: (mode == Some(GuardMode::Hybrid)).then_some(a.exact_band),
+        fallback: guarded.then_some(a.fallback),
+        hours: sum.steps,
+        cost_per_day: sum.cost_per_day_gbp,
+        uncontrolled_cost_per_day: unc.cost_per_day_gbp,
+        improvement_pct: 100.0 * (unc.cost_per_day_gbp - sum.cost_per_day_gbp) / unc.cost_per_day_gbp.abs(),
+        unsafe_executed: sum.hours_outside_limits,
+        violations: sum.violations,
+        min_vm_pu: sum.min_vm_pu,
+        max_vm_pu: sum.max_vm_pu,
+        unsafe_proposals: d.unsafe_proposals,
+        agent_commands: count(Source::Agent),
+        overrides: count(Source::Optimiser),
+        holds: count(Source::Hold),
+        infeasible: d.infeasible,
+        exact_checks: d.record.exact_checks as usize,
+        false_negatives_caught: d.record.false_negatives_caught as usize,
+        false_positives: d.record.false_positives as usize,
+        decision_us_p50: pct(0.5),
+        decision_us_p99: pct(0.99),
+        decision_us_max: pct(1.0),
+        wall_s: t0.elapsed().as_secs_f64(),
+    };
+    Ok((report, trace))
+}
+
+fn idle(sc: &Scenario, period: PeriodName) -> Result<Decided> {
+    let hours = Env::new(sc, period)?.hours();
+    Ok(Decided { commands: vec![vec![0.0; sc.ess.len()]; hours], sources: vec![None; hours], ..Decided::default() })
+}
+
+fn optimization(sc: &Scenario, period: PeriodName) -> Result<Decided> {
+    let mut env = Env::new(sc, period)?;
+    let run = perfect_foresight(&mut env, |_, _| {})?;
+    let commands: Vec<Vec<f64>> = run.days.iter().flat_map(|d| d.p_ess_mw.iter().cloned()).collect();
+    let infeasible = run.days.iter().filter(|d| d.status != "optimal").map(|d| d.p_ess_mw.len()).sum();
+    let decision_ns = run.days.iter().map(|d| d.solve_ms * 1e6).collect();
+    Ok(Decided { sources: vec![None; commands.len()], commands, infeasible, decision_ns, ..Decided::default() })
+}
+
+/// A policy behind the guard: SAC, CSAC and MPC unguarded (the replay counts what they break),
+/// ACPF-SAC and SA2CO assessed, verified and replaced by the switching rule.
+fn decide_all(mut guard: Guard, policy: &mut dyn Policy, opt: &mut dyn Optimiser) -> Result<Decided> {
+    let layout = guard.replica().env().layout();
+    let (mut obs, mut p) = (Vec::new(), vec![0.0; guard.replica().scenario().ess.len()]);
+    let mut d = Decided::default();
+    while !guard.replica().env().done() {
+        guard.replica().env().observe(&mut obs);
+        let t = Instant::now();
+        policy.act(&Observation { step: guard.replica().env().hour() as u64, obs: &obs, layout }, &mut p);
+        let decision = guard.decide(Some(&p), opt);
+        d.decision_ns.push(t.elapsed().as_nanos() as f64);
+        let r = guard.commit(&decision.p_ess_mw)?;
+        d.unsafe_proposals += usize::from(match decision.reason {
+            Reason::None => r.violations > 0,
+            reason => reason != Reason::Safe,
+        });
+        d.infeasible += usize::from(decision.source == Source::Hold && decision.hold_reason == Reason::SolverInfeasible);
+        d.commands.push(decision.p_ess_mw);
+        d.sources.push(Some(decision.source));
+    }
+    d.record = *guard.record();
+    Ok(d)
+}
+
+/// Executes the commands through a fresh environment: the ground truth of every row.
+fn replay(sc: &Scenario, period: PeriodName, d: &Decided) -> Result<(RunSummary, Vec<TraceRow>)> {
+    let mut env = Env::new(sc, period)?;
+    let layout = env.layout();
+    let risk = sa2co_guard::risk::high_risk_buses(sc)?;
+    let start = sc.period(period)?.start();
+    let mut sum = RunSummary::new();
+    let mut trace = Vec::with_capacity(d.commands.len());
+    let mut obs = Vec::new();
+    ensure!(d.commands.len() == env.hours(), "{} commands for a {}-hour period", d.commands.len(), env.hours());
+    for (p, src) in d.commands.iter().zip(&d.sources) {
+        env.observe(&mut obs);
+        let price = env.price();
+        let r = env.step(p).with_context(|| format!("replaying hour {}", env.hour()))?;
+        sum.record(&r);
+        trace.push(TraceRow {
+            hour: r.hour,
+            time: (start + chrono::Duration::hours(r.hour as i64)).format("%Y-%m-%dT%H:%MZ").to_string(),
+            price,
+            load_mw: obs[layout.load()].iter().sum(),
+            wt_mw: obs[layout.wt()].iter().sum(),
+            pv_mw: obs[layout.pv()].iter().sum(),
+            source: src.map_or("-", |s| s.name()).to_string(),
+            cost_gbp: r.cost_gbp,
+            min_vm_pu: r.min_vm_pu,
+            max_vm_pu: r.max_vm_pu,
+            violations: r.violations,
+            p_ess_mw: p.clone(),
+            soe: env.soe().to_vec(),
+            vm_risk: risk.iter().map(|&i| env.voltages()[i]).collect(),
+        });
+    }
+    Ok((sum, trace))
+}
+
+/// The trace as CSV, one column per ESS power, SoE and high-risk bus.
+pub fn write_trace(path: &Path, sc: &Scenario, trace: &[TraceRow]) -> Result<()> {
+    let risk = sa2co_guard::risk::high_risk_buses(sc)?;
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut head: Vec<String> =
+        ["hour", "time", "price_gbp_per_mwh", "load_mw", "wt_mw", "pv_mw", "source", "cost_gbp", "min_vm_pu", "max_vm_pu", "violations"].map(String::from).to_vec();
+    head.extend(sc.ess.iter().map(|e| format!("p_mw_{}", e.name)));
+    head.extend(sc.ess.iter().map(|e| format!("soe_{}", e.name)));
+    head.extend(risk.iter().map(|&i| format!("vm_bus{}", sc.network.buses[i].id)));
+    w.write_record(&head)?;
+    for r in trace {
+        let mut rec = vec![r.hour.to_string(), r.time.clone()];
+        rec.extend([r.price, r.load_mw, r.wt_mw, r.pv_mw].map(|x| x.to_string()));
+        rec.push(r.source.clone());
+        rec.extend([r.cost_gbp, r.min_vm_pu, r.max_vm_pu].map(|x| x.to_string()));
+        rec.push(r.violations.to_string());
+        rec.extend(r.p_ess_mw.iter().chain(&r.soe).chain(&r.vm_risk).map(|x| x.to_string()));
+        w.write_record(&rec)?;
+    }
+    atomic::write_bytes(path, &w.into_inner()?)?;
+    Ok(())
+}

@@ -1,0 +1,76 @@
+//! The SAC settings `sa2co train` and `sa2co reproduce` share: one definition of each flag, so a
+//! reproduce run trains exactly what `train` with the same flags would, and refuses a run
+//! folder made with other settings.
+
+use sa2co_agent::sac::SacConfig;
+
+#[derive(clap::Args, Debug, Clone, Copy, PartialEq)]
+pub struct LearnerArgs {
+    /// Hidden units per layer of actor and critics (Table II: 512).
+    #[arg(long, default_value_t = SacConfig::default().hidden)]
+    pub hidden: i64,
+    /// Uniform-random steps before learning starts.
+    #[arg(long, default_value_t = SacConfig::default().warmup)]
+    pub warmup: usize,
+    /// The critics learn this multiple of eq. 14's reward (the paper: 1).
+    #[arg(long, default_value_t = SacConfig::default().reward_scale)]
+    pub reward_scale: f64,
+    /// The entropy temperature before its first update (the paper: 1).
+    #[arg(long, default_value_t = SacConfig::default().alpha_init)]
+    pub alpha_init: f64,
+}
+
+impl LearnerArgs {
+    pub fn sac(&self) -> anyhow::Result<SacConfig> {
+        anyhow::ensure!(self.hidden > 0, "--hidden must be positive, got {}", self.hidden);
+        anyhow::ensure!(self.reward_scale.is_finite() && self.reward_scale > 0.0, "--reward-scale must be a positive number, got {}", self.reward_scale);
+        anyhow::ensure!(self.alpha_init.is_finite() && self.alpha_init > 0.0, "--alpha-init must be a positive number, got {}", self.alpha_init);
+        Ok(SacConfig { hidden: self.hidden, warmup: self.warmup, reward_scale: self.reward_scale, alpha_init: self.alpha_init, ..SacConfig::default() })
+    }
+
+    /// The same settings as `sa2co train` flags.
+    pub fn to_args(&self) -> Vec<String> {
+        let f = |k: &str, v: String| [format!("--{k}"), v];
+        [f("hidden", self.hidden.to_string()), f("warmup", self.warmup.to_string()), f("reward-scale", self.reward_scale.to_string()), f("alpha-init", self.alpha_init.to_string())]
+            .concat()
+    }
+
+    /// How a run's own settings differ from these, in flag terms (empty when they agree).
+    pub fn differences(&self, run: &SacConfig) -> Vec<String> {
+        let mut d = Vec::new();
+        let mut check = |flag: &str, ours: String, theirs: String| {
+            if ours != theirs {
+                d.push(format!("--{flag} {theirs} (not {ours})"));
+            }
+        };
+        check("hidden", self.hidden.to_string(), run.hidden.to_string());
+        check("warmup", self.warmup.to_string(), run.warmup.to_string());
+        check("reward-scale", self.reward_scale.to_string(), run.reward_scale.to_string());
+        check("alpha-init", self.alpha_init.to_string(), run.alpha_init.to_string());
+        d
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        l: LearnerArgs,
+    }
+
+    #[test]
+    fn the_flags_reproduce_passes_parse_back_to_the_same_settings() {
+        let l = LearnerArgs { hidden: 64, warmup: 10, reward_scale: 10.0, alpha_init: 0.1 };
+        let back = Cli::parse_from(std::iter::once("x".to_string()).chain(l.to_args())).l;
+        assert_eq!(back, l);
+        assert!(l.differences(&back.sac().unwrap()).is_empty());
+        let paper = Cli::parse_from(["x"]).l;
+        assert_eq!(paper.sac().unwrap(), SacConfig::default(), "no flags: Table II's settings");
+        assert_eq!(paper.differences(&l.sac().unwrap()).len(), 4);
+        assert!(LearnerArgs { reward_scale: 0.0, ..l }.sac().unwrap_err().to_string().contains("--reward-scale"));
+    }
+}
