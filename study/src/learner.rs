@@ -3,6 +3,7 @@
 //! folder made with other settings.
 
 use sa2co_agent::sac::SacConfig;
+use sa2co_sim::env::ObsLayout;
 
 #[derive(clap::Args, Debug, Clone, Copy, PartialEq)]
 pub struct LearnerArgs {
@@ -18,21 +19,37 @@ pub struct LearnerArgs {
     /// The entropy temperature before its first update (the paper: 1).
     #[arg(long, default_value_t = SacConfig::default().alpha_init)]
     pub alpha_init: f64,
+    /// The networks see the look-ahead prices relative to their own window (z-scores) instead
+    /// of as they are (the paper).
+    #[arg(long)]
+    pub relative_prices: bool,
 }
 
 impl LearnerArgs {
-    pub fn sac(&self) -> anyhow::Result<SacConfig> {
+    /// The settings for a scenario whose observations have `layout`.
+    pub fn sac(&self, layout: ObsLayout) -> anyhow::Result<SacConfig> {
         anyhow::ensure!(self.hidden > 0, "--hidden must be positive, got {}", self.hidden);
         anyhow::ensure!(self.reward_scale.is_finite() && self.reward_scale > 0.0, "--reward-scale must be a positive number, got {}", self.reward_scale);
         anyhow::ensure!(self.alpha_init.is_finite() && self.alpha_init > 0.0, "--alpha-init must be a positive number, got {}", self.alpha_init);
-        Ok(SacConfig { hidden: self.hidden, warmup: self.warmup, reward_scale: self.reward_scale, alpha_init: self.alpha_init, ..SacConfig::default() })
+        Ok(SacConfig {
+            hidden: self.hidden,
+            warmup: self.warmup,
+            reward_scale: self.reward_scale,
+            alpha_init: self.alpha_init,
+            relative_prices: self.relative_prices.then(|| layout.prices().start),
+            ..SacConfig::default()
+        })
     }
 
     /// The same settings as `sa2co train` flags.
     pub fn to_args(&self) -> Vec<String> {
         let f = |k: &str, v: String| [format!("--{k}"), v];
-        [f("hidden", self.hidden.to_string()), f("warmup", self.warmup.to_string()), f("reward-scale", self.reward_scale.to_string()), f("alpha-init", self.alpha_init.to_string())]
-            .concat()
+        let mut a = [f("hidden", self.hidden.to_string()), f("warmup", self.warmup.to_string()), f("reward-scale", self.reward_scale.to_string()), f("alpha-init", self.alpha_init.to_string())]
+            .concat();
+        if self.relative_prices {
+            a.push("--relative-prices".into());
+        }
+        a
     }
 
     /// How a run's own settings differ from these, in flag terms (empty when they agree).
@@ -47,6 +64,7 @@ impl LearnerArgs {
         check("warmup", self.warmup.to_string(), run.warmup.to_string());
         check("reward-scale", self.reward_scale.to_string(), run.reward_scale.to_string());
         check("alpha-init", self.alpha_init.to_string(), run.alpha_init.to_string());
+        check("relative-prices", self.relative_prices.to_string(), run.relative_prices.is_some().to_string());
         d
     }
 }
@@ -64,13 +82,16 @@ mod tests {
 
     #[test]
     fn the_flags_reproduce_passes_parse_back_to_the_same_settings() {
-        let l = LearnerArgs { hidden: 64, warmup: 10, reward_scale: 10.0, alpha_init: 0.1 };
+        let layout = ObsLayout { n_bus: 33, n_ess: 4, n_wt: 3, n_pv: 3 };
+        let l = LearnerArgs { hidden: 64, warmup: 10, reward_scale: 10.0, alpha_init: 0.1, relative_prices: true };
         let back = Cli::parse_from(std::iter::once("x".to_string()).chain(l.to_args())).l;
         assert_eq!(back, l);
-        assert!(l.differences(&back.sac().unwrap()).is_empty());
+        assert!(l.differences(&back.sac(layout).unwrap()).is_empty());
+        // 33 loads, P_r, 4 x (P_ESS, SoE, P_min, P_max): the prices start at 50.
+        assert_eq!(l.sac(layout).unwrap().relative_prices, Some(50));
         let paper = Cli::parse_from(["x"]).l;
-        assert_eq!(paper.sac().unwrap(), SacConfig::default(), "no flags: Table II's settings");
-        assert_eq!(paper.differences(&l.sac().unwrap()).len(), 4);
-        assert!(LearnerArgs { reward_scale: 0.0, ..l }.sac().unwrap_err().to_string().contains("--reward-scale"));
+        assert_eq!(paper.sac(layout).unwrap(), SacConfig::default(), "no flags: Table II's settings");
+        assert_eq!(paper.differences(&l.sac(layout).unwrap()).len(), 5);
+        assert!(LearnerArgs { reward_scale: 0.0, ..l }.sac(layout).unwrap_err().to_string().contains("--reward-scale"));
     }
 }
