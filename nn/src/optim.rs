@@ -193,8 +193,10 @@ mod tests {
     }
 
     /// The fused pass against libtorch's element-wise ops (the path other devices take), on
-    /// random moments and gradients of many sizes (SIMD tails included): within one rounding,
-    /// and bit for bit almost everywhere.
+    /// random moments and gradients of many sizes (SIMD tails included): within a few roundings
+    /// (an element rounded differently once in m, then in the step that uses it), and bit for bit
+    /// almost everywhere. The draws come from libtorch's global generator, which the other tests
+    /// of this binary share, so they differ from run to run.
     #[test]
     fn the_fused_pass_gives_libtorchs_element_wise_step() {
         tch::manual_seed(5);
@@ -213,7 +215,7 @@ mod tests {
             for (name, want, got) in [("p", &p1, &p2), ("m", &m1, &m2), ("v", &v1, &v2)] {
                 let want = Vec::<f32>::try_from(want).unwrap();
                 for (i, (w, x)) in want.iter().zip(got).enumerate() {
-                    assert!((w - x).abs() <= f32::EPSILON * w.abs(), "{name} n={n} [{i}]: {x} vs libtorch {w}");
+                    assert!((w - x).abs() <= 4.0 * f32::EPSILON * w.abs(), "{name} n={n} [{i}]: {x} vs libtorch {w}");
                     exact += usize::from(w == x);
                     total += 1;
                 }

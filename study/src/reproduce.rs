@@ -327,6 +327,17 @@ struct Manifest {
     runs_folder: String,
     /// Why a row may differ from the paper's schedule (Table II: 300 episodes, 5 seeds here).
     notes: Vec<String>,
+    /// SAC's settings, as `sa2co train` flags.
+    learner: String,
+    /// Each SA2CO seed over the validation period, and the best: the one to ship.
+    sa2co_validation: Vec<SeedScore>,
+    sa2co_best_seed_on_validation: Option<u64>,
+}
+
+#[derive(Serialize)]
+struct SeedScore {
+    seed: u64,
+    improvement_pct: f64,
 }
 
 fn git(args: &[&str]) -> Option<String> {
@@ -399,6 +410,14 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
             score(row.clone(), Some(t.seed), "project", EvalArgs { fallback: Fallback::Project, ..base }, false)?;
         }
     }
+    // The seed to ship is chosen here, on held-out days, never on the test period.
+    if a.algos.contains(&Algo::Sa2co) && sc.validation.is_some() {
+        eprintln!("sa2co reproduce: scoring SA2CO over the validation period");
+        for t in trained.iter().filter(|t| t.algo == Algo::Sa2co) {
+            let args = EvalArgs { period: PeriodName::Validation, ..eval_args(&a, Row::Rl(Algo::Sa2co), Some(t.dir.clone())) };
+            score("sa2co".into(), Some(t.seed), "validation", args, false)?;
+        }
+    }
     let shipped = crate::eval::checkpoint_dir(&eval_args(&a, Row::Rl(Algo::Sa2co), None)).ok().flatten();
     if let Some(dir) = &shipped {
         score("sa2co-shipped".into(), None, "", eval_args(&a, Row::Rl(Algo::Sa2co), Some(dir.clone())), false)?;
@@ -463,7 +482,17 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
     let dispatch = traces.iter().rev().find(|(l, _)| l == "SA2CO").or_else(|| traces.last()).map(|(l, t)| (l.clone(), t.clone()));
     let figs = figures::draw_all(&sc, &out, &curves, &unsafe_curves, &traces, dispatch.as_ref())?;
 
+    let validation: Vec<SeedScore> = reports
+        .iter()
+        .filter(|(r, v, _)| r == "sa2co" && *v == "validation")
+        .zip(trained.iter().filter(|t| t.algo == Algo::Sa2co))
+        .map(|((_, _, r), t)| SeedScore { seed: t.seed, improvement_pct: r.improvement_pct })
+        .collect();
+    let best_on_validation = validation.iter().max_by(|x, y| x.improvement_pct.total_cmp(&y.improvement_pct)).map(|s| s.seed);
     let manifest = Manifest {
+        learner: a.learner.to_args().join(" "),
+        sa2co_validation: validation,
+        sa2co_best_seed_on_validation: best_on_validation,
         command: std::env::args().collect::<Vec<_>>().join(" "),
         git_revision: git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into()),
         git_dirty: git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty()),

@@ -21,9 +21,11 @@ fn refused_reference() -> Vec<Step> {
     })
 }
 
-/// Runs the misbehaving agent in `mode` (no restarts, short deadlines: it never proposes in time).
+/// Runs the misbehaving agent in `mode` (no restarts). Its bad proposals come at once; the
+/// deadline is long enough that a loaded 2-core machine still delivers them before it, so each
+/// is refused for what it is, not counted late.
 fn run_mode(mode: &str) -> Finished {
-    start_env(&["--steps", "24", "--agent", test_agent(), "--no-restart", "--agent-deadline-ms", "20"], &[("SA2CO_TEST_AGENT", mode)]).finish()
+    start_env(&["--steps", "24", "--agent", test_agent(), "--no-restart", "--agent-deadline-ms", "250"], &[("SA2CO_TEST_AGENT", mode)]).finish()
 }
 
 #[test]
