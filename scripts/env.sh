@@ -6,3 +6,5 @@ if ! python3 -c 'import torch, sys; sys.exit(torch.__version__.split("+")[0] != 
     python3 -m pip install --quiet torch==2.13.0
 fi
 export LIBTORCH_USE_PYTORCH=1
+# The sa2co Python package and what its tests use (scripts/python.sh).
+source "$(dirname "${BASH_SOURCE[0]}")/python.sh"

@@ -400,6 +400,37 @@ pub fn read_metrics(out: &Path, episodes: usize) -> Result<Vec<EpisodeMetrics>> 
     Ok(m)
 }
 
+/// What one training step did: the guard's decision, the grid's step and eq. 14's reward.
+#[derive(Debug, Clone)]
+pub struct GuardedStep {
+    pub decision: sa2co_guard::Decision,
+    pub result: sa2co_sim::env::StepResult,
+    pub reward: f64,
+}
+
+/// One step of training, after the agent's action: the action `a` in [−1, 1]^K mapped onto the
+/// present bounds ([`action_to_power`], into `p`), the guard's decision ([`Guard::decide`]), the
+/// grid's step with the decided command, and eq. 14's reward, whose violations are those of the
+/// proposal as the assessor judged it (`flagged`), or, `unguarded`, those the executed proposal
+/// caused. [`Trainer`] and the Python environment (`python/`) both step this way.
+pub fn guarded_step(guard: &mut Guard, opt: &mut dyn sa2co_guard::Optimiser, a: &[f64], bounds: &[(f64, f64)], unguarded: bool, p: &mut Vec<f64>) -> Result<GuardedStep> {
+    p.clear();
+    p.extend(a.iter().zip(bounds).map(|(&x, &(lo, hi))| action_to_power(x, lo, hi)));
+    powers_step(guard, opt, p, unguarded)
+}
+
+/// [`guarded_step`] for a proposal already in MW (an agent that proposes powers, as the
+/// co-simulation's agents do).
+pub fn powers_step(guard: &mut Guard, opt: &mut dyn sa2co_guard::Optimiser, p: &[f64], unguarded: bool) -> Result<GuardedStep> {
+    let decision = guard.decide(Some(p), opt);
+    let result = guard.commit(&decision.p_ess_mw)?;
+    // Unguarded, SAC and CSAC are judged by what they executed, which is their proposal.
+    let bad = if unguarded { result.violations } else { decision.flagged };
+    // Eq. 14 for every algorithm's learning curve; CSAC learns from the cost term and its constraint.
+    let reward = guard.replica().env().reward(result.hour, result.cost_gbp, bad);
+    Ok(GuardedStep { decision, result, reward })
+}
+
 pub struct Trainer<'a> {
     pub cfg: TrainConfig,
     sc: &'a Scenario,
@@ -482,16 +513,8 @@ impl<'a> Trainer<'a> {
             self.guard.replica().env().observe(&mut obs);
             let bounds = self.guard.replica().env().bounds();
             let a = self.learner.propose(&obs);
-            for (k, pk) in p.iter_mut().enumerate() {
-                *pk = action_to_power(a[k], bounds[k].0, bounds[k].1);
-            }
-            let d = self.guard.decide(Some(&p), &mut self.opt);
-            let r = self.guard.commit(&d.p_ess_mw)?;
-            // Unguarded, SAC and CSAC are judged by what they executed, which is their proposal.
-            let bad = if unguarded { r.violations } else { d.flagged };
+            let GuardedStep { decision: d, result: r, reward } = guarded_step(&mut self.guard, &mut self.opt, &a, &bounds, unguarded, &mut p)?;
             let env = self.guard.replica().env();
-            // Eq. 14 for every algorithm's learning curve; CSAC learns from the cost term and its constraint.
-            let reward = env.reward(r.hour, r.cost_gbp, bad);
             m.record(reward, r.cost_gbp, d.reason, d.source, d.hold_reason, r.violations);
             env.observe(&mut next_obs);
             let stored = if unguarded { a } else { Learner::stored_action(&a, &d.p_ess_mw, &bounds) };

@@ -70,7 +70,8 @@ pub struct RunArgs {
     #[arg(long, default_value = "test")]
     period: PeriodName,
     /// A policy (idle, rule[:MARGIN], random[:SEED]), a trained policy folder (`sa2co train`'s
-    /// <out>/policy) or an agent binary speaking sa2co-ipc. Default: the trained SA2CO policy
+    /// <out>/policy), an agent binary speaking sa2co-ipc, or python:FILE.py (a Python agent, the
+    /// `sa2co` package's `sa2co.agent`). Default: the trained SA2CO policy
     /// shipped for the scenario (`models/<scenario file stem>-sa2co/policy`), else `rule`.
     #[arg(long)]
     agent: Option<AgentSpec>,
@@ -139,7 +140,7 @@ pub struct SwapArgs {
     /// The run id `sa2co run` printed.
     #[arg(long)]
     run: RunId,
-    /// A policy (idle, rule[:MARGIN], random[:SEED]), a trained policy folder or an agent binary speaking sa2co-ipc.
+    /// A policy (idle, rule[:MARGIN], random[:SEED]), a trained policy folder, an agent binary speaking sa2co-ipc, or python:FILE.py.
     #[arg(long)]
     agent: AgentSpec,
     /// Give up after this many seconds.

@@ -10,17 +10,31 @@ use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
-/// What runs as the agent: one of sa2co-agent's policies, or an outside binary, which is given
-/// `--run HEX --generation N [--spin]`.
+/// What runs as the agent: one of sa2co-agent's policies, an outside binary, which is given
+/// `--run HEX --generation N [--spin]`, or a Python file (`python:FILE.py`), run as
+/// `python3 -m sa2co.agent FILE.py --run HEX --generation N [--spin]` (the `sa2co` Python
+/// package, `python/`; `SA2CO_PYTHON` names another interpreter).
 #[derive(Debug, Clone, PartialEq)]
 pub enum AgentSpec {
     Policy(Spec, String),
     Binary(PathBuf),
+    Python(PathBuf),
 }
+
+/// How `--agent` names a Python agent.
+pub const PYTHON_PREFIX: &str = "python:";
 
 impl FromStr for AgentSpec {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
+        if let Some(file) = s.strip_prefix(PYTHON_PREFIX) {
+            let p = Path::new(file);
+            if !p.is_file() {
+                return Err(format!("'{s}': no such Python file (python:FILE.py, a file that defines act(observation) -> powers, or a class with that method)"));
+            }
+            // Absolute, so that `sa2co swap` run from another folder names the same file.
+            return p.canonicalize().map(AgentSpec::Python).map_err(|e| format!("'{s}': {e}"));
+        }
         let p = Path::new(s);
         if p.is_file() {
             let exec = p.metadata().map(|m| m.permissions().mode() & 0o111 != 0).unwrap_or(false);
@@ -51,6 +65,7 @@ impl AgentSpec {
         match self {
             AgentSpec::Policy(_, s) => s.clone(),
             AgentSpec::Binary(p) => p.display().to_string(),
+            AgentSpec::Python(p) => format!("{PYTHON_PREFIX}{}", p.display()),
         }
     }
 
@@ -64,6 +79,12 @@ impl AgentSpec {
                 spawn(Role::Agent, generation, &sibling("sa2co-agent")?, &args.to_args(), core)
             }
             AgentSpec::Binary(p) => spawn(Role::Agent, generation, p, &agent.to_args(), core),
+            AgentSpec::Python(file) => {
+                let python = std::env::var_os("SA2CO_PYTHON").map_or_else(|| PathBuf::from("python3"), PathBuf::from);
+                let mut args = vec!["-m".to_string(), "sa2co.agent".to_string(), file.display().to_string()];
+                args.extend(agent.to_args());
+                spawn(Role::Agent, generation, &python, &args, core)
+            }
         }
     }
 }
@@ -149,5 +170,19 @@ mod tests {
         assert_eq!(security.to_str().unwrap().parse::<GuardSpec>().unwrap(), GuardSpec::Network(security));
         assert_eq!("exact".parse::<GuardSpec>().unwrap(), GuardSpec::Exact);
         assert!("nowhere".parse::<GuardSpec>().unwrap_err().contains("expected 'exact'"));
+    }
+
+    #[test]
+    fn a_python_agent_is_named_by_its_absolute_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("agent.py");
+        std::fs::write(&file, "def act(obs):\n    return [0.0]\n").unwrap();
+        let spec: AgentSpec = format!("python:{}", file.display()).parse().unwrap();
+        let abs = file.canonicalize().unwrap();
+        assert_eq!(spec, AgentSpec::Python(abs.clone()));
+        assert_eq!(spec.name(), format!("python:{}", abs.display()));
+        assert_eq!(spec.name().parse::<AgentSpec>().unwrap(), spec, "what `sa2co swap` sends parses to the same agent");
+        assert_eq!(GuardSpec::default_for(&spec), GuardSpec::Exact);
+        assert!("python:/no/such.py".parse::<AgentSpec>().unwrap_err().contains("no such Python file"));
     }
 }

@@ -1,0 +1,124 @@
+"""The Gymnasium environment: the Rust learner's dispatch MDP, stepped in process.
+
+Each step is ``sa2co_agent::train::guarded_step``, the step the Rust learner trains with: the
+action in [-1, 1] per ESS is mapped affinely onto that ESS's power bounds of eq. 5-6 at the
+present SoE (``action_to_power``); the guard decides the command (``Guard::decide``: the
+proposal when the assessor passes it, else the optimiser's command when the exact AC power flow
+finds it safe, else hold); the grid executes it with an exact AC power flow; the reward is eq. 14
+for the executed command's cost, measured from the scenario's baseline, with the penalty on the
+buses the *proposal* puts outside the limits as the assessor judged them (unguarded: those the
+executed proposal put outside). The observation is eq. 12 (``ObsLayout``), float64.
+
+An episode is the whole period (train: 480 h on ieee33), from its first hour at the scenario's
+initial SoE, as the Rust learner's episodes are; the last hour ends it with ``terminated=True``
+(the Rust learner stores that transition as terminal too).
+"""
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import scenario_path
+
+
+class Sa2coEnv(gym.Env):
+    """SA2CO's dispatch MDP.
+
+    Parameters
+    ----------
+    scenario: ``"ieee33"``, ``"zh118"``, ``"ieee33-paper"`` or a scenario file.
+    period: ``"train"`` (the Rust learner's) or ``"test"``.
+    guard: ``None`` (proposals executed as they are, as SAC trains), ``"exact"`` (assessed by the
+        exact AC power flow, as ACPF-SAC), or ``"network"`` (the frozen security network shipped in
+        ``models/<scenario>-sa2co/security``, or the folder ``security``).
+    guard_mode: ``"paper"`` (the assessor alone decides, as the Rust learner trains) or
+        ``"verified"`` (the exact power flow also checks every command before it executes, as
+        deployment runs).
+    fallback: what the optimiser minimises: ``"cost"`` (eq. 26) or ``"project"``.
+    action: ``"normalized"`` (in [-1, 1], the Rust learner's map) or ``"power"`` (MW, + =
+        charging, as a co-simulation agent proposes; unguarded, a power outside its bounds is an
+        error, guarded it is refused as ``out_of_bounds``).
+
+    ``info`` of each step: ``source`` (agent / optimiser / hold), ``reason`` (why the proposal was
+    or was not executed: safe, voltage_limits, out_of_bounds, not_finite, ...; none unguarded),
+    ``hold_reason``, ``cost`` (£ of the hour), ``violations`` (buses outside the limits at the
+    executed command, by the exact power flow), ``flagged`` (buses the assessor flagged for the
+    proposal), ``high_risk_voltages`` (|V| p.u. of ``high_risk_buses`` at the executed command),
+    ``p_ess_mw`` (executed powers), ``soe``, ``hour``.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, scenario="ieee33", period="train", guard=None, security=None, guard_mode="paper", fallback="cost", action="normalized", render_mode=None):
+        from . import _core
+
+        if action not in ("normalized", "power"):
+            raise ValueError(f"action={action!r}: expected 'normalized' or 'power'")
+        if render_mode is not None:
+            raise ValueError("sa2co environments do not render")
+        self.render_mode = None
+        self.scenario = scenario_path(scenario)
+        self.guard = guard
+        self._grid = _core.Grid(self.scenario, period, guard, security, guard_mode, fallback)
+        self._normalized = action == "normalized"
+        n, m = self._grid.n_ess, self._grid.obs_len
+        self.high_risk_buses = np.array(self._grid.risk_buses, dtype=np.int64)
+        self._r = len(self.high_risk_buses)
+        self._extra = np.empty(2 * n + self._r)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(m,), dtype=np.float64)
+        if self._normalized:
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+        else:
+            p = np.array(self._grid.p_max, dtype=np.float64)
+            self.action_space = spaces.Box(-p, p, dtype=np.float64)
+        self._started = False
+        from .layout import Layout
+
+        #: Slices of the observation's parts (``obs[env.obs_layout.prices]``).
+        self.obs_layout = Layout(*self._grid.layout)
+
+    @property
+    def hours(self):
+        """Hours in the period: the length of an episode."""
+        return self._grid.hours
+
+    @property
+    def layout(self):
+        """(buses, ESS, wind turbines, PV units): the parts of eq. 12's observation."""
+        return self._grid.layout
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        obs = np.empty(self.observation_space.shape[0])
+        self._grid.reset(obs)
+        self._started = True
+        return obs, {"hour": 0}
+
+    def step(self, action):
+        if not self._started:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        a = np.ascontiguousarray(action, dtype=np.float64).reshape(-1)
+        obs = np.empty(self.observation_space.shape[0])
+        reward, done, cost, violations, source, reason, hold_reason, flagged, hour = self._grid.step(a, obs, self._extra, self._normalized)
+        n = self.action_space.shape[0]
+        x = self._extra
+        info = {
+            "source": source,
+            "reason": reason,
+            "hold_reason": hold_reason,
+            "cost": cost,
+            "violations": violations,
+            "flagged": flagged,
+            "high_risk_voltages": x[2 * n :].copy(),
+            "p_ess_mw": x[:n].copy(),
+            "soe": x[n : 2 * n].copy(),
+            "hour": hour,
+        }
+        if done:
+            self._started = False
+        return obs, reward, done, False, info
+
+    def guard_record(self):
+        """The guard's counts so far: decisions, exact checks, false negatives caught, false positives."""
+        d, c, fn, fp = self._grid.record()
+        return {"decisions": d, "exact_checks": c, "false_negatives_caught": fn, "false_positives": fp}
