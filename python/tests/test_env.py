@@ -10,13 +10,17 @@ from sa2co import _core
 
 from conftest import SCENARIO, load_example
 
+OBS = 80  # ieee33: 33 buses, 4 ESS, 3 WT, 3 PV
 IDS = ["sa2co/ieee33-v0", "sa2co/zh118-v0", "sa2co/ieee33-paper-v0"]
 
 
 def test_the_readme_one_liner():
     env = gym.make("sa2co/ieee33-v0")
     obs, info = env.reset(seed=0)
-    assert obs.shape == env.observation_space.shape == (78,)
+    n_bus, n_ess, n_wt, n_pv = env.unwrapped.layout
+    # Eq. 12 with the RE outputs: loads, P_r, 4 per ESS (P, SoE, P_min, P_max), 24 prices, WT, PV.
+    assert (n_bus, n_ess) == (33, 4)
+    assert obs.shape == env.observation_space.shape == (n_bus + 1 + 4 * n_ess + 24 + n_wt + n_pv,)
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -168,10 +172,10 @@ def test_an_episode_is_the_period_and_reset_starts_it_again():
 def test_vectorised():
     envs = gym.make_vec("sa2co/ieee33-v0", num_envs=3, vectorization_mode="sync", guard="exact")
     obs, _ = envs.reset(seed=0)
-    assert obs.shape == (3, 78)
+    assert obs.shape == (3, OBS)
     for _ in range(5):
         obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())
-    assert reward.shape == (3,) and obs.shape == (3, 78)
+    assert reward.shape == (3,) and obs.shape == (3, OBS)
     assert set(info["source"]) <= {"agent", "optimiser", "hold"}
     envs.close()
 
