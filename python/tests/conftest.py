@@ -62,7 +62,7 @@ class Run:
         self.line_where(lambda l: l.startswith(f"sa2co run {self.run_id}: ") and l.endswith("started"))
 
     def finish(self, timeout=600):
-        rest, _ = self.p.communicate(timeout=timeout)
+        _, rest = self.p.communicate(timeout=timeout)
         self.log.extend(rest.splitlines())
         stderr = "\n".join(self.log)
         assert self.p.returncode == 0, f"sa2co run failed ({self.p.returncode}):\n{stderr}"
