@@ -7,6 +7,8 @@ which is instantiated with no arguments (a class named ``Agent`` first, if there
 An ``act(observation, context)`` of two parameters is also given a :class:`sa2co.layout.Context`:
 the layout's slices (``context.prices``, ``context.p_min``, ...), the step and the hour.
 
+The observation is read-only (it is the bytes the state arrived in); copy it to change it.
+
 The wire is the Rust agent SDK's (``sa2co_ipc::agent::AgentSession``, through ``sa2co._core``):
 the guard, deadlines, supervision, swaps and the fallback treat this process exactly as a Rust
 agent. What ``act`` gives is proposed as it is and the guard judges it: a wrong length is
@@ -62,26 +64,6 @@ def arity(act):
     return 2 if len(params) >= 2 else 1
 
 
-def as_powers(out, n):
-    """(float64 array to propose, problem or None). Not a sequence of numbers: n NaNs."""
-    if isinstance(out, (str, bytes)) or out is None:
-        return np.full(n, np.nan), f"act() returned {type(out).__name__}, not a sequence of {n} numbers; proposed as NaN (refused: not_finite)"
-    try:
-        p = np.ascontiguousarray(out, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        return np.full(n, np.nan), f"act() returned {type(out).__name__} ({e}), not a sequence of {n} numbers; proposed as NaN (refused: not_finite)"
-    if p.ndim != 1:
-        if p.size == n:
-            p = p.reshape(-1)
-        else:
-            return np.full(n, np.nan), f"act() returned an array of shape {p.shape}, not {n} numbers; proposed as NaN (refused: not_finite)"
-    if len(p) != n:
-        return p, f"act() returned {len(p)} powers, the grid has {n} ESS; proposed as it is (refused: out_of_bounds)"
-    if not np.all(np.isfinite(p)):
-        return p, f"act() returned non-finite powers {p.tolist()}; proposed as they are (refused: not_finite)"
-    return p, None
-
-
 class Telling:
     """Tells each kind of problem TELL times on stderr, then counts it."""
 
@@ -101,34 +83,40 @@ class Telling:
 
 
 def serve(session, act):
-    """Proposes act(observation) for each state until the launcher stops this agent."""
+    """Proposes act(observation) for each state until the launcher stops this agent.
+
+    Kept short: every Python operation here is paid on each step, on caches the other processes
+    of the run have just used. The checks of what ``act`` returned (type, length, finite) are the
+    native core's, after the proposal is sent."""
     from .layout import Context, Layout
 
     tell = Telling()
     two = arity(act) == 2
-    layout = None
+    ctx = None
+    frombuffer, f64 = np.frombuffer, np.float64
     try:
         while True:
             st = session.next_state()
             if st is None:
                 break
-            obs = np.frombuffer(st.observation(), dtype=np.float64).copy()
-            n = st.n_ess
+            # Read-only: the array is the bytes the state came in.
+            obs = frombuffer(st.observation(), dtype=f64)
             try:
                 if two:
-                    if layout is None or (layout.n_bus, layout.n_ess, layout.n_wt, layout.n_pv) != st.layout:
-                        layout = Layout(*st.layout)
-                    out = act(obs, Context(layout, st.step, st.hour, st.steps))
+                    if ctx is None or ctx.layout_of != st.layout:
+                        ctx = Context(Layout(*st.layout))
+                        ctx.layout_of = st.layout
+                    ctx.step, ctx.hour, ctx.steps = st.step, st.hour, st.steps
+                    out = act(obs, ctx)
                 else:
                     out = act(obs)
             except Exception:
+                session.propose_nan(st)
                 tell("exception", st.step, "act() raised; proposed as NaN (refused: not_finite):\n" + traceback.format_exc().rstrip())
-                p = np.full(n, np.nan)
-            else:
-                p, problem = as_powers(out, n)
-                if problem:
-                    tell("bad output", st.step, problem)
-            session.propose(st, p)
+                continue
+            problem = session.propose(st, out)
+            if problem is not None:
+                tell("bad output", st.step, problem)
     except KeyboardInterrupt:
         pass
     tell.summary()

@@ -336,10 +336,40 @@ impl AgentSession {
         Ok(self.inner.next_state().map_err(|e| PyRuntimeError::new_err(e.to_string()))?.map(|view| State { view }))
     }
 
-    /// Proposes `powers` (a float64 buffer, MW, + = charging) for `state`. Whatever length and
-    /// values it has go as they are: the guard judges them.
-    fn propose(&mut self, py: Python<'_>, state: &State, powers: &Bound<'_, PyAny>) -> PyResult<()> {
-        let p = read_f64(py, powers)?;
+    /// Proposes `powers` (MW, + = charging, one per ESS) for `state`, and returns what was wrong
+    /// with them, or `None`. Whatever length and values they have go as they are, for the guard to
+    /// judge (a wrong length: out_of_bounds; NaN or inf: not_finite). What is not a sequence of
+    /// numbers (`None`, a string, …) goes as one NaN per ESS, refused as not_finite at once, so
+    /// the step does not wait for the agent's deadline.
+    fn propose(&mut self, py: Python<'_>, state: &State, powers: &Bound<'_, PyAny>) -> PyResult<Option<String>> {
+        let n = state.view.layout.n_ess;
+        let got = if powers.is_none() || powers.is_instance_of::<pyo3::types::PyString>() || powers.is_instance_of::<PyBytes>() {
+            Err(format!("act() returned {}, not a sequence of {n} numbers", powers.get_type().name().map_or_else(|_| "?".into(), |t| t.to_string())))
+        } else {
+            match PyBuffer::<f64>::get(powers).and_then(|b| b.to_vec(py)) {
+                Ok(v) => Ok(v),
+                Err(_) => powers.extract::<Vec<f64>>().map_err(|e| format!("act() returned {}, not a sequence of {n} numbers ({e})", powers.get_type().name().map_or_else(|_| "?".into(), |t| t.to_string()))),
+            }
+        };
+        let (p, problem) = match got {
+            Ok(p) if p.len() != n => {
+                let m = format!("act() returned {} powers, the grid has {n} ESS; proposed as it is (refused: out_of_bounds)", p.len());
+                (p, Some(m))
+            }
+            Ok(p) if p.iter().any(|x| !x.is_finite()) => {
+                let m = format!("act() returned non-finite powers {p:?}; proposed as they are (refused: not_finite)");
+                (p, Some(m))
+            }
+            Ok(p) => (p, None),
+            Err(m) => (vec![f64::NAN; n], Some(format!("{m}; proposed as NaN (refused: not_finite)"))),
+        };
+        self.inner.propose(&state.view, &p).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        Ok(problem)
+    }
+
+    /// Proposes one NaN per ESS for `state` (an `act` that raised): refused as not_finite at once.
+    fn propose_nan(&mut self, state: &State) -> PyResult<()> {
+        let p = vec![f64::NAN; state.view.layout.n_ess];
         self.inner.propose(&state.view, &p).map_err(|e| PyRuntimeError::new_err(e.to_string()))
     }
 }
