@@ -45,7 +45,9 @@ class Run:
         self.p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=e)
         self.log = []
         line = self.line_where(lambda l: l.startswith("sa2co run ") and " sim=" in l)
-        self.run_id = line.split(":")[0].removeprefix("sa2co run ").strip()
+        head, pids = line.split(": ", 1)
+        self.run_id = head.removeprefix("sa2co run ").strip()
+        self.pids = {k: int(v) for k, v in (kv.split("=") for kv in pids.split())}
 
     def line_where(self, want, timeout=180):
         t0 = time.monotonic()

@@ -102,3 +102,32 @@ def test_swapping_from_the_rust_agent_to_a_python_agent_loses_no_step(cosim):
     assert sw["fallback_steps"] == 0, sw
     assert any(row["generation"] == "1" and row["source"] == "agent" for row in trace)
     assert all(x["status"] == "exit code 0" for x in summary["agent_exits"]), summary["agent_exits"]
+
+
+@pytest.mark.parametrize("fault", ["kill", "stop"])
+def test_a_python_agent_that_dies_or_hangs_is_restarted(cosim, fault):
+    """Supervision as for a Rust agent: kill -9 is seen by waitpid, a hang (SIGSTOP) by the
+    agent's missed deadlines; the replacement is the same Python file, the next generation."""
+    import signal
+
+    steps = 96
+    r = cosim(["--days", "4", "--realtime", "100", "--agent", f"python:{RULE}"])
+    r.wait_started()
+    time.sleep(1.0)
+    pid = r.pids["agent"]
+    os.kill(pid, signal.SIGKILL if fault == "kill" else signal.SIGSTOP)
+    summary, trace, stderr = r.finish()
+    complete(summary, trace, steps)
+    (x,) = summary["restarts"]
+    assert x["role"] == "agent" and x["pid"] == pid
+    # (The hung one is killed by the supervisor.)
+    if fault == "kill":
+        assert x["cause"] == "exited (signal 9)", x
+    else:
+        assert x["cause"].startswith("hung: "), x
+    back = x["recovered_at_step"]
+    assert back is not None and back < steps, x
+    assert all(row["source"] == "agent" and row["generation"] == "1" for row in trace[back:]), "the restarted Python agent serves every step after"
+    if fault == "stop":
+        at = x["at_step"]
+        assert all(row["reason"] == "agent_late" for row in trace[at - 3 : at])
