@@ -348,7 +348,9 @@ impl AgentSession {
         } else {
             match PyBuffer::<f64>::get(powers).and_then(|b| b.to_vec(py)) {
                 Ok(v) => Ok(v),
-                Err(_) => powers.extract::<Vec<f64>>().map_err(|e| format!("act() returned {}, not a sequence of {n} numbers ({e})", powers.get_type().name().map_or_else(|_| "?".into(), |t| t.to_string()))),
+                Err(_) => powers
+                    .extract::<Vec<f64>>()
+                    .map_err(|e| format!("act() returned {}, not a sequence of {n} numbers ({e})", powers.get_type().name().map_or_else(|_| "?".into(), |t| t.to_string()))),
             }
         };
         let (p, problem) = match got {
