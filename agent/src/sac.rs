@@ -9,7 +9,7 @@
 use crate::replay::{Batch, PrioritizedReplay};
 use sa2co_nn::mlp::Mlp;
 use sa2co_nn::optim::AdamW;
-use sa2co_sim::atomic;
+use sa2co_store::{atomic, PolicyFolder};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use tch::{nn, nn::Module, Device, Kind, Tensor};
@@ -30,6 +30,23 @@ pub struct SacConfig {
     pub per_beta0: f64,
     /// Uniform-random steps before the first update.
     pub warmup: usize,
+    /// The critics learn `reward_scale` × eq. 14's reward. With C_W = 100 GBP an hour's cost
+    /// signal is about 0.05, small beside the entropy bonus the temperature starts from: scaling
+    /// it is the usual remedy (Haarnoja et al. 2018, §5). 1 is the paper's setting.
+    #[serde(default = "one")]
+    pub reward_scale: f64,
+    /// The entropy temperature α before its first update (the paper's setting: 1).
+    #[serde(default = "one")]
+    pub alpha_init: f64,
+    /// Where the look-ahead prices start in the observation, when the networks see them relative
+    /// to their own window ([`ObsNorm`]); `None`: as they are (the paper).
+    #[serde(default)]
+    pub relative_prices: Option<usize>,
+}
+
+/// Configurations written before a setting existed held its paper value.
+fn one() -> f64 {
+    1.0
 }
 
 impl Default for SacConfig {
@@ -46,26 +63,51 @@ impl Default for SacConfig {
             per_alpha: 0.6,
             per_beta0: 0.4,
             warmup: 1_000,
+            reward_scale: 1.0,
+            alpha_init: 1.0,
+            relative_prices: None,
         }
     }
 }
 
-/// Running mean and variance of observations (Welford), so inputs reach the networks near unit scale.
+/// What the networks see of an observation: running mean and variance (Welford), so inputs reach
+/// them near unit scale, after, when `relative_prices` says where they start, the look-ahead
+/// prices as z-scores within their own window, (C_e(t+h) − mean) / (std + 1 £/MWh). That is what
+/// a price rule looks at, and it does not move when a whole season's prices are higher or lower
+/// than the training days' (the test period's are). One place for both, so training, the
+/// replay's batches and the deployed actor see the same inputs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ObsNorm {
     pub count: f64,
     pub mean: Vec<f64>,
     pub m2: Vec<f64>,
+    #[serde(default)]
+    pub relative_prices: Option<usize>,
 }
 
 impl ObsNorm {
-    pub fn new(dim: usize) -> Self {
-        ObsNorm { count: 0.0, mean: vec![0.0; dim], m2: vec![0.0; dim] }
+    pub fn new(dim: usize, relative_prices: Option<usize>) -> Self {
+        ObsNorm { count: 0.0, mean: vec![0.0; dim], m2: vec![0.0; dim], relative_prices }
+    }
+
+    /// The observation with its prices made relative (a copy only when they are).
+    fn features<'a>(&self, x: &'a [f64]) -> std::borrow::Cow<'a, [f64]> {
+        let Some(at) = self.relative_prices else { return x.into() };
+        let mut f = x.to_vec();
+        let w = &mut f[at..at + sa2co_sim::scenario::PRICE_HORIZON];
+        let n = w.len() as f64;
+        let mean = w.iter().sum::<f64>() / n;
+        let std = (w.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / n).sqrt();
+        for p in w.iter_mut() {
+            *p = (*p - mean) / (std + 1.0);
+        }
+        f.into()
     }
 
     pub fn update(&mut self, x: &[f64]) {
+        let x = self.features(x);
         self.count += 1.0;
-        for ((m, s), &v) in self.mean.iter_mut().zip(&mut self.m2).zip(x) {
+        for ((m, s), &v) in self.mean.iter_mut().zip(&mut self.m2).zip(x.iter()) {
             let d = v - *m;
             *m += d / self.count;
             *s += d * (v - *m);
@@ -75,6 +117,7 @@ impl ObsNorm {
     /// Normalised copy, clipped to ±10 standard deviations; features that never varied pass through centred.
     pub fn apply(&self, x: &[f64], out: &mut Vec<f32>) {
         out.clear();
+        let x = self.features(x);
         for ((&v, &m), &s) in x.iter().zip(&self.mean).zip(&self.m2) {
             let var = if self.count > 1.0 { s / (self.count - 1.0) } else { 0.0 };
             let sd = if var > 1e-12 { var.sqrt() } else { 1.0 };
@@ -141,7 +184,7 @@ impl Sac {
         target_vs.copy(&critic_vs)?;
         target_vs.freeze();
         let alpha_vs = nn::VarStore::new(device);
-        let log_alpha = alpha_vs.root().var("log_alpha", &[1], nn::Init::Const(0.0));
+        let log_alpha = alpha_vs.root().var("log_alpha", &[1], nn::Init::Const(cfg.alpha_init.ln()));
         let actor_opt = AdamW::new(&actor_vs, cfg.lr_actor, cfg.weight_decay);
         let critic_opt = AdamW::new(&critic_vs, cfg.lr_critic, cfg.weight_decay);
         let alpha_opt = AdamW::new(&alpha_vs, cfg.lr_actor, 0.0);
@@ -164,7 +207,7 @@ impl Sac {
             critic_opt,
             alpha_opt,
             target_entropy: -(act_dim as f64),
-            norm: ObsNorm::new(obs_dim),
+            norm: ObsNorm::new(obs_dim, cfg.relative_prices),
             updates: 0,
         })
     }
@@ -221,6 +264,7 @@ impl Sac {
         let act = t(&b.act, self.act_dim);
         let next = t(&b.next_obs, self.obs_dim);
         let rew = if penalty == 0.0 { t(&b.rew, 1) } else { t(&b.rew, 1) - penalty * t(&b.cost, 1) };
+        let rew = if self.cfg.reward_scale == 1.0 { rew } else { rew * self.cfg.reward_scale };
         let done = t(&b.done, 1);
         let w = t(&b.weight, 1);
         let alpha = self.log_alpha.exp().detach();
@@ -288,17 +332,18 @@ impl Sac {
         stats
     }
 
-    /// Writes the policy alone (`actor.safetensors` + `sac.json`): what deployment loads.
+    /// Writes the policy alone (the actor and its metadata, [`PolicyFolder`]): what deployment loads.
     pub fn save_policy(&self, dir: &Path) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir)?;
-        atomic::write_with(&dir.join("actor.safetensors"), |tmp| self.actor_vs.save(tmp))?;
+        let files = PolicyFolder::new(dir);
+        atomic::write_with(&files.actor(), |tmp| self.actor_vs.save(tmp))?;
         let meta = Checkpoint { obs_dim: self.obs_dim, act_dim: self.act_dim, cfg: self.cfg, norm: self.norm.clone(), updates: self.updates };
-        atomic::write_bytes(&dir.join("sac.json"), serde_json::to_string_pretty(&meta)?.as_bytes())?;
+        atomic::write_bytes(&files.meta(), serde_json::to_string_pretty(&meta)?.as_bytes())?;
         Ok(())
     }
 
     /// Writes everything training needs to continue exactly: policy, critics, targets,
-    /// temperature and the optimisers' moments (`train_state.safetensors`).
+    /// temperature and the optimisers' moments ([`PolicyFolder::train_state`]).
     pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
         self.save_policy(dir)?;
         let mut named: Vec<(String, Tensor)> = Vec::new();
@@ -309,22 +354,23 @@ impl Sac {
         named.extend(self.critic_opt.state("opt_critic"));
         named.extend(self.alpha_opt.state("opt_alpha"));
         named.sort_by(|a, b| a.0.cmp(&b.0));
-        atomic::write_with(&dir.join("train_state.safetensors"), |tmp| Tensor::write_safetensors(&named, tmp))?;
+        atomic::write_with(&PolicyFolder::new(dir).train_state(), |tmp| Tensor::write_safetensors(&named, tmp))?;
         Ok(())
     }
 
     /// Loads a policy written by [`save_policy`](Self::save_policy) or [`save`](Self::save),
-    /// and, when `train_state.safetensors` is there, the rest of the training state.
+    /// and, when the training state is there, the rest of it.
     pub fn load(dir: &Path, device: Device) -> anyhow::Result<Self> {
-        let path = dir.join("sac.json");
+        let files = PolicyFolder::new(dir);
+        let path = files.meta();
         let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         let meta: Checkpoint = serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         let mut sac = Sac::new(meta.obs_dim, meta.act_dim, meta.cfg, device)?;
-        let p = dir.join("actor.safetensors");
+        let p = files.actor();
         sac.actor_vs.load(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
         sac.norm = meta.norm;
         sac.updates = meta.updates;
-        let p = dir.join("train_state.safetensors");
+        let p = files.train_state();
         if p.exists() {
             let saved: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?.into_iter().collect();
             tch::no_grad(|| -> anyhow::Result<()> {
@@ -351,4 +397,40 @@ struct Checkpoint {
     cfg: SacConfig,
     norm: ObsNorm,
     updates: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sa2co_sim::scenario::PRICE_HORIZON;
+
+    /// Relative prices: a window shifted by a constant looks the same to the networks, the other
+    /// features are untouched, and the z-scores of a window sum to zero.
+    #[test]
+    fn relative_prices_do_not_see_a_shift_of_the_whole_window() {
+        let at = 3;
+        let dim = at + PRICE_HORIZON + 2;
+        let obs = |shift: f64| -> Vec<f64> {
+            let mut o = vec![0.5, -1.0, 2.0];
+            o.extend((0..PRICE_HORIZON).map(|h| 30.0 + shift + 10.0 * ((h as f64) * 0.7).sin()));
+            o.extend([4.0, 5.0]);
+            o
+        };
+        let (a, b) = (obs(0.0), obs(-45.0));
+        let rel = ObsNorm::new(dim, Some(at));
+        let fa = rel.features(&a);
+        assert_eq!(&fa[..at], &a[..at]);
+        assert_eq!(&fa[at + PRICE_HORIZON..], &a[at + PRICE_HORIZON..]);
+        let fb = rel.features(&b);
+        for (x, y) in fa.iter().zip(fb.iter()) {
+            assert!((x - y).abs() < 1e-12, "{x} vs {y}");
+        }
+        assert!(fa[at..at + PRICE_HORIZON].iter().sum::<f64>().abs() < 1e-9);
+        // The cheapest hour of the window is the most negative feature.
+        let cheapest = (0..PRICE_HORIZON).min_by(|&i, &j| a[at + i].total_cmp(&a[at + j])).unwrap();
+        let lowest = (0..PRICE_HORIZON).min_by(|&i, &j| fa[at + i].total_cmp(&fa[at + j])).unwrap();
+        assert_eq!(cheapest, lowest);
+        let raw = ObsNorm::new(dim, None);
+        assert_eq!(&*raw.features(&b), &b[..], "the paper's setting leaves the observation as it is");
+    }
 }
