@@ -64,7 +64,7 @@ class Sa2coEnv(gym.Env):
         n, m = self._grid.n_ess, self._grid.obs_len
         self.high_risk_buses = np.array(self._grid.risk_buses, dtype=np.int64)
         self._r = len(self.high_risk_buses)
-        self._extra = np.empty(2 * n + self._r)
+        self._n, self._m, self._x = n, m, 2 * n + self._r
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(m,), dtype=np.float64)
         if self._normalized:
             self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
@@ -89,7 +89,7 @@ class Sa2coEnv(gym.Env):
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
-        obs = np.empty(self.observation_space.shape[0])
+        obs = np.empty(self._m)
         self._grid.reset(obs)
         self._started = True
         return obs, {"hour": 0}
@@ -97,11 +97,14 @@ class Sa2coEnv(gym.Env):
     def step(self, action):
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before step()")
-        a = np.ascontiguousarray(action, dtype=np.float64).reshape(-1)
-        obs = np.empty(self.observation_space.shape[0])
-        reward, done, cost, violations, source, reason, hold_reason, flagged, hour = self._grid.step(a, obs, self._extra, self._normalized)
-        n = self.action_space.shape[0]
-        x = self._extra
+        a = np.asarray(action, dtype=np.float64)
+        if a.ndim != 1:
+            a = a.reshape(-1)
+        obs = np.empty(self._m)
+        # One new array a step, the info's arrays views into it.
+        x = np.empty(self._x)
+        reward, done, cost, violations, source, reason, hold_reason, flagged, hour = self._grid.step(a, obs, x, self._normalized)
+        n = self._n
         info = {
             "source": source,
             "reason": reason,
@@ -109,9 +112,9 @@ class Sa2coEnv(gym.Env):
             "cost": cost,
             "violations": violations,
             "flagged": flagged,
-            "high_risk_voltages": x[2 * n :].copy(),
-            "p_ess_mw": x[:n].copy(),
-            "soe": x[n : 2 * n].copy(),
+            "high_risk_voltages": x[2 * n :],
+            "p_ess_mw": x[:n],
+            "soe": x[n : 2 * n],
             "hour": hour,
         }
         if done:
