@@ -77,7 +77,11 @@ impl FromStr for Spec {
         let bad = |what: &str| format!("'{s}': {what}");
         let path = Path::new(s);
         if path.is_dir() {
-            return if sa2co_store::PolicyFolder::new(path).exists() { Ok(Spec::Checkpoint(path.to_path_buf())) } else { Err(bad("a folder, but not a SAC policy (no sac.json in it)")) };
+            return if sa2co_store::PolicyFolder::new(path).exists() {
+                Ok(Spec::Checkpoint(path.to_path_buf()))
+            } else {
+                Err(bad("a folder, but not a SAC policy (no sac.json in it)"))
+            };
         }
         match (name, arg) {
             ("idle", None) => Ok(Spec::Idle),

@@ -6,7 +6,6 @@
 use crate::action_to_power;
 use crate::policy::{Observation, Policy};
 use crate::train::{Learner, Progress, TrainConfig};
-use sa2co_store::{Checkpoint, RunFolder};
 use anyhow::Context;
 use sa2co_ipc::agent::{AgentSession, Side};
 use sa2co_ipc::args::AgentArgs;
@@ -14,6 +13,7 @@ use sa2co_ipc::msg::Lifecycle;
 use sa2co_ipc::service::Error;
 use sa2co_ipc::{LifeKind, Role};
 use sa2co_sim::{Env, PeriodName, Scenario};
+use sa2co_store::{Checkpoint, RunFolder};
 use std::path::Path;
 
 fn open(a: AgentArgs) -> sa2co_ipc::agent::AgentSessionBuilder {

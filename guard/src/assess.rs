@@ -143,8 +143,8 @@ pub fn restore_assessor(a: &mut Assessor, sc: &Scenario, out: &RunFolder, ck: &C
     let path = ck.guard();
     let p: LearningProgress = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)?;
     if p.frozen_at_step.is_some() {
-        let dir = out.security();
-        let dir = dir.dir();
+        let net = out.security();
+        let dir = net.dir();
         *a = Assessor::network(SecurityNet::load(dir)?, sc, p.frozen_at_step).with_context(|| format!("the security network in {}", dir.display()))?;
     } else if let Assessor::Learning(l) = a {
         l.restore_state(p.steps, ck)?;

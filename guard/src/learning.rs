@@ -13,7 +13,6 @@ use sa2co_sim::Scenario;
 use sa2co_store::Checkpoint;
 use std::path::{Path, PathBuf};
 
-
 /// SA2CO's assessor while it trains (Algorithm 1 lines 8–13): the exact power flow judges each
 /// proposal and its voltages teach the security network; once the network is good enough
 /// ([`SecurityTrainer::converged`], checked every [`FREEZE_CHECK_STEPS`] steps) it is frozen into

@@ -3,12 +3,12 @@
 use anyhow::Context;
 use sa2co_guard::assess::restore_assessor;
 use sa2co_guard::learning::Learning;
-use sa2co_store::{Checkpoint, RunFolder};
 use sa2co_guard::process::{serve, GuardArgs, Training};
 use sa2co_guard::security::SecurityConfig;
 use sa2co_guard::{Assessor, Mode};
 use sa2co_ipc::args::GuardArgs as Args;
 use sa2co_sim::{PeriodName, Scenario};
+use sa2co_store::{Checkpoint, RunFolder};
 use std::time::Duration;
 
 /// The parts of a run's config.json the guard needs (it is written by `sa2co train`).

@@ -14,9 +14,9 @@
 use crate::security_net::{SecurityMeta, SecurityNet};
 use rand::Rng;
 use sa2co_nn::optim::AdamW;
-use sa2co_store::{atomic, SecurityFolder};
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::scenario::Limits;
+use sa2co_store::{atomic, SecurityFolder};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::path::Path;

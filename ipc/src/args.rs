@@ -110,7 +110,7 @@ pub struct SimArgs {
     /// Scenario file (TOML).
     #[arg(long)]
     pub scenario: PathBuf,
-    /// train or test.
+    /// train, validation or test.
     #[arg(long, default_value = "test")]
     pub period: String,
     /// 0 = the whole period.

@@ -23,7 +23,6 @@ mod summary;
 mod supervise;
 mod swap;
 
-
 use anyhow::{ensure, Context, Result};
 use procs::Cores;
 use run_loop::{execute, Plan};
@@ -65,7 +64,7 @@ pub struct RunArgs {
     /// Scenario file (TOML), e.g. scenarios/ieee33.toml.
     #[arg(long)]
     scenario: PathBuf,
-    /// train or test.
+    /// train, validation or test.
     #[arg(long, default_value = "test")]
     period: PeriodName,
     /// A policy (idle, rule[:MARGIN], random[:SEED]), a trained policy folder (`sa2co train`'s

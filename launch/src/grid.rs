@@ -96,7 +96,7 @@ pub struct ScenarioArgs {
     /// Scenario file (TOML), e.g. scenarios/ieee33.toml.
     #[arg(long)]
     pub scenario: PathBuf,
-    /// train or test.
+    /// train, validation or test.
     #[arg(long, default_value = "test")]
     pub period: PeriodName,
     /// Print JSON instead of text.

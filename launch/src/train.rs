@@ -1,13 +1,13 @@
 //! `sa2co train`: training in one process or through the four (`--cosim`), with a progress bar and a run folder.
 
 use crate::cosim;
-use sa2co_study::eval::Row;
-use sa2co_study::learner::LearnerArgs;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use sa2co_agent::train::{CsacConfig, EpisodeMetrics, TrainConfig, Trainer};
 use sa2co_guard::security::SecurityConfig;
 use sa2co_sim::Scenario;
+use sa2co_study::eval::Row;
+use sa2co_study::learner::LearnerArgs;
 use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -19,6 +19,7 @@ use sa2co_agent::policy::{Observation, Spec};
 use sa2co_agent::train::{guarded_step, powers_step, GuardedStep};
 use sa2co_guard::{Assessor, Fallback, Guard, LocalSolver, Mode};
 use sa2co_sim::{Env, PeriodName, Scenario};
+use sa2co_store::{shipped_model, SecurityFolder};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -50,20 +51,18 @@ fn assessor_for(sc: &Scenario, scenario_path: &Path, guard: Option<&str>, securi
         None => Ok((Assessor::Exact, true)),
         Some("exact") => Ok((Assessor::Exact, false)),
         Some("network") => {
-            let dir = match security {
-                Some(d) => PathBuf::from(d),
-                None => {
-                    let stem = scenario_path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
-                    scenario_path.parent().unwrap_or(Path::new(".")).join("../models").join(format!("{stem}-sa2co/security"))
-                }
+            let net = match security {
+                Some(d) => SecurityFolder::new(d),
+                None => shipped_model(scenario_path).security(),
             };
-            if !dir.join("security.json").is_file() {
+            let dir = net.dir();
+            if !net.exists() {
                 return Err(PyValueError::new_err(format!(
                     "guard='network': no frozen security network in {} (ship one there, or give security=DIR with security.json)",
                     dir.display()
                 )));
             }
-            Ok((Assessor::load(Some(&dir), sc).map_err(|e| err(format!("{e:#}")))?, false))
+            Ok((Assessor::load(Some(dir), sc).map_err(|e| err(format!("{e:#}")))?, false))
         }
         Some(other) => Err(PyValueError::new_err(format!("guard={other:?}: expected 'exact', 'network' or None"))),
     }

@@ -348,7 +348,10 @@ impl Scenario {
         if let Some(v) = validation {
             for (name, p) in [("train", train), ("test", test)] {
                 if v.first <= p.last && p.first <= v.last {
-                    return Err(err(format!("periods.validation ({} .. {}) overlaps periods.{name} ({} .. {}): held-out days must be neither trained nor tested on", v.first, v.last, p.first, p.last)));
+                    return Err(err(format!(
+                        "periods.validation ({} .. {}) overlaps periods.{name} ({} .. {}): held-out days must be neither trained nor tested on",
+                        v.first, v.last, p.first, p.last
+                    )));
                 }
             }
         }
@@ -370,7 +373,7 @@ impl Scenario {
             pv,
         };
         // Refuse now, not mid-training, a period the data cannot cover.
-        for which in [PeriodName::Train, PeriodName::Test, PeriodName::Validation].into_iter().filter(|&w| sc.period(w).is_ok()) {
+        for which in [PeriodName::Train, PeriodName::Test].into_iter().chain(sc.validation.map(|_| PeriodName::Validation)) {
             sc.profile(which).map_err(|e| err(format!("periods.{which}: {e}")))?;
         }
         Ok(sc)
@@ -380,7 +383,9 @@ impl Scenario {
         match which {
             PeriodName::Train => Ok(self.train),
             PeriodName::Test => Ok(self.test),
-            PeriodName::Validation => self.validation.ok_or_else(|| SimError::Scenario { file: self.file.clone(), msg: "no [periods.validation] in it (held-out days, e.g. the 20 days before training)".into() }),
+            PeriodName::Validation => self
+                .validation
+                .ok_or_else(|| SimError::Scenario { file: self.file.clone(), msg: "no [periods.validation] in it (held-out days, e.g. the 20 days before training)".into() }),
         }
     }
 

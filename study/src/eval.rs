@@ -13,9 +13,9 @@ use sa2co_guard::{Assessor, Fallback, Guard, LocalSolver, Mode, Optimiser};
 use sa2co_ipc::{Reason, Source};
 use sa2co_sim::env::{rollout, RunSummary};
 use sa2co_sim::{Env, PeriodName, Scenario};
-use sa2co_store::{atomic, shipped_model, RunFolder};
 use sa2co_solver::mpc::Mpc;
 use sa2co_solver::period::perfect_foresight;
+use sa2co_store::{atomic, shipped_model, RunFolder, SecurityFolder};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
@@ -89,7 +89,7 @@ impl GuardMode {
     pub fn guard<'a>(self, sc: &'a Scenario, period: PeriodName, security: Option<&Path>, exact_band: f64) -> Result<Guard<'a>> {
         let network = || -> Result<Assessor> {
             let sec = security.context("this guard mode needs a frozen security network; --guard-mode exact judges without one")?;
-            ensure!(sec.join("security.json").is_file(), "{}: no frozen security network (it did not freeze in training); --guard-mode exact judges without one", sec.display());
+            ensure!(SecurityFolder::new(sec).exists(), "{}: no frozen security network (it did not freeze in training); --guard-mode exact judges without one", sec.display());
             Assessor::load(Some(sec), sc)
         };
         let (assessor, mode) = match self {
@@ -118,7 +118,7 @@ pub struct EvalArgs {
     /// the model shipped for the scenario, models/<scenario file stem>-sa2co.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// train or test.
+    /// train, validation or test.
     #[arg(long, default_value = "test")]
     pub period: PeriodName,
     /// SA2CO's guard: verified (the network screens, the exact power flow checks every command

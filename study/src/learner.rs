@@ -44,8 +44,13 @@ impl LearnerArgs {
     /// The same settings as `sa2co train` flags.
     pub fn to_args(&self) -> Vec<String> {
         let f = |k: &str, v: String| [format!("--{k}"), v];
-        let mut a = [f("hidden", self.hidden.to_string()), f("warmup", self.warmup.to_string()), f("reward-scale", self.reward_scale.to_string()), f("alpha-init", self.alpha_init.to_string())]
-            .concat();
+        let mut a = [
+            f("hidden", self.hidden.to_string()),
+            f("warmup", self.warmup.to_string()),
+            f("reward-scale", self.reward_scale.to_string()),
+            f("alpha-init", self.alpha_init.to_string()),
+        ]
+        .concat();
         if self.relative_prices {
             a.push("--relative-prices".into());
         }

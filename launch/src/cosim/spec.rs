@@ -6,10 +6,10 @@ use anyhow::Result;
 use sa2co_agent::policy::Spec;
 use sa2co_ipc::args::{AgentArgs, PolicyAgentArgs};
 use sa2co_ipc::{Role, RunId};
+use sa2co_store::{shipped_model, RunFolder, SecurityFolder};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
-use sa2co_store::{shipped_model, RunFolder, SecurityFolder};
 
 /// What runs as the agent: one of sa2co-agent's policies, an outside binary, which is given
 /// `--run HEX --generation N [--spin]`, or a Python file (`python:FILE.py`), run as
