@@ -286,6 +286,100 @@ impl GuardArgs {
     }
 }
 
+/// `sa2co-tunnel`: one host's end of a run's tunnel (several hosts, `sa2co_link`).
+#[derive(clap::Args, Debug, Clone, PartialEq)]
+pub struct TunnelArgs {
+    #[arg(long)]
+    pub run: RunId,
+    /// A leaf under sa2co/<run>/ to carry (repeatable); nothing else crosses.
+    #[arg(long = "allow", required = true)]
+    pub allow: Vec<String>,
+    /// Zenoh endpoint to listen on, e.g. tcp/10.77.0.2:7447 (repeatable).
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// Zenoh endpoint to connect to (repeatable).
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// `user:password` file: the dictionary peers are checked against and this side's credentials.
+    #[arg(long)]
+    pub password_file: Option<PathBuf>,
+    /// Start without --password-file (only to test that such a peer is refused).
+    #[arg(long)]
+    pub insecure: bool,
+    /// Write the tunnel's statistics (JSON) here.
+    #[arg(long)]
+    pub stats: Option<PathBuf>,
+    /// iceoryx2 prefix of the local domain (another domain on the same machine, for tests).
+    #[arg(long)]
+    pub iox_prefix: Option<String>,
+    /// Discovery interval, ms (the data path does not wait for it).
+    #[arg(long, default_value_t = 10)]
+    pub discover_ms: u64,
+}
+
+impl TunnelArgs {
+    pub fn new(run: RunId, allow: Vec<String>) -> Self {
+        TunnelArgs { run, allow, listen: vec![], connect: vec![], password_file: None, insecure: false, stats: None, iox_prefix: None, discover_ms: 10 }
+    }
+
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = Argv::default().val("--run", self.run);
+        for a in &self.allow {
+            v = v.val("--allow", a);
+        }
+        for e in &self.listen {
+            v = v.val("--listen", e);
+        }
+        for e in &self.connect {
+            v = v.val("--connect", e);
+        }
+        v.opt("--password-file", self.password_file.as_ref().map(|p| p.display()))
+            .flag("--insecure", self.insecure)
+            .opt("--stats", self.stats.as_ref().map(|p| p.display()))
+            .opt("--iox-prefix", self.iox_prefix.as_ref())
+            .val("--discover-ms", self.discover_ms)
+            .0
+    }
+}
+
+/// `sa2co remote-exec`: the launcher's local stand-in for a process on another host's `sa2co node`.
+#[derive(clap::Args, Debug, Clone, PartialEq)]
+pub struct RemoteExecArgs {
+    /// The node's Zenoh endpoint, e.g. tcp/192.0.2.7:7447.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// The `user:password` file the node was started with (the same on both hosts).
+    #[arg(long)]
+    pub password_file: PathBuf,
+    /// The program and its arguments, as on the node's host.
+    #[arg(last = true, required = true)]
+    pub argv: Vec<String>,
+}
+
+impl RemoteExecArgs {
+    /// `--connect … --password-file … --`: what goes before the program.
+    pub fn prefix(connect: &[String], password_file: &std::path::Path) -> Vec<String> {
+        let mut v = Argv::default();
+        for e in connect {
+            v = v.val("--connect", e);
+        }
+        let mut v = v.path("--password-file", password_file).0;
+        v.push("--".into());
+        v
+    }
+}
+
+/// `sa2co node`: serves launchers of other hosts.
+#[derive(clap::Args, Debug, Clone, PartialEq)]
+pub struct NodeArgs {
+    /// Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447; the run's tunnel listens on the next port.
+    #[arg(long, required = true)]
+    pub listen: Vec<String>,
+    /// `user:password` file (the same on both hosts; mode 0600).
+    #[arg(long)]
+    pub password_file: PathBuf,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -338,6 +432,21 @@ mod tests {
         let learning =
             GuardArgs { security: None, exact_band: None, learn: Some("/r/out".into()), first_episode: 5, resume_from: Some("/r/ck".into()), mode: "verified".into(), ..guard };
         assert_eq!(parse::<GuardArgs>(&learning.to_args()).unwrap(), learning);
+        let tunnel = TunnelArgs {
+            listen: vec!["tcp/10.77.0.2:7447".into()],
+            connect: vec!["tcp/10.77.0.1:7447".into(), "tcp/[::1]:7448".into()],
+            password_file: Some("/r/pw".into()),
+            insecure: true,
+            stats: Some("/r/a b.json".into()),
+            iox_prefix: Some("rogue_".into()),
+            discover_ms: 3,
+            ..TunnelArgs::new(run, vec!["state".into(), "wake/agent".into()])
+        };
+        assert_eq!(parse::<TunnelArgs>(&tunnel.to_args()).unwrap(), tunnel);
+        let mut argv = RemoteExecArgs::prefix(&["tcp/192.0.2.7:7447".into()], std::path::Path::new("/r/pw"));
+        argv.extend(["/bin/sa2co-agent".to_string(), "--run".into(), "x".into()]);
+        let re = parse::<RemoteExecArgs>(&argv).unwrap();
+        assert_eq!((re.connect, re.argv), (vec!["tcp/192.0.2.7:7447".to_string()], vec!["/bin/sa2co-agent".to_string(), "--run".into(), "x".into()]));
     }
 
     /// The defaults a binary fills in are those of `new`.

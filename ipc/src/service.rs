@@ -21,6 +21,9 @@ pub type SwapFactory = request_response::PortFactory<Ipc, SwapRequest, (), SwapR
 const MAX_NODES: usize = 16;
 /// Agents that may be connected at once: the old and the new during a swap, with margin.
 const MAX_AGENTS: usize = 4;
+/// Room for a host's tunnel (`sa2co-tunnel`, several hosts): it holds one publisher and one
+/// subscriber on every service it carries, and a notifier and a listener on each wake event.
+const LINK_PORTS: usize = 1;
 
 /// What went wrong, with the service or port it concerns.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -82,8 +85,8 @@ impl Topic for State {
     const BUFFER: usize = 2;
     const HISTORY: usize = 1;
     const SAFE_OVERFLOW: bool = true;
-    const MAX_PUBLISHERS: usize = 1;
-    const MAX_SUBSCRIBERS: usize = MAX_AGENTS + 4;
+    const MAX_PUBLISHERS: usize = 1 + LINK_PORTS;
+    const MAX_SUBSCRIBERS: usize = MAX_AGENTS + 4 + LINK_PORTS;
 }
 
 /// Agent proposals; stale ones may be dropped (the guard uses only the present step's).
@@ -94,8 +97,8 @@ impl Topic for Proposal {
     const BUFFER: usize = 8;
     const HISTORY: usize = 0;
     const SAFE_OVERFLOW: bool = true;
-    const MAX_PUBLISHERS: usize = MAX_AGENTS;
-    const MAX_SUBSCRIBERS: usize = 2;
+    const MAX_PUBLISHERS: usize = MAX_AGENTS + LINK_PORTS;
+    const MAX_SUBSCRIBERS: usize = 2 + LINK_PORTS;
 }
 
 /// Assessed commands: never dropped.
@@ -106,8 +109,8 @@ impl Topic for Command {
     const BUFFER: usize = 4;
     const HISTORY: usize = 0;
     const SAFE_OVERFLOW: bool = false;
-    const MAX_PUBLISHERS: usize = 1;
-    const MAX_SUBSCRIBERS: usize = 2;
+    const MAX_PUBLISHERS: usize = 1 + LINK_PORTS;
+    const MAX_SUBSCRIBERS: usize = 2 + LINK_PORTS;
 }
 
 /// Transitions for learning agents; a slow learner loses old ones rather than stalling the grid.
@@ -118,8 +121,8 @@ impl Topic for Transition {
     const BUFFER: usize = 256;
     const HISTORY: usize = 0;
     const SAFE_OVERFLOW: bool = true;
-    const MAX_PUBLISHERS: usize = 1;
-    const MAX_SUBSCRIBERS: usize = MAX_AGENTS + 2;
+    const MAX_PUBLISHERS: usize = 1 + LINK_PORTS;
+    const MAX_SUBSCRIBERS: usize = MAX_AGENTS + 2 + LINK_PORTS;
 }
 
 /// Per-step results for the launcher: never dropped (the summary counts every step); the
@@ -131,8 +134,8 @@ impl Topic for Telemetry {
     const BUFFER: usize = 4096;
     const HISTORY: usize = 0;
     const SAFE_OVERFLOW: bool = false;
-    const MAX_PUBLISHERS: usize = 1;
-    const MAX_SUBSCRIBERS: usize = 2;
+    const MAX_PUBLISHERS: usize = 1 + LINK_PORTS;
+    const MAX_SUBSCRIBERS: usize = 2 + LINK_PORTS;
 }
 
 /// Access to the [`Meta`] every header starts with.
@@ -194,8 +197,8 @@ pub fn open_wake(node: &Node<Ipc>, run: RunId, role: Role) -> Result<EventFactor
     let name = run.service_name(&format!("wake/{}", role.name()))?;
     node.service_builder(&name)
         .event()
-        .max_listeners(MAX_AGENTS + 2)
-        .max_notifiers(8)
+        .max_listeners(MAX_AGENTS + 2 + 2 * LINK_PORTS)
+        .max_notifiers(8 + LINK_PORTS)
         .max_nodes(MAX_NODES)
         .open_or_create()
         .map_err(context(format!("opening event service {name}")))
@@ -210,7 +213,7 @@ pub fn open_lifecycle(node: &Node<Ipc>, run: RunId) -> Result<LifecycleFactory, 
         .history_size(0)
         .subscriber_max_buffer_size(32)
         .max_publishers(MAX_NODES)
-        .max_subscribers(4)
+        .max_subscribers(4 + LINK_PORTS)
         .max_nodes(MAX_NODES)
         .open_or_create()
         .map_err(context(format!("opening service {name}")))

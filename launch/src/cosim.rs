@@ -12,6 +12,7 @@
 //! - [`learn`]: `sa2co train --cosim`.
 
 mod baseline;
+mod hosts;
 pub mod learn;
 mod procs;
 mod record;
@@ -128,6 +129,23 @@ pub struct RunArgs {
     /// Loop over the period (SoE carried on) so that --steps may exceed it: the soak test.
     #[arg(long)]
     repeat: bool,
+    /// Several hosts on one machine: run ROLES (agent, guard, solver; e.g. `agent,solver` is
+    /// refused, the solver sits beside the guard) on a second host, a network namespace with its
+    /// own iceoryx2 domain joined to this one by a veth pair, the run's services carried by
+    /// iceoryx2's link tunnel over Zenoh. Needs root and `ip`; everything made is removed at the end.
+    #[arg(long, value_name = "ROLES", value_parser = |s: &str| sa2co_link::Remote::parse(s))]
+    netns_demo: Option<sa2co_link::Remote>,
+    /// With --netns-demo: `tc netem` on the veth, both ways (needs the kernel's sch_netem).
+    #[arg(long, value_name = "DELAY_MS[,JITTER_MS[,LOSS_PCT]]", requires = "netns_demo")]
+    netem: Option<hosts::Netem>,
+    /// Several machines: run ROLES on the host whose `sa2co node --listen ENDPOINT` serves there,
+    /// e.g. `agent@tcp/192.0.2.7:7447` (the run's tunnel uses the next port). That host needs the
+    /// same checkout at the same path and the same --password-file.
+    #[arg(long, value_name = "ROLES@ENDPOINT", value_parser = hosts::parse_remote, conflicts_with = "netns_demo", requires = "password_file")]
+    remote: Option<(sa2co_link::Remote, String)>,
+    /// With --remote: the `user:password` file both hosts hold (`sa2co node` was started with it).
+    #[arg(long, value_name = "FILE")]
+    password_file: Option<PathBuf>,
     /// `sa2co soak`: (latency window, resident set samples).
     #[arg(skip)]
     soak: Option<(usize, usize)>,
@@ -198,6 +216,11 @@ pub fn run(a: RunArgs) -> Result<()> {
         fallback: a.fallback,
         mode: a.guard_mode,
         rss_samples: a.soak.map_or(2, |s| s.1),
+        hosts: match (a.netns_demo, &a.remote, &a.password_file) {
+            (Some(remote), _, _) => Some(hosts::Plan { remote, place: hosts::Where::Netns { netem: a.netem } }),
+            (None, Some((remote, endpoint)), Some(pw)) => Some(hosts::Plan { remote: *remote, place: hosts::Where::Node { endpoint: endpoint.clone(), password_file: pw.clone() } }),
+            _ => None,
+        },
     };
     let out = execute(&plan, agent, &guard, &stop)?;
 
@@ -249,6 +272,8 @@ pub fn run(a: RunArgs) -> Result<()> {
         rss_kb: out.rss,
         latency_us: record::cosim_latency(&out.steps),
         in_process_us,
+        placement: out.hosts.as_ref().map_or_else(hosts::one_host, |h| h.0.clone()),
+        tunnel: out.hosts.map(|h| h.1),
         interrupted: out.interrupted,
     };
     summary::print(&s);
@@ -322,6 +347,10 @@ pub fn soak(a: SoakArgs) -> anyhow::Result<()> {
         profile: false,
         no_restart: false,
         repeat: true,
+        netns_demo: None,
+        netem: None,
+        remote: None,
+        password_file: None,
         soak: Some((a.window, a.rss_samples)),
     })
 }

@@ -46,6 +46,14 @@ enum Cmd {
     Reproduce(sa2co_study::reproduce::ReproduceArgs),
     /// Score a frozen security network against the exact AC power flow (RMSE, false negatives/positives).
     GuardEval(judge::GuardEvalArgs),
+    /// One host's end of a run's tunnel to another host (iceoryx2's link tunnel over Zenoh);
+    /// `sa2co run --netns-demo` starts one on each side.
+    Tunnel(sa2co_ipc::args::TunnelArgs),
+    /// Serve launchers on other hosts: start the processes a run places here (`sa2co run --remote ROLES@ENDPOINT`).
+    Node(sa2co_ipc::args::NodeArgs),
+    /// The launcher's stand-in for a process on another host's `sa2co node` (started by `sa2co run --remote`).
+    #[command(hide = true)]
+    RemoteExec(sa2co_ipc::args::RemoteExecArgs),
     /// Scenarios: `new` writes one for any MATPOWER feeder.
     #[command(subcommand)]
     Scenario(scenario_new::ScenarioCmd),
@@ -67,5 +75,8 @@ fn main() -> anyhow::Result<()> {
         Cmd::Eval(a) => eval::eval(a),
         Cmd::Reproduce(a) => sa2co_study::reproduce::reproduce(a),
         Cmd::Scenario(c) => scenario_new::run(c),
+        Cmd::Tunnel(a) => sa2co_link::main(a),
+        Cmd::Node(a) => sa2co_link::node::serve(a.listen, a.password_file),
+        Cmd::RemoteExec(a) => sa2co_link::node::remote_exec(a.connect, a.password_file, a.argv),
     }
 }

@@ -97,11 +97,28 @@ impl Proc {
     }
 }
 
+/// Roles started on another host, and the command prefix that starts a process there (several
+/// hosts, `hosts.rs`): `ip netns exec … exe args…`. Empty: every role runs here.
+static ELSEWHERE: std::sync::Mutex<(Vec<Role>, Vec<String>)> = std::sync::Mutex::new((Vec::new(), Vec::new()));
+
+/// From now on, `roles` are started through `prefix` (first and restarts alike).
+pub fn place_elsewhere(roles: Vec<Role>, prefix: Vec<String>) {
+    *ELSEWHERE.lock().expect("not poisoned") = (roles, prefix);
+}
+
 /// Starts `exe args…` in its own process group (a terminal's Ctrl-C reaches only the launcher,
 /// which stops the processes in order), with SIGTERM on the launcher's death and, when given,
 /// pinned to one core.
 pub fn spawn(role: Role, generation: u32, exe: &Path, args: &[String], core: Option<usize>) -> Result<Proc> {
-    let mut cmd = Command::new(exe);
+    let elsewhere = ELSEWHERE.lock().expect("not poisoned").clone();
+    let mut cmd = match elsewhere {
+        (roles, prefix) if roles.contains(&role) && !prefix.is_empty() => {
+            let mut c = Command::new(&prefix[0]);
+            c.args(&prefix[1..]).arg(exe);
+            c
+        }
+        _ => Command::new(exe),
+    };
     cmd.args(args).stdin(Stdio::null()).process_group(0);
     // SAFETY: between fork and exec this calls only async-signal-safe functions (prctl,
     // getppid, sched_setaffinity through core_affinity, which builds its CPU set on the stack).

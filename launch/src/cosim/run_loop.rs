@@ -39,6 +39,8 @@ pub struct Plan {
     pub mode: Mode,
     /// Resident-set samples over the run.
     pub rss_samples: usize,
+    /// Several hosts (`--netns-demo`): the roles placed on the second host.
+    pub hosts: Option<super::hosts::Plan>,
 }
 
 /// What a run did, as the launcher saw it.
@@ -51,6 +53,8 @@ pub struct Outcome {
     pub faults: Vec<supervise::Fault>,
     pub rss: Vec<soak::RssSample>,
     pub interrupted: bool,
+    /// Several hosts: where each role ran, and the tunnel's report.
+    pub hosts: Option<(std::collections::BTreeMap<&'static str, String>, super::hosts::TunnelReport)>,
 }
 
 /// Starts the processes, runs the period, stops them; returns what the simulator reported.
@@ -62,6 +66,12 @@ pub fn execute(a: &Plan, agent: &AgentSpec, guard: &GuardSpec, stop_flag: &Atomi
     let (telemetry, life_sub, life_pub) = held.launcher_ports()?;
     let swap_server = held.swap.server_builder().create().map_err(service::context("creating the swap server"))?;
     let sim_bell = Doorbell::new(&held.sim_wake, a.spin)?;
+    // Declared before the processes, so dropped after them: on every path the processes stop
+    // first, then the tunnels, then the namespaces go.
+    let hosts = match &a.hosts {
+        Some(h) => Some(super::hosts::Hosts::start(h, run, &std::env::current_exe()?)?),
+        None => None,
+    };
 
     let mut procs = Procs::default();
     let mut sup = supervise::Supervisor::new(a.restart, run, a.spin, agent.clone(), a.cores.of(Role::Agent), a.solver_deadline_us, a.realtime_ms, &held.state, &held.proposal)?;
@@ -94,7 +104,7 @@ pub fn execute(a: &Plan, agent: &AgentSpec, guard: &GuardSpec, stop_flag: &Atomi
 
     let bar = indicatif::ProgressBar::new(planned as u64);
     bar.set_style(indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} steps, {per_sec} {msg}").expect("a valid template"));
-    let mut out = Outcome { run, steps: Vec::with_capacity(planned), planned, agent_exits: Vec::new(), swaps: Vec::new(), faults: Vec::new(), rss: Vec::new(), interrupted: false };
+    let mut out = Outcome { run, steps: Vec::with_capacity(planned), planned, agent_exits: Vec::new(), swaps: Vec::new(), faults: Vec::new(), rss: Vec::new(), interrupted: false, hosts: None };
     let mut rss = soak::RssSampler::new(planned, a.rss_samples);
     let mut generation = 0;
     let mut pending: Option<PendingSwap> = None;
@@ -218,6 +228,7 @@ pub fn execute(a: &Plan, agent: &AgentSpec, guard: &GuardSpec, stop_flag: &Atomi
         respond(&p.request, run, false, generation, "the run ended before the new agent was ready");
     }
     drop(procs);
+    out.hosts = hosts.map(|h| h.finish(&out.steps));
     out.faults = sup.faults;
     out.rss = rss.samples;
     Ok(out)

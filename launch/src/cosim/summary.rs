@@ -67,6 +67,11 @@ pub struct Summary {
     /// With `--profile`: the same loop through function calls.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub in_process_us: Option<BTreeMap<&'static str, Latency>>,
+    /// Which host each role ran on (several hosts: `--netns-demo`).
+    pub placement: BTreeMap<&'static str, String>,
+    /// The tunnel between the hosts: carrier, endpoints, messages and bytes each way, set-up,
+    /// refused peers and the steps the link cost; null on one host.
+    pub tunnel: Option<super::hosts::TunnelReport>,
     pub interrupted: bool,
 }
 
@@ -215,6 +220,24 @@ pub fn print(s: &Summary) {
     }
     if let Some(l) = s.latency_us.get("end_to_end") {
         println!("  end to end: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs", l.p50, l.p99, l.max);
+    }
+    if let Some(t) = &s.tunnel {
+        let remote: Vec<String> = s.placement.iter().filter(|(_, h)| h.starts_with("second")).map(|(r, _)| r.to_string()).collect();
+        println!(
+            "  tunnel ({}, {}): {} on {}; set up in {:.0} ms; to the second host {} messages / {} bytes, back {} / {}; refused peers {}; steps the link cost: agent late {}, solver late {}",
+            t.carrier,
+            t.authentication,
+            remote.join(", "),
+            t.listen.join(" "),
+            t.setup_ms,
+            t.to_remote.messages,
+            t.to_remote.bytes,
+            t.from_remote.messages,
+            t.from_remote.bytes,
+            t.refused_peers,
+            t.link_cost.agent_late_steps.len(),
+            t.link_cost.solver_late_steps.len()
+        );
     }
 }
 

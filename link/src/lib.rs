@@ -1,0 +1,564 @@
+//! Several hosts: iceoryx2 0.10's link tunnel (`iceoryx2-link`, `iceoryx2-link-tunnel`) over its
+//! Zenoh carrier (`iceoryx2-integrations-zenoh-link-carrier`), driven by `sa2co tunnel` ([`main`]),
+//! one process per host.
+//!
+//! - **What crosses**: only the run's services that [`allowed`] names (an allow-list of exact
+//!   service names under `sa2co/<run>/`); the command service only when the guard is placed on
+//!   the other host. Request–response services (the solver's `solve`, `swap`) are not carried by
+//!   the 0.10 tunnel at all, so the solver always runs beside the guard.
+//! - **Who may speak**: every peer authenticates with Zenoh's user and password (the dictionary
+//!   file both sides share); a handshake that fails it is refused by Zenoh and counted here
+//!   ([`refusals`]), from Zenoh's own report of the failure.
+//! - **Latency**: the tunnel spawns no threads; [`drive`] wakes on the carrier's reactive wake
+//!   (a Zenoh sample arrived) and on the run's own wake events (a local process sent something),
+//!   and discovers every [`Options::discover_ms`]. No polling interval sits in the data path.
+//! - **What it moved**: per service and direction, messages and bytes ([`Stats`]), from a
+//!   wrapper around the carrier's channels.
+
+pub mod node;
+
+use anyhow::{anyhow, Context, Result};
+use iceoryx2::prelude::*;
+use iceoryx2_bb_elementary::generation::Generation;
+use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
+use iceoryx2_link::Link;
+use iceoryx2_link_backend::service_description::ServiceDescriptor;
+use iceoryx2_link_backend::{Reactive, WakeHandle};
+use iceoryx2_link_carrier::{Announcement, Carrier, Channel, Frame, Offer};
+use iceoryx2_link_tunnel::Tunnel;
+use sa2co_ipc::service::{self, Ipc, Role, RunId};
+use sa2co_ipc::topic;
+use sa2co_ipc::Topic;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+/// The user every sa2co peer presents; the password is the run's (or the node's) secret.
+pub const USER: &str = "sa2co";
+
+/// Where each role runs: `true` for the other host (the one that is not the simulator's).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Remote {
+    pub agent: bool,
+    pub guard: bool,
+    pub solver: bool,
+}
+
+impl Remote {
+    /// `agent,solver`: the roles placed on the other host. The solver answers the guard over
+    /// request–response, which the 0.10 tunnel does not carry: it must sit beside the guard.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let mut r = Remote::default();
+        for item in s.split(',').map(str::trim).filter(|x| !x.is_empty()) {
+            match item {
+                "agent" => r.agent = true,
+                "guard" => r.guard = true,
+                "solver" => r.solver = true,
+                "sim" => return Err("the simulator is the grid: it stays on the launcher's host; place agent, guard or solver".into()),
+                x => return Err(format!("'{x}': the roles that can be placed on another host are agent, guard and solver")),
+            }
+        }
+        if r == Remote::default() {
+            return Err("name at least one role (agent, guard, solver)".into());
+        }
+        if r.solver != r.guard {
+            return Err(format!(
+                "the solver must run on the guard's host: the guard asks it by request-response (sa2co/<run>/solve), which iceoryx2 0.10's tunnel does not carry; place {} as well",
+                if r.solver { "the guard" } else { "the solver" }
+            ));
+        }
+        Ok(r)
+    }
+
+    pub fn roles(&self) -> Vec<&'static str> {
+        [(self.agent, "agent"), (self.guard, "guard"), (self.solver, "solver")].into_iter().filter(|x| x.0).map(|x| x.1).collect()
+    }
+
+    pub fn is_remote(&self, role: Role) -> bool {
+        match role {
+            Role::Agent => self.agent,
+            Role::Guard => self.guard,
+            Role::Solver => self.solver,
+            _ => false,
+        }
+    }
+}
+
+/// The run's services the tunnel carries for a placement, as leaves under `sa2co/<run>/`.
+/// Telemetry (simulator → launcher) and the request–response services stay on the
+/// simulator's host; the command service crosses only when the guard was placed remote.
+pub fn allowed(remote: Remote) -> Vec<String> {
+    let mut leaves = vec!["lifecycle".to_string()];
+    if remote.agent || remote.guard {
+        leaves.push(topic::State::NAME.into());
+    }
+    if remote.agent != remote.guard {
+        leaves.push(topic::Proposal::NAME.into());
+        leaves.push("wake/guard".into());
+    }
+    if remote.agent {
+        leaves.push(topic::Transition::NAME.into());
+        leaves.push("wake/agent".into());
+    }
+    if remote.guard {
+        leaves.push(topic::Command::NAME.into());
+        leaves.push("wake/sim".into());
+        if !remote.agent {
+            leaves.push("wake/agent".into());
+        }
+    }
+    leaves
+}
+
+/// How one `sa2co-tunnel` runs.
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub run: RunId,
+    /// Leaves under `sa2co/<run>/` to carry (exact names; nothing else crosses).
+    pub allow: Vec<String>,
+    /// Zenoh endpoints to listen on / to connect to, e.g. `tcp/10.77.0.2:7447`.
+    pub listen: Vec<String>,
+    pub connect: Vec<String>,
+    /// The password file: one line `user:password`, the dictionary Zenoh checks peers against
+    /// and the credentials this side presents. `None`: no authentication (tests of the refusal).
+    pub password_file: Option<PathBuf>,
+    /// Where the tunnel writes its [`Stats`] (atomically, on every change of state and at exit).
+    pub stats: Option<PathBuf>,
+    /// iceoryx2 prefix of the local domain (default: iceoryx2's, `iox2_`).
+    pub iox_prefix: Option<String>,
+    /// Discovery interval, ms.
+    pub discover_ms: u64,
+}
+
+/// What a tunnel did, written to [`Options::stats`].
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct Stats {
+    pub carrier: String,
+    pub zenoh: String,
+    pub listen: Vec<String>,
+    pub connect: Vec<String>,
+    pub authentication: String,
+    /// Full service names the allow-list admits.
+    pub allowed: Vec<String>,
+    /// Services with an open channel (bridged), by name.
+    pub bridged: Vec<String>,
+    /// Zenoh peers connected now.
+    pub peers: usize,
+    /// Process start → the first peer connected, and every allowed service bridged here and
+    /// offered by the peer (so both ends' channels exist), ms.
+    pub setup_ms: Option<f64>,
+    /// Per service: (messages, bytes) sent to the peer and received from it.
+    pub out: BTreeMap<String, (u64, u64)>,
+    #[serde(rename = "in")]
+    pub inbound: BTreeMap<String, (u64, u64)>,
+    /// Handshakes Zenoh refused for failed authentication, and the last reason it gave.
+    pub refused_peers: u64,
+    pub refused_reason: Option<String>,
+    /// Times the peer was lost after it had connected.
+    pub disconnects: u64,
+    pub wakeups: u64,
+    /// Propagation or discovery errors the link reported (it stays usable).
+    pub errors: u64,
+    pub last_error: Option<String>,
+    pub finished: bool,
+}
+
+impl Stats {
+    pub fn ready(&self) -> bool {
+        self.setup_ms.is_some()
+    }
+    pub fn totals(&self) -> ((u64, u64), (u64, u64)) {
+        let sum = |m: &BTreeMap<String, (u64, u64)>| m.values().fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        (sum(&self.out), sum(&self.inbound))
+    }
+    pub fn read(path: &std::path::Path) -> Option<Stats> {
+        serde_json::from_slice(&std::fs::read(path).ok()?).ok()
+    }
+}
+
+// ---------------------------------------------------------------- counting carrier
+
+#[derive(Default)]
+struct Counter {
+    msgs: AtomicU64,
+    bytes: AtomicU64,
+}
+
+impl Counter {
+    fn add(&self, bytes: usize) {
+        self.msgs.fetch_add(1, Ordering::Relaxed);
+        self.bytes.fetch_add(bytes as u64, Ordering::Relaxed);
+    }
+    fn get(&self) -> (u64, u64) {
+        (self.msgs.load(Ordering::Relaxed), self.bytes.load(Ordering::Relaxed))
+    }
+}
+
+#[derive(Default)]
+struct Counts(Mutex<BTreeMap<String, Arc<(Counter, Counter)>>>);
+
+impl Counts {
+    fn channel(&self, name: &str) -> Arc<(Counter, Counter)> {
+        self.0.lock().expect("not poisoned").entry(name.to_string()).or_default().clone()
+    }
+}
+
+/// The Zenoh carrier, its channels counted per service and direction.
+struct Counted<C> {
+    inner: C,
+    counts: Arc<Counts>,
+    /// The services the peers offer, as last listed.
+    offered: Arc<Mutex<std::collections::BTreeSet<String>>>,
+}
+
+struct CountedChannel<H> {
+    inner: H,
+    count: Arc<(Counter, Counter)>,
+}
+
+impl<H: Channel> Channel for CountedChannel<H> {
+    type Error = H::Error;
+    fn send(&mut self, frame: Frame<'_>) -> Result<(), Self::Error> {
+        let n = frame.header.len() + frame.payload.len();
+        self.inner.send(frame)?;
+        self.count.0.add(n);
+        Ok(())
+    }
+    fn receive<R>(&mut self, on_frame: impl FnOnce(&[u8]) -> R) -> Result<Option<R>, Self::Error> {
+        let count = &self.count;
+        self.inner.receive(|bytes| {
+            count.1.add(bytes.len());
+            on_frame(bytes)
+        })
+    }
+}
+
+impl<C: Carrier> Carrier for Counted<C> {
+    type AnnouncementError = C::AnnouncementError;
+    type ListError = C::ListError;
+    type ChannelError = C::ChannelError;
+    type Channel = CountedChannel<C::Channel>;
+    fn announce(&mut self, announcement: Announcement) -> Result<(), Self::AnnouncementError> {
+        self.inner.announce(announcement)
+    }
+    fn generation(&self) -> Generation {
+        self.inner.generation()
+    }
+    fn offers(&self, callback: &mut dyn FnMut(Offer)) -> Result<(), Self::ListError> {
+        let mut seen = std::collections::BTreeSet::new();
+        let r = self.inner.offers(&mut |offer: Offer| {
+            seen.insert(offer.descriptor.name.as_str().to_string());
+            callback(offer)
+        });
+        *self.offered.lock().expect("not poisoned") = seen;
+        r
+    }
+    fn open_channel(&mut self, descriptor: &ServiceDescriptor) -> Result<Self::Channel, Self::ChannelError> {
+        let inner = self.inner.open_channel(descriptor)?;
+        Ok(CountedChannel { inner, count: self.counts.channel(descriptor.name.as_str()) })
+    }
+}
+
+impl<C: Reactive> Reactive for Counted<C> {
+    fn attach(&mut self, wake: WakeHandle) {
+        self.inner.attach(wake)
+    }
+}
+
+// ---------------------------------------------------------------- refused handshakes
+
+static REFUSED: AtomicU64 = AtomicU64::new(0);
+static REFUSED_REASON: Mutex<Option<String>> = Mutex::new(None);
+
+/// Handshakes refused for authentication so far, and Zenoh's last reason.
+pub fn refusals() -> (u64, Option<String>) {
+    (REFUSED.load(Ordering::Relaxed), REFUSED_REASON.lock().expect("not poisoned").clone())
+}
+
+/// Zenoh reports a failed handshake as a debug event of its establishment module, naming the
+/// authentication extension that refused it; this layer sees those events only.
+struct RefusalLayer;
+
+const ESTABLISHMENT: &str = "zenoh_transport::unicast::establishment";
+
+struct Message(String);
+impl tracing::field::Visit for Message {
+    fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn std::fmt::Debug) {
+        if field.name() == "message" {
+            self.0 = format!("{value:?}");
+        }
+    }
+}
+
+impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for RefusalLayer {
+    fn register_callsite(&self, meta: &'static tracing::Metadata<'static>) -> tracing::subscriber::Interest {
+        if meta.is_event() && meta.target().starts_with(ESTABLISHMENT) {
+            tracing::subscriber::Interest::always()
+        } else {
+            tracing::subscriber::Interest::never()
+        }
+    }
+    fn enabled(&self, meta: &tracing::Metadata<'_>, _: tracing_subscriber::layer::Context<'_, S>) -> bool {
+        meta.target().starts_with(ESTABLISHMENT)
+    }
+    fn on_event(&self, event: &tracing::Event<'_>, _: tracing_subscriber::layer::Context<'_, S>) {
+        let mut m = Message(String::new());
+        event.record(&mut m);
+        if m.0.contains("UsrPwd") {
+            REFUSED.fetch_add(1, Ordering::Relaxed);
+            *REFUSED_REASON.lock().expect("not poisoned") = Some(m.0);
+        }
+    }
+}
+
+fn install_refusal_layer() {
+    use tracing_subscriber::layer::SubscriberExt;
+    let _ = tracing::subscriber::set_global_default(tracing_subscriber::registry().with(RefusalLayer));
+}
+
+// ---------------------------------------------------------------- Zenoh configuration
+
+/// A peer-mode Zenoh session that talks only to the endpoints given: no multicast scouting, no
+/// gossip, user and password authentication when a password file is given.
+pub fn zenoh_config(o: &Options) -> Result<zenoh::Config> {
+    let mut c = zenoh::Config::default();
+    let json = |v: &Vec<String>| serde_json::to_string(v).expect("strings serialise");
+    let set = |c: &mut zenoh::Config, key: &str, value: &str| c.insert_json5(key, value).map_err(|e| anyhow!("zenoh config {key} = {value}: {e}"));
+    set(&mut c, "mode", "\"peer\"")?;
+    set(&mut c, "listen/endpoints", &json(&o.listen))?;
+    set(&mut c, "connect/endpoints", &json(&o.connect))?;
+    set(&mut c, "scouting/multicast/enabled", "false")?;
+    set(&mut c, "scouting/gossip/enabled", "false")?;
+    // Reconnect quickly when the link comes back, and keep trying (the run's deadlines cover the gap).
+    set(&mut c, "connect/retry/period_init_ms", "20")?;
+    set(&mut c, "connect/retry/period_max_ms", "500")?;
+    set(&mut c, "connect/retry/period_increase_factor", "2")?;
+    set(&mut c, "connect/exit_on_failure", "false")?;
+    set(&mut c, "listen/exit_on_failure", "true")?;
+    if let Some(file) = &o.password_file {
+        let text = std::fs::read_to_string(file).with_context(|| format!("reading the password file {}", file.display()))?;
+        let line = text.lines().next().unwrap_or_default();
+        let (user, password) = line.split_once(':').ok_or_else(|| anyhow!("{}: expected one line user:password", file.display()))?;
+        set(&mut c, "transport/auth/usrpwd/user", &serde_json::to_string(user)?)?;
+        set(&mut c, "transport/auth/usrpwd/password", &serde_json::to_string(password)?)?;
+        set(&mut c, "transport/auth/usrpwd/dictionary_file", &serde_json::to_string(&file.display().to_string())?)?;
+    }
+    Ok(c)
+}
+
+/// Writes a fresh password file (mode 0600): `sa2co:<32 hex digits from /dev/urandom>`.
+pub fn write_password_file(path: &std::path::Path) -> Result<()> {
+    use std::io::{Read, Write};
+    use std::os::unix::fs::OpenOptionsExt;
+    let mut bytes = [0u8; 16];
+    std::fs::File::open("/dev/urandom")?.read_exact(&mut bytes)?;
+    let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+    let mut f = std::fs::OpenOptions::new().write(true).create_new(true).mode(0o600).open(path).with_context(|| format!("creating {}", path.display()))?;
+    writeln!(f, "{USER}:{hex}")?;
+    Ok(())
+}
+
+// ---------------------------------------------------------------- the tunnel
+
+/// The run's services, opened with the run's own settings before the link mirrors anything,
+/// so that a mirror never creates one with iceoryx2's defaults.
+struct Held {
+    _topics: Vec<Box<dyn std::any::Any>>,
+    wakes: Vec<service::EventFactory>,
+}
+
+fn hold(node: &Node<Ipc>, run: RunId) -> Result<Held> {
+    let e = |x: service::Error| anyhow!(x.0);
+    let topics: Vec<Box<dyn std::any::Any>> = vec![
+        Box::new(service::open_topic::<topic::State>(node, run).map_err(e)?),
+        Box::new(service::open_topic::<topic::Proposal>(node, run).map_err(e)?),
+        Box::new(service::open_topic::<topic::Command>(node, run).map_err(e)?),
+        Box::new(service::open_topic::<topic::Transition>(node, run).map_err(e)?),
+        Box::new(service::open_topic::<topic::Telemetry>(node, run).map_err(e)?),
+        Box::new(service::open_lifecycle(node, run).map_err(e)?),
+        Box::new(service::open_solve(node, run).map_err(e)?),
+    ];
+    let wakes = [Role::Sim, Role::Agent, Role::Guard, Role::Solver].into_iter().map(|r| service::open_wake(node, run, r).map_err(e)).collect::<Result<Vec<_>>>()?;
+    Ok(Held { _topics: topics, wakes })
+}
+
+fn iox_config(prefix: Option<&str>) -> Result<iceoryx2::config::Config> {
+    let mut cfg = iceoryx2::config::Config::global_config().clone();
+    if let Some(p) = prefix {
+        cfg.global.prefix = FileName::new(p.as_bytes()).map_err(|e| anyhow!("iceoryx2 prefix '{p}': {e:?}"))?;
+    }
+    Ok(cfg)
+}
+
+/// A node of the local domain (`prefix`: another domain on the same machine, for tests).
+pub fn domain_node(prefix: Option<&str>, name: &str) -> Result<Node<Ipc>> {
+    set_log_level_from_env_or(LogLevel::Error);
+    let cfg = iox_config(prefix)?;
+    let name = NodeName::new(name).map_err(|e| anyhow!("node name {name}: {e:?}"))?;
+    NodeBuilder::new().config(&cfg).name(&name).signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().map_err(|e| anyhow!("creating the tunnel's node: {e:?}"))
+}
+
+fn write_stats(path: &Option<PathBuf>, s: &Stats) {
+    if let Some(p) = path {
+        let tmp = p.with_extension("tmp");
+        if std::fs::write(&tmp, serde_json::to_vec_pretty(s).expect("stats serialise")).is_ok() {
+            let _ = std::fs::rename(&tmp, p);
+        }
+    }
+}
+
+fn wait_fds(fds: &[i32], timeout: Duration) {
+    let mut pfds: Vec<libc::pollfd> = fds.iter().map(|&fd| libc::pollfd { fd, events: libc::POLLIN, revents: 0 }).collect();
+    let ts = libc::timespec { tv_sec: timeout.as_secs() as libc::time_t, tv_nsec: timeout.subsec_nanos() as libc::c_long };
+    // SAFETY: valid pollfds and timeout; no signal mask change.
+    unsafe { libc::ppoll(pfds.as_mut_ptr(), pfds.len() as libc::nfds_t, &ts, std::ptr::null()) };
+}
+
+/// Runs the tunnel until `stop` is set: opens the run's services in the local domain, the
+/// Zenoh session, and the link restricted to the allow-list; then wakes on the carrier and
+/// on the run's wake events, propagating each time, and discovers every `discover_ms`.
+pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
+    let t0 = Instant::now();
+    install_refusal_layer();
+    let names: Vec<String> = o.allow.iter().map(|leaf| format!("sa2co/{}/{leaf}", o.run)).collect();
+    let holder = domain_node(o.iox_prefix.as_deref(), &format!("sa2co-tunnel-held-{}", o.run))?;
+    let held = hold(&holder, o.run)?;
+    let listeners = held.wakes.iter().map(|w| w.listener_builder().create().map_err(|e| anyhow!("a listener on a wake event: {e:?}"))).collect::<Result<Vec<_>>>()?;
+    let node = domain_node(o.iox_prefix.as_deref(), &format!("sa2co-tunnel-{}", o.run))?;
+    let session = zenoh::open(zenoh_config(o)?).wait().map_err(|e| anyhow!("opening the Zenoh session (listen {:?}, connect {:?}): {e}", o.listen, o.connect))?;
+    let counts = Arc::new(Counts::default());
+    let offered = Arc::new(Mutex::new(std::collections::BTreeSet::new()));
+    let carrier = ZenohCarrier::open(session.clone()).map_err(|e| anyhow!("the Zenoh carrier: {e}"))?;
+    let iox = iox_config(o.iox_prefix.as_deref())?;
+    let admitted = names.clone();
+    let mut link = Link::new(node, Tunnel::new(Counted { inner: carrier, counts: counts.clone(), offered: offered.clone() }, &iox)).with_filter(move |n: &ServiceName| admitted.iter().any(|a| a == n.as_str()));
+    let wake = link.listener().map_err(|e| anyhow!("the link's wake: {e}"))?;
+    let mut fds: Vec<i32> = Vec::new();
+    // SAFETY: the descriptors belong to listeners that outlive the loop.
+    unsafe {
+        fds.push(wake.file_descriptor().native_handle());
+        for l in &listeners {
+            fds.push(l.file_descriptor().native_handle());
+        }
+    }
+    let mut s = Stats {
+        carrier: "zenoh (iceoryx2-integrations-zenoh-link-carrier 0.10.0)".into(),
+        zenoh: "1.10, peer mode".into(),
+        listen: o.listen.clone(),
+        connect: o.connect.clone(),
+        authentication: if o.password_file.is_some() { "zenoh usrpwd".into() } else { "none".into() },
+        allowed: names.clone(),
+        ..Stats::default()
+    };
+    let discover = Duration::from_millis(o.discover_ms.max(1));
+    let mut last_discover = Instant::now() - discover;
+    let mut last_write = Instant::now();
+    let mut had_peer = false;
+    while !stop.load(Ordering::Relaxed) {
+        let now = Instant::now();
+        if now.duration_since(last_discover) >= discover {
+            last_discover = now;
+            if let Err(e) = link.discover() {
+                s.errors += 1;
+                s.last_error = Some(format!("discovery: {e}"));
+            }
+            let peers = session.info().peers_zid().wait().count();
+            if had_peer && peers == 0 {
+                s.disconnects += 1;
+            }
+            had_peer = peers > 0;
+            s.peers = peers;
+            s.bridged = counts.0.lock().expect("not poisoned").keys().cloned().collect();
+            let theirs = offered.lock().expect("not poisoned").clone();
+            if s.setup_ms.is_none() && peers > 0 && names.iter().all(|n| s.bridged.contains(n) && theirs.contains(n)) {
+                s.setup_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
+                write_stats(&o.stats, &s);
+            }
+        }
+        if let Err(e) = link.propagate() {
+            s.errors += 1;
+            s.last_error = Some(format!("propagation: {e}"));
+        }
+        if last_write.elapsed() > Duration::from_millis(200) {
+            last_write = Instant::now();
+            fill(&mut s, &counts);
+            write_stats(&o.stats, &s);
+        }
+        let left = discover.saturating_sub(last_discover.elapsed());
+        wait_fds(&fds, left.max(Duration::from_micros(100)));
+        s.wakeups += 1;
+        let _ = wake.try_wait(|_| {});
+        for l in &listeners {
+            let _ = l.try_wait(|_| {});
+        }
+    }
+    let _ = link.propagate();
+    fill(&mut s, &counts);
+    s.finished = true;
+    write_stats(&o.stats, &s);
+    drop(link);
+    drop(held);
+    let _ = session.close().wait();
+    Ok(s)
+}
+
+/// `sa2co tunnel`: one host's end of a run's tunnel, until SIGTERM or SIGINT.
+pub fn main(a: sa2co_ipc::args::TunnelArgs) -> Result<()> {
+    anyhow::ensure!(a.password_file.is_some() || a.insecure, "a tunnel authenticates its peers: give --password-file (or --insecure, to test that such a peer is refused)");
+    anyhow::ensure!(!a.listen.is_empty() || !a.connect.is_empty(), "give --listen or --connect");
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(sig, stop.clone())?;
+    }
+    let o = Options {
+        run: a.run,
+        allow: a.allow,
+        listen: a.listen,
+        connect: a.connect,
+        password_file: a.password_file,
+        stats: a.stats,
+        iox_prefix: a.iox_prefix,
+        discover_ms: a.discover_ms,
+    };
+    let s = drive(&o, &stop)?;
+    let ((om, ob), (im, ib)) = s.totals();
+    eprintln!("sa2co tunnel {}: out {om} messages / {ob} bytes, in {im} / {ib}; refused peers {}", o.run, s.refused_peers);
+    Ok(())
+}
+
+fn fill(s: &mut Stats, counts: &Counts) {
+    let m = counts.0.lock().expect("not poisoned");
+    s.out = m.iter().map(|(k, v)| (k.clone(), v.0.get())).collect();
+    s.inbound = m.iter().map(|(k, v)| (k.clone(), v.1.get())).collect();
+    let (n, reason) = refusals();
+    s.refused_peers = n;
+    s.refused_reason = reason;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn placements_and_what_crosses() {
+        assert!(Remote::parse("solver").unwrap_err().contains("request-response"));
+        assert!(Remote::parse("sim").unwrap_err().contains("grid"));
+        assert!(Remote::parse("gpu").is_err());
+        let a = Remote::parse("agent").unwrap();
+        let al = allowed(a);
+        assert!(!al.contains(&"command".to_string()), "the command service never crosses unless the guard is remote: {al:?}");
+        assert!(al.contains(&"state".to_string()) && al.contains(&"proposal".to_string()));
+        let g = Remote::parse("guard,solver").unwrap();
+        assert!(allowed(g).contains(&"command".to_string()));
+        let all = Remote::parse("agent,guard,solver").unwrap();
+        assert!(!allowed(all).contains(&"proposal".to_string()), "agent and guard together: proposals stay on their host");
+        for r in [a, g, all] {
+            let al = allowed(r);
+            assert!(!al.iter().any(|x| x == "telemetry" || x == "solve" || x == "swap"), "{al:?}");
+        }
+    }
+}

@@ -1,0 +1,436 @@
+//! Several hosts (issue 16): the run across two "hosts" on one machine, and who may speak.
+//!
+//! - Without root, over loopback: a rogue peer without credentials, or with a wrong password,
+//!   gets neither a proposal nor a command into a run's shared memory, and the run's tunnel
+//!   counts the refusal; the same peer with the run's password gets a proposal in (so the test
+//!   can see a delivery) but still no command, since the command service crosses only when the
+//!   guard is placed remote.
+//! - As root with `ip`: `sa2co run --netns-demo` (two network namespaces, a veth pair, the second
+//!   host with its own iceoryx2 domain): the lockstep trajectory equals the in-process loop's
+//!   (and so one host's), with the agent remote and with guard and solver remote; a kill -9 of
+//!   the remote agent is survived; `--netem` where the kernel has sch_netem.
+//!
+//! Skipped, saying why, when not root or `ip` is missing. Every namespace made is removed, on
+//! every path (the launcher's own Drop, and [`Sweep`] here should a test kill the launcher).
+
+use sa2co_e2e::*;
+use sa2co_ipc::service::{self, Role, RunId};
+use sa2co_ipc::msg::{CommandHeader, Meta, ProposalHeader};
+use sa2co_ipc::topic;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn root_and_ip() -> Option<String> {
+    // SAFETY: geteuid cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        return Some("not root: network namespaces need root".into());
+    }
+    if !Command::new("ip").arg("-V").stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success()) {
+        return Some("the `ip` command is missing".into());
+    }
+    None
+}
+
+macro_rules! need_root {
+    () => {
+        if let Some(why) = root_and_ip() {
+            eprintln!("SKIPPED: {why}");
+            return;
+        }
+    };
+}
+
+/// Removes what a run of `run_id` made, should its launcher have been killed before its own
+/// clean-up ran (the launcher removes all of it on every path it lives through).
+struct Sweep(String);
+
+impl Drop for Sweep {
+    fn drop(&mut self) {
+        if self.0.is_empty() {
+            return;
+        }
+        let short = &self.0[self.0.len() - 8..];
+        for side in ["a", "b"] {
+            let _ = Command::new("ip").args(["netns", "del", &format!("sa2co-{short}-{side}")]).stderr(Stdio::null()).status();
+        }
+        let _ = std::fs::remove_dir_all(format!("/dev/shm/sa2co-host-b-{}", self.0));
+        let _ = std::fs::remove_dir_all(std::env::temp_dir().join(format!("sa2co-hosts-{}", self.0)));
+    }
+}
+
+fn netns_list() -> String {
+    String::from_utf8_lossy(&Command::new("ip").args(["netns", "list"]).output().map(|o| o.stdout).unwrap_or_default()).into_owned()
+}
+
+/// Nothing of the run is left: no namespace, no folder.
+fn assert_cleaned(run_id: &str) {
+    let short = &run_id[run_id.len() - 8..];
+    assert!(!netns_list().contains(short), "the run's namespaces were removed: {}", netns_list());
+    assert!(!Path::new(&format!("/dev/shm/sa2co-host-b-{run_id}")).exists(), "the second host's domain was removed");
+}
+
+fn run_hosts(args: &[&str]) -> Finished {
+    let r = start(args);
+    let sweep = Sweep(r.run_id.clone());
+    let f = r.finish();
+    assert_cleaned(&sweep.0);
+    f
+}
+
+fn assert_two_hosts(f: &Finished, remote: &[&str]) {
+    let s = &f.summary;
+    for role in ["sim", "agent", "guard", "solver"] {
+        let host = s["placement"][role].as_str().unwrap_or_else(|| panic!("placement of {role}: {s}"));
+        assert_eq!(host.starts_with("second host"), remote.contains(&role), "{role}: {host}");
+    }
+    let t = &s["tunnel"];
+    assert!(t["carrier"].as_str().unwrap().contains("zenoh"), "{t}");
+    assert!(t["authentication"].as_str().unwrap().contains("usrpwd"), "{t}");
+    assert!(t["to_remote"]["messages"].as_u64().unwrap() > 0 && t["from_remote"]["messages"].as_u64().unwrap() > 0, "{t}");
+    assert_eq!(t["refused_peers"], 0, "{t}");
+    let services: Vec<&str> = t["services"].as_array().unwrap().iter().map(|x| x.as_str().unwrap()).collect();
+    assert_eq!(services.contains(&"command"), remote.contains(&"guard"), "the command service crosses only with the guard remote: {services:?}");
+    println!(
+        "HOSTS {remote:?}: tunnel set-up {:.0} ms; to the second host {} messages / {} bytes, back {} / {}; end to end p50 {:.1} µs, p99 {:.1} µs",
+        t["setup_ms"].as_f64().unwrap(),
+        t["to_remote"]["messages"],
+        t["to_remote"]["bytes"],
+        t["from_remote"]["messages"],
+        t["from_remote"]["bytes"],
+        s["latency_us"]["end_to_end"]["p50"].as_f64().unwrap_or(f64::NAN),
+        s["latency_us"]["end_to_end"]["p99"].as_f64().unwrap_or(f64::NAN)
+    );
+}
+
+#[test]
+fn two_hosts_in_lockstep_give_the_one_host_trajectory() {
+    need_root!();
+    let reference = in_process("rule", 72, None);
+    let f = run_hosts(&["--days", "3", "--agent", "rule", "--guard", "exact", "--netns-demo", "agent"]);
+    assert_eq!(f.summary["steps"], 72, "{}", f.stderr);
+    assert_same(&f.trace, &reference);
+    assert_eq!(f.summary["commands"]["agent"], 72, "lockstep: every step the agent's");
+    assert_two_hosts(&f, &["agent"]);
+    // The guard and its solver on the second host: commands cross back to the simulator.
+    let f = run_hosts(&["--days", "1", "--agent", "rule", "--guard", "exact", "--netns-demo", "guard,solver"]);
+    assert_same(&f.trace, &reference[..24]);
+    assert_two_hosts(&f, &["guard", "solver"]);
+}
+
+#[test]
+fn a_remote_agent_killed_is_restarted_on_its_host() {
+    need_root!();
+    let mut r = start(&["--days", "5", "--realtime", "50", "--agent", "rule", "--netns-demo", "agent"]);
+    let sweep = Sweep(r.run_id.clone());
+    r.wait_started();
+    std::thread::sleep(Duration::from_millis(500));
+    let pid = r.pids["agent"];
+    let at = sa2co_ipc::now_ns();
+    kill9(pid);
+    let f = r.finish();
+    assert_cleaned(&sweep.0);
+    let s = &f.summary;
+    assert_eq!(s["steps"], 120, "{}", f.stderr);
+    assert_eq!(s["refused_commands"], 0);
+    assert_eq!(s["unsafe_executed"], 0);
+    assert_replays(&f.trace);
+    let x = &s["restarts"][0];
+    assert_eq!((x["role"].as_str(), x["pid"].as_u64(), x["cause"].as_str()), (Some("agent"), Some(u64::from(pid)), Some("exited (signal 9)")), "{s}");
+    let back = x["recovered_at_step"].as_u64().expect("the replacement served") as usize;
+    assert!(f.trace[back..].iter().all(|r| r["source"] == "agent" && r["generation"] == "1"), "the replacement, on the second host, serves every step after");
+    assert_eq!(s["placement"]["agent"].as_str().map(|h| h.starts_with("second host")), Some(true));
+    let late = s["tunnel"]["link_cost"]["agent_late_steps"].as_array().unwrap().len();
+    println!(
+        "HOSTS kill -9 remote agent: detected after {:.1} ms, ready after {:.1} ms, serving again after {:.1} ms; {late} steps to the optimiser",
+        (x["detected_ns"].as_u64().unwrap().saturating_sub(at)) as f64 / 1e6,
+        x["ready_ms"].as_f64().unwrap(),
+        x["recovery_ms"].as_f64().unwrap()
+    );
+}
+
+/// Whether this kernel has `tc netem` (a scratch namespace is made and removed to find out).
+fn netem_missing() -> Option<String> {
+    let ns = format!("sa2co-netem-probe-{}", std::process::id());
+    let ok = |args: &[&str]| Command::new("ip").args(args).stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
+    if !ok(&["netns", "add", &ns]) {
+        return Some("cannot make a scratch namespace".into());
+    }
+    let have = ok(&["netns", "exec", &ns, "tc", "qdisc", "add", "dev", "lo", "root", "netem", "delay", "1ms"]);
+    ok(&["netns", "del", &ns]);
+    (!have).then(|| "this kernel has no tc netem (sch_netem): `tc qdisc add … netem` says the qdisc kind is unknown".into())
+}
+
+#[test]
+fn a_slow_link_is_covered_by_the_optimiser_and_counted() {
+    need_root!();
+    if let Some(why) = netem_missing() {
+        eprintln!("SKIPPED: {why}");
+        return;
+    }
+    // 10 ± 2 ms each way: the proposal of a step arrives after the agent deadline (40 % of 100 ms)
+    // only when the jitter adds up; whatever the link does, every step is served and safe.
+    let f = run_hosts(&["--days", "2", "--realtime", "100", "--agent", "rule", "--guard", "exact", "--netns-demo", "agent", "--netem", "10,2"]);
+    let s = &f.summary;
+    assert_eq!(s["steps"], 48, "no step lost: {}", f.stderr);
+    assert_eq!(s["unsafe_executed"], 0);
+    assert_eq!(s["refused_commands"], 0);
+    assert_replays(&f.trace);
+    let late = s["tunnel"]["link_cost"]["agent_late_steps"].as_array().unwrap().len() as u64;
+    assert_eq!(s["fallback_reasons"]["agent_late"].as_u64().unwrap_or(0), late, "every late step counted: {s}");
+    println!("HOSTS netem 10±2 ms, --realtime 100: {late} of 48 steps late, end to end p50 {} µs", s["latency_us"]["end_to_end"]["p50"]);
+}
+
+// ------------------------------------------------------------ who may speak (loopback, no root)
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+struct Tunnel(Child);
+
+impl Drop for Tunnel {
+    fn drop(&mut self) {
+        // SAFETY: our own child.
+        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(3) && self.0.try_wait().ok().flatten().is_none() {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn tunnel(args: &[String]) -> Tunnel {
+    Tunnel(Command::new(bin("sa2co")).arg("tunnel").args(args).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::inherit()).spawn().expect("starting sa2co tunnel"))
+}
+
+fn stats(p: &Path) -> serde_json::Value {
+    std::fs::read(p).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or(serde_json::Value::Null)
+}
+
+/// A peer in iceoryx2 domain `prefix` with its own tunnel to 127.0.0.1:`port`, publishing
+/// proposals and commands for `run` (marked assessed, for step 0) every 5 ms for `for_ms`.
+/// Returns what the run's host received: (proposals, commands).
+fn rogue(run: RunId, port: u16, prefix: &str, password: Option<&Path>, dir: &Path, for_ms: u64) -> (usize, usize) {
+    let host = service::node(Role::Launcher, run).unwrap();
+    let proposals = service::open_topic::<topic::Proposal>(&host, run).unwrap().subscriber_builder().create().unwrap();
+    let commands = service::open_topic::<topic::Command>(&host, run).unwrap().subscriber_builder().create().unwrap();
+
+    let node = sa2co_link::domain_node(Some(prefix), "sa2co-rogue").unwrap();
+    let pp = service::publisher::<topic::Proposal>(&service::open_topic::<topic::Proposal>(&node, run).unwrap(), 4).unwrap();
+    let cp = service::publisher::<topic::Command>(&service::open_topic::<topic::Command>(&node, run).unwrap(), 4).unwrap();
+    let mut args: Vec<String> = ["--run", &run.to_string(), "--allow", "proposal", "--allow", "command", "--connect", &format!("tcp/127.0.0.1:{port}"), "--iox-prefix", prefix]
+        .map(String::from)
+        .to_vec();
+    match password {
+        Some(p) => args.extend(["--password-file".into(), p.display().to_string()]),
+        None => args.push("--insecure".into()),
+    }
+    args.extend(["--stats".into(), dir.join(format!("{prefix}.json")).display().to_string()]);
+    let _t = tunnel(&args);
+    let (mut np, mut nc) = (0, 0);
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_millis(for_ms) {
+        let meta = Meta::new(run.0, 0);
+        service::send(&pp, ProposalHeader { meta, ..Default::default() }, &[&[0.5, 0.5, 0.5, 0.5]]).unwrap();
+        service::send(&cp, CommandHeader { meta, assessed: sa2co_ipc::msg::ASSESSED, ..Default::default() }, &[&[0.5, 0.5, 0.5, 0.5]]).unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+        while proposals.receive().unwrap().is_some() {
+            np += 1;
+        }
+        while commands.receive().unwrap().is_some() {
+            nc += 1;
+        }
+    }
+    (np, nc)
+}
+
+#[test]
+fn a_rogue_peer_gets_nothing_in_and_is_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = RunId::fresh();
+    let port = free_port();
+    let password = dir.path().join("password");
+    sa2co_link::write_password_file(&password).unwrap();
+    let host_stats = dir.path().join("host.json");
+    // The run's host, with the agent placed remote: proposals may cross, commands may not.
+    let allow = sa2co_link::allowed(sa2co_link::Remote::parse("agent").unwrap());
+    let mut args: Vec<String> = vec!["--run".into(), run.to_string(), "--listen".into(), format!("tcp/127.0.0.1:{port}"), "--password-file".into(), password.display().to_string()];
+    for a in &allow {
+        args.extend(["--allow".into(), a.clone()]);
+    }
+    args.extend(["--stats".into(), host_stats.display().to_string()]);
+    let _host = tunnel(&args);
+    let t0 = Instant::now();
+    while stats(&host_stats)["listen"].is_null() && t0.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+
+    let (p, c) = rogue(run, port, "rg1_", None, dir.path(), 1500);
+    assert_eq!((p, c), (0, 0), "a peer without credentials: nothing in");
+    let refused_after_none = wait_refused(&host_stats, 1);
+    assert!(refused_after_none >= 1, "the run's tunnel counted the refusal: {}", stats(&host_stats));
+
+    let wrong = dir.path().join("wrong");
+    sa2co_link::write_password_file(&wrong).unwrap();
+    let (p, c) = rogue(run, port, "rg2_", Some(&wrong), dir.path(), 1500);
+    assert_eq!((p, c), (0, 0), "a peer with a wrong password: nothing in");
+    let refused = wait_refused(&host_stats, refused_after_none + 1);
+    assert!(refused > refused_after_none, "counted again: {}", stats(&host_stats));
+    let reason = stats(&host_stats)["refused_reason"].as_str().unwrap_or_default().to_string();
+
+    // The control: with the run's password the same peer's proposals arrive, so the zeros
+    // above are the refusal; its commands still do not (the guard is not placed there).
+    let (p, c) = rogue(run, port, "rg3_", Some(&password), dir.path(), 4000);
+    assert!(p > 0, "with the password, proposals cross (the test can see a delivery)");
+    assert_eq!(c, 0, "the command service never crosses unless the guard is placed remote");
+    println!("HOSTS rogue peers: refused {refused} handshakes ({reason}); with the password {p} proposals in, 0 commands");
+}
+
+fn wait_refused(p: &Path, at_least: u64) -> u64 {
+    let t0 = Instant::now();
+    loop {
+        let n = stats(p)["refused_peers"].as_u64().unwrap_or(0);
+        if n >= at_least || t0.elapsed() > Duration::from_secs(5) {
+            return n;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+// ------------------------------------------------------------ real hosts: `sa2co node` (root)
+
+/// A second "machine" for `sa2co node`: a namespace joined to this one by a veth pair, with its
+/// own iceoryx2 domain; removed on drop.
+struct NodeHost {
+    ns: String,
+    veth: String,
+    domain: std::path::PathBuf,
+    node: Option<Child>,
+    addr: String,
+    started: std::sync::mpsc::Receiver<(u32, String)>,
+}
+
+impl NodeHost {
+    fn new(password: &Path) -> NodeHost {
+        let tag = format!("{:06x}", std::process::id() & 0xff_ffff);
+        let x = (std::process::id() % 200) as u8;
+        let ip = |args: &[&str]| assert!(Command::new("ip").args(args).status().unwrap().success(), "ip {}", args.join(" "));
+        let mut h = NodeHost {
+            ns: format!("sa2co-node-{tag}"),
+            veth: format!("s2n{tag}a"),
+            domain: format!("/dev/shm/sa2co-node-{tag}").into(),
+            node: None,
+            addr: format!("10.78.{x}.2"),
+            started: std::sync::mpsc::channel().1,
+        };
+        ip(&["netns", "add", &h.ns]);
+        ip(&["link", "add", &h.veth, "type", "veth", "peer", "name", &format!("s2n{tag}b"), "netns", &h.ns]);
+        ip(&["addr", "add", &format!("10.78.{x}.1/30"), "dev", &h.veth]);
+        ip(&["link", "set", &h.veth, "up"]);
+        ip(&["netns", "exec", &h.ns, "ip", "addr", "add", &format!("{}/30", h.addr), "dev", &format!("s2n{tag}b")]);
+        ip(&["netns", "exec", &h.ns, "ip", "link", "set", &format!("s2n{tag}b"), "up"]);
+        ip(&["netns", "exec", &h.ns, "ip", "link", "set", "lo", "up"]);
+        for d in ["iox", "shm"] {
+            std::fs::create_dir_all(h.domain.join(d)).unwrap();
+        }
+        std::fs::create_dir_all("/tmp/iceoryx2").unwrap();
+        let script = r#"mount --bind "$1" /tmp/iceoryx2 && mount --bind "$2" /dev/shm && shift 2 && exec "$@""#;
+        let mut node = Command::new("ip")
+            .args(["netns", "exec", &h.ns, "sh", "-c", script, "node-host"])
+            .arg(h.domain.join("iox"))
+            .arg(h.domain.join("shm"))
+            .arg(bin("sa2co"))
+            .args(["node", "--listen", &format!("tcp/{}:7447", h.addr), "--password-file"])
+            .arg(password)
+            .stdin(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        let err = node.stderr.take().unwrap();
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            for l in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                // "sa2co node: started pid N: ARGV"
+                if let Some(rest) = l.strip_prefix("sa2co node: started pid ") {
+                    if let Some((pid, argv)) = rest.split_once(": ") {
+                        let _ = tx.send((pid.parse().unwrap_or(0), argv.to_string()));
+                    }
+                }
+            }
+        });
+        h.node = Some(node);
+        h.started = rx;
+        h
+    }
+
+    fn endpoint(&self) -> String {
+        format!("tcp/{}:7447", self.addr)
+    }
+
+    /// The pid, on the node, of the first process started there whose command line names `what`.
+    fn pid_of(&self, what: &str) -> u32 {
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(60) {
+            if let Ok((pid, argv)) = self.started.recv_timeout(Duration::from_secs(1)) {
+                if argv.contains(what) {
+                    return pid;
+                }
+            }
+        }
+        panic!("the node started no {what}");
+    }
+}
+
+impl Drop for NodeHost {
+    fn drop(&mut self) {
+        if let Some(n) = &mut self.node {
+            // SAFETY: our own child.
+            unsafe { libc::kill(n.id() as libc::pid_t, libc::SIGTERM) };
+            let t0 = Instant::now();
+            while t0.elapsed() < Duration::from_secs(3) && n.try_wait().ok().flatten().is_none() {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            let _ = n.kill();
+            let _ = n.wait();
+        }
+        let _ = Command::new("ip").args(["netns", "del", &self.ns]).status();
+        let _ = Command::new("ip").args(["link", "del", &self.veth]).stderr(Stdio::null()).status();
+        let _ = std::fs::remove_dir_all(&self.domain);
+    }
+}
+
+#[test]
+fn a_node_on_another_host_serves_the_remote_agent_and_survives_its_kill() {
+    need_root!();
+    let dir = tempfile::tempdir().unwrap();
+    let password = dir.path().join("password");
+    sa2co_link::write_password_file(&password).unwrap();
+    let node = NodeHost::new(&password);
+    let remote = format!("agent@{}", node.endpoint());
+    let pw = password.display().to_string();
+    // Lockstep: the trajectory of one host.
+    let f = run(&["--days", "2", "--agent", "rule", "--guard", "exact", "--remote", &remote, "--password-file", &pw]);
+    assert_same(&f.trace, &in_process("rule", 48, None));
+    assert_two_hosts(&f, &["agent"]);
+    while node.started.try_recv().is_ok() {}
+    // Real time: kill -9 the agent on the node; the launcher restarts it there.
+    let mut r = start(&["--days", "5", "--realtime", "50", "--agent", "rule", "--remote", &remote, "--password-file", &pw]);
+    r.wait_started();
+    let pid = node.pid_of("sa2co-agent");
+    std::thread::sleep(Duration::from_millis(500));
+    kill9(pid);
+    let f = r.finish();
+    let s = &f.summary;
+    assert_eq!(s["steps"], 120, "{}", f.stderr);
+    assert_eq!(s["unsafe_executed"], 0);
+    assert_replays(&f.trace);
+    let x = &s["restarts"][0];
+    assert_eq!((x["role"].as_str(), x["cause"].as_str()), (Some("agent"), Some("exited (signal 9)")), "{s}");
+    let back = x["recovered_at_step"].as_u64().expect("the replacement served") as usize;
+    assert!(f.trace[back..].iter().all(|r| r["source"] == "agent" && r["generation"] == "1"));
+    println!("HOSTS node: kill -9 of the remote agent: ready after {:.1} ms, serving again after {:.1} ms", x["ready_ms"].as_f64().unwrap(), x["recovery_ms"].as_f64().unwrap());
+}
