@@ -308,11 +308,18 @@ impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for RefusalLayer {
     fn on_event(&self, event: &tracing::Event<'_>, _: tracing_subscriber::layer::Context<'_, S>) {
         let mut m = Message(String::new());
         event.record(&mut m);
-        if m.0.contains("UsrPwd") {
+        // Only the accepting side's verdicts on a peer's credentials: the same module also
+        // reports steps of handshakes that then succeed.
+        let refused = ["Invalid user", "Invalid password", "Expected extension"].iter().any(|x| m.0.contains(x));
+        if m.0.contains("UsrPwd") && refused && meta_is_accept(event) {
             REFUSED.fetch_add(1, Ordering::Relaxed);
             *REFUSED_REASON.lock().expect("not poisoned") = Some(m.0);
         }
     }
+}
+
+fn meta_is_accept(event: &tracing::Event<'_>) -> bool {
+    event.metadata().target().contains("accept") || event.metadata().module_path().is_some_and(|m| m.contains("accept"))
 }
 
 fn install_refusal_layer() {
@@ -334,9 +341,7 @@ pub fn zenoh_config(o: &Options) -> Result<zenoh::Config> {
     set(&mut c, "scouting/multicast/enabled", "false")?;
     set(&mut c, "scouting/gossip/enabled", "false")?;
     // Reconnect quickly when the link comes back, and keep trying (the run's deadlines cover the gap).
-    set(&mut c, "connect/retry/period_init_ms", "20")?;
-    set(&mut c, "connect/retry/period_max_ms", "500")?;
-    set(&mut c, "connect/retry/period_increase_factor", "2")?;
+    set(&mut c, "connect/retry", r#"{"period_init_ms": 20, "period_max_ms": 500, "period_increase_factor": 2.0}"#)?;
     set(&mut c, "connect/exit_on_failure", "false")?;
     set(&mut c, "listen/exit_on_failure", "true")?;
     if let Some(file) = &o.password_file {

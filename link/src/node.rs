@@ -98,7 +98,8 @@ pub fn serve(listen: Vec<String>, password_file: PathBuf) -> Result<()> {
             let req: Option<(u32, i32)> = q.payload().and_then(|p| serde_json::from_slice(&p.to_bytes()).ok());
             let ok = match req {
                 // Only the node's own children.
-                Some((pid, sig)) if children.contains_key(&pid) => unsafe { libc::kill(pid as libc::pid_t, sig) } == 0,
+                // SAFETY: a signal to our own unreaped child.
+                Some((pid, sig)) if children.contains_key(&pid) => (unsafe { libc::kill(pid as libc::pid_t, sig) }) == 0,
                 _ => false,
             };
             let _ = q.reply(SIGNAL, if ok { "ok" } else { "refused" }).wait();
