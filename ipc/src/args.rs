@@ -315,11 +315,18 @@ pub struct TunnelArgs {
     /// Discovery interval, ms (the data path does not wait for it).
     #[arg(long, default_value_t = 10)]
     pub discover_ms: u64,
+    /// Hold every frame sent to the peer this long (µs) before sending it: a WAN stand-in
+    /// where the kernel has no netem (0: at once).
+    #[arg(long, default_value_t = 0)]
+    pub delay_us: u64,
+    /// With --delay-us: uniform jitter of ± this many µs.
+    #[arg(long, default_value_t = 0)]
+    pub jitter_us: u64,
 }
 
 impl TunnelArgs {
     pub fn new(run: RunId, allow: Vec<String>) -> Self {
-        TunnelArgs { run, allow, listen: vec![], connect: vec![], password_file: None, insecure: false, stats: None, iox_prefix: None, discover_ms: 10 }
+        TunnelArgs { run, allow, listen: vec![], connect: vec![], password_file: None, insecure: false, stats: None, iox_prefix: None, discover_ms: 10, delay_us: 0, jitter_us: 0 }
     }
 
     pub fn to_args(&self) -> Vec<String> {
@@ -338,6 +345,8 @@ impl TunnelArgs {
             .opt("--stats", self.stats.as_ref().map(|p| p.display()))
             .opt("--iox-prefix", self.iox_prefix.as_ref())
             .val("--discover-ms", self.discover_ms)
+            .val("--delay-us", self.delay_us)
+            .val("--jitter-us", self.jitter_us)
             .0
     }
 }
@@ -440,6 +449,8 @@ mod tests {
             stats: Some("/r/a b.json".into()),
             iox_prefix: Some("rogue_".into()),
             discover_ms: 3,
+            delay_us: 10_000,
+            jitter_us: 2_000,
             ..TunnelArgs::new(run, vec!["state".into(), "wake/agent".into()])
         };
         assert_eq!(parse::<TunnelArgs>(&tunnel.to_args()).unwrap(), tunnel);

@@ -135,9 +135,15 @@ pub struct RunArgs {
     /// iceoryx2's link tunnel over Zenoh. Needs root and `ip`; everything made is removed at the end.
     #[arg(long, value_name = "ROLES", value_parser = |s: &str| sa2co_link::Remote::parse(s))]
     netns_demo: Option<sa2co_link::Remote>,
-    /// With --netns-demo: `tc netem` on the veth, both ways (needs the kernel's sch_netem).
-    #[arg(long, value_name = "DELAY_MS[,JITTER_MS[,LOSS_PCT]]", requires = "netns_demo")]
+    /// With --netns-demo: `tc netem` on the veth, both ways. On a kernel without sch_netem a
+    /// delay without loss is emulated by the tunnels' delay line instead (as --link-delay), and
+    /// the run says so.
+    #[arg(long, value_name = "DELAY_MS[,JITTER_MS[,LOSS_PCT]]", requires = "netns_demo", conflicts_with = "link_delay")]
     netem: Option<hosts::Netem>,
+    /// With --netns-demo or --remote: each host's tunnel sends every frame of the run this late
+    /// (uniform jitter ±JITTER), e.g. `10ms,2ms`: a WAN stand-in that needs no netem.
+    #[arg(long, value_name = "DELAY_MS[,JITTER_MS]", value_parser = hosts::Netem::parse_link_delay)]
+    link_delay: Option<hosts::Netem>,
     /// Several machines: run ROLES on the host whose `sa2co node --listen ENDPOINT` serves there,
     /// e.g. `agent@tcp/192.0.2.7:7447` (the run's tunnel uses the next port). That host needs the
     /// same checkout at the same path and the same --password-file.
@@ -217,9 +223,14 @@ pub fn run(a: RunArgs) -> Result<()> {
         mode: a.guard_mode,
         rss_samples: a.soak.map_or(2, |s| s.1),
         hosts: match (a.netns_demo, &a.remote, &a.password_file) {
-            (Some(remote), _, _) => Some(hosts::Plan { remote, place: hosts::Where::Netns { netem: a.netem } }),
-            (None, Some((remote, endpoint)), Some(pw)) => Some(hosts::Plan { remote: *remote, place: hosts::Where::Node { endpoint: endpoint.clone(), password_file: pw.clone() } }),
-            _ => None,
+            (Some(remote), _, _) => Some(hosts::Plan { remote, place: hosts::Where::Netns { netem: a.netem }, link_delay: a.link_delay }),
+            (None, Some((remote, endpoint)), Some(pw)) => {
+                Some(hosts::Plan { remote: *remote, place: hosts::Where::Node { endpoint: endpoint.clone(), password_file: pw.clone() }, link_delay: a.link_delay })
+            }
+            _ => {
+                anyhow::ensure!(a.link_delay.is_none(), "--link-delay delays the tunnel between two hosts: give --netns-demo or --remote as well");
+                None
+            }
         },
     };
     let out = execute(&plan, agent, &guard, &stop)?;
@@ -349,6 +360,7 @@ pub fn soak(a: SoakArgs) -> anyhow::Result<()> {
         repeat: true,
         netns_demo: None,
         netem: None,
+        link_delay: None,
         remote: None,
         password_file: None,
         soak: Some((a.window, a.rss_samples)),

@@ -14,6 +14,9 @@
 //!   and discovers every [`Options::discover_ms`]. No polling interval sits in the data path.
 //! - **What it moved**: per service and direction, messages and bytes ([`Stats`]), from a
 //!   wrapper around the carrier's channels.
+//! - **A slow link without netem** ([`Options::delay`]): the same wrapper can hold every frame
+//!   this side sends for a delay with jitter ([`Delay`]), a WAN stand-in for kernels without
+//!   `sch_netem`.
 
 pub mod node;
 
@@ -132,6 +135,53 @@ pub struct Options {
     pub iox_prefix: Option<String>,
     /// Discovery interval, ms.
     pub discover_ms: u64,
+    /// Hold every frame this side sends for a delay with jitter (`None`: send at once).
+    pub delay: Option<Delay>,
+}
+
+/// A delay line on the frames a tunnel sends: each goes to Zenoh `delay` ± `jitter` (uniform)
+/// after the relay handed it over, in the order handed over across every channel (a TCP stream
+/// keeps its order too, and a notification must not overtake its sample). With one on each
+/// end, every direction is delayed as `tc netem delay D J` on both ends of a link delays it.
+/// Only the run's frames are delayed: Zenoh's own handshakes and keep-alives are not.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Delay {
+    pub delay: Duration,
+    pub jitter: Duration,
+}
+
+type Deferred = Box<dyn FnOnce() + Send>;
+
+/// The sending side of a delay line; its thread sends each frame when it is due.
+struct DelayLine {
+    delay: Delay,
+    state: Mutex<(Instant, rand::rngs::StdRng, std::sync::mpsc::Sender<(Instant, Deferred)>)>,
+}
+
+impl DelayLine {
+    fn start(delay: Delay) -> Result<DelayLine> {
+        use rand::SeedableRng;
+        let (tx, rx) = std::sync::mpsc::channel::<(Instant, Deferred)>();
+        std::thread::Builder::new().name("sa2co-delay".into()).spawn(move || {
+            // Due times never decrease, so the first in is the first due.
+            while let Ok((due, send)) = rx.recv() {
+                std::thread::sleep(due.saturating_duration_since(Instant::now()));
+                send();
+            }
+        })?;
+        Ok(DelayLine { delay, state: Mutex::new((Instant::now(), rand::rngs::StdRng::from_entropy(), tx)) })
+    }
+
+    /// Runs `send` `delay` ± `jitter` from now, and never before what was deferred earlier.
+    fn defer(&self, send: Deferred) {
+        use rand::Rng;
+        let mut st = self.state.lock().expect("not poisoned");
+        let (d, j) = (self.delay.delay.as_secs_f64(), self.delay.jitter.as_secs_f64());
+        let held = if j > 0.0 { (d + st.1.gen_range(-j..=j)).max(0.0) } else { d };
+        let due = (Instant::now() + Duration::from_secs_f64(held)).max(st.0);
+        st.0 = due;
+        let _ = st.2.send((due, send));
+    }
 }
 
 /// What a tunnel did, written to [`Options::stats`].
@@ -142,6 +192,8 @@ pub struct Stats {
     pub listen: Vec<String>,
     pub connect: Vec<String>,
     pub authentication: String,
+    /// The delay line on sent frames, if any ([`Options::delay`]).
+    pub delay: Option<String>,
     /// Full service names the allow-list admits.
     pub allowed: Vec<String>,
     /// Services with an open channel (bridged), by name.
@@ -207,37 +259,54 @@ impl Counts {
     }
 }
 
-/// The Zenoh carrier, its channels counted per service and direction.
+/// The Zenoh carrier, its channels counted per service and direction (and delayed, given a
+/// [`DelayLine`]).
 struct Counted<C> {
     inner: C,
     counts: Arc<Counts>,
     /// The services the peers offer, as last listed.
     offered: Arc<Mutex<std::collections::BTreeSet<String>>>,
+    delay: Option<Arc<DelayLine>>,
 }
 
 struct CountedChannel<H> {
-    inner: H,
+    /// Shared with the delay line's thread, which sends the frames it held.
+    inner: Arc<Mutex<H>>,
     count: Arc<(Counter, Counter)>,
+    delay: Option<Arc<DelayLine>>,
 }
 
-impl<H: Channel> Channel for CountedChannel<H> {
+impl<H: Channel + Send + 'static> Channel for CountedChannel<H> {
     type Error = H::Error;
     fn send(&mut self, frame: Frame<'_>) -> Result<(), Self::Error> {
         let n = frame.header.len() + frame.payload.len();
-        self.inner.send(frame)?;
-        self.count.0.add(n);
+        let Some(line) = &self.delay else {
+            self.inner.lock().expect("not poisoned").send(frame)?;
+            self.count.0.add(n);
+            return Ok(());
+        };
+        let (inner, count) = (self.inner.clone(), self.count.clone());
+        let (header, payload) = (frame.header.to_vec(), frame.payload.to_vec());
+        line.defer(Box::new(move || {
+            if inner.lock().expect("not poisoned").send(Frame { header: &header, payload: &payload }).is_ok() {
+                count.0.add(n);
+            }
+        }));
         Ok(())
     }
     fn receive<R>(&mut self, on_frame: impl FnOnce(&[u8]) -> R) -> Result<Option<R>, Self::Error> {
         let count = &self.count;
-        self.inner.receive(|bytes| {
+        self.inner.lock().expect("not poisoned").receive(|bytes| {
             count.1.add(bytes.len());
             on_frame(bytes)
         })
     }
 }
 
-impl<C: Carrier> Carrier for Counted<C> {
+impl<C: Carrier> Carrier for Counted<C>
+where
+    C::Channel: Send + 'static,
+{
     type AnnouncementError = C::AnnouncementError;
     type ListError = C::ListError;
     type ChannelError = C::ChannelError;
@@ -259,7 +328,8 @@ impl<C: Carrier> Carrier for Counted<C> {
     }
     fn open_channel(&mut self, descriptor: &ServiceDescriptor) -> Result<Self::Channel, Self::ChannelError> {
         let inner = self.inner.open_channel(descriptor)?;
-        Ok(CountedChannel { inner, count: self.counts.channel(descriptor.name.as_str()) })
+        let name = descriptor.name.as_str();
+        Ok(CountedChannel { inner: Arc::new(Mutex::new(inner)), count: self.counts.channel(name), delay: self.delay.clone() })
     }
 }
 
@@ -344,6 +414,14 @@ pub fn zenoh_config(o: &Options) -> Result<zenoh::Config> {
     set(&mut c, "connect/retry", r#"{"period_init_ms": 20, "period_max_ms": 500, "period_increase_factor": 2.0}"#)?;
     set(&mut c, "connect/exit_on_failure", "false")?;
     set(&mut c, "listen/exit_on_failure", "true")?;
+    // `SA2CO_ZENOH='KEY=JSON5;KEY=JSON5'`: Zenoh settings over these (e.g. TLS between real
+    // hosts, or `transport/unicast/lowlatency=false`), applied to every session sa2co opens.
+    if let Ok(extra) = std::env::var("SA2CO_ZENOH") {
+        for item in extra.split(';').map(str::trim).filter(|x| !x.is_empty()) {
+            let (key, value) = item.split_once('=').ok_or_else(|| anyhow!("SA2CO_ZENOH: '{item}': expected KEY=JSON5, e.g. transport/unicast/lowlatency=true"))?;
+            set(&mut c, key.trim(), value.trim()).context("SA2CO_ZENOH")?;
+        }
+    }
     if let Some(file) = &o.password_file {
         let text = std::fs::read_to_string(file).with_context(|| format!("reading the password file {}", file.display()))?;
         let line = text.lines().next().unwrap_or_default();
@@ -440,7 +518,9 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     let carrier = ZenohCarrier::open(session.clone()).map_err(|e| anyhow!("the Zenoh carrier: {e}"))?;
     let iox = iox_config(o.iox_prefix.as_deref())?;
     let admitted = names.clone();
-    let mut link = Link::new(node, Tunnel::new(Counted { inner: carrier, counts: counts.clone(), offered: offered.clone() }, &iox)).with_filter(move |n: &ServiceName| admitted.iter().any(|a| a == n.as_str()));
+    let line = o.delay.map(DelayLine::start).transpose()?.map(Arc::new);
+    let mut link = Link::new(node, Tunnel::new(Counted { inner: carrier, counts: counts.clone(), offered: offered.clone(), delay: line }, &iox))
+        .with_filter(move |n: &ServiceName| admitted.iter().any(|a| a == n.as_str()));
     let wake = link.listener().map_err(|e| anyhow!("the link's wake: {e}"))?;
     let mut fds: Vec<i32> = Vec::new();
     // SAFETY: the descriptors belong to listeners that outlive the loop.
@@ -456,6 +536,7 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
         listen: o.listen.clone(),
         connect: o.connect.clone(),
         authentication: if o.password_file.is_some() { "zenoh usrpwd".into() } else { "none".into() },
+        delay: o.delay.map(|d| format!("every frame sent {:?} ± {:?} late (a delay line in the tunnel, not netem)", d.delay, d.jitter)),
         allowed: names.clone(),
         ..Stats::default()
     };
@@ -528,6 +609,7 @@ pub fn main(a: sa2co_ipc::args::TunnelArgs) -> Result<()> {
         stats: a.stats,
         iox_prefix: a.iox_prefix,
         discover_ms: a.discover_ms,
+        delay: (a.delay_us > 0 || a.jitter_us > 0).then(|| Delay { delay: Duration::from_micros(a.delay_us), jitter: Duration::from_micros(a.jitter_us) }),
     };
     let s = drive(&o, &stop)?;
     let ((om, ob), (im, ib)) = s.totals();

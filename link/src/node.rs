@@ -51,6 +51,7 @@ fn config(listen: &[String], connect: &[String], password_file: &Option<PathBuf>
         stats: None,
         iox_prefix: None,
         discover_ms: 10,
+        delay: None,
     };
     crate::zenoh_config(&o)
 }

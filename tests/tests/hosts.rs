@@ -14,8 +14,8 @@
 //! every path (the launcher's own Drop, and [`Sweep`] here should a test kill the launcher).
 
 use sa2co_e2e::*;
-use sa2co_ipc::service::{self, Role, RunId};
 use sa2co_ipc::msg::{CommandHeader, Meta, ProposalHeader};
+use sa2co_ipc::service::{self, Role, RunId};
 use sa2co_ipc::topic;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -161,24 +161,97 @@ fn netem_missing() -> Option<String> {
     (!have).then(|| "this kernel has no tc netem (sch_netem): `tc qdisc add … netem` says the qdisc kind is unknown".into())
 }
 
+/// The late steps of a run, checked against its trace: each was served by the optimiser for
+/// `agent_late`, and the summary counts each once, in `fallback_reasons` and in `link_cost`.
+fn late_steps_served_and_counted(f: &Finished) -> Vec<u64> {
+    let s = &f.summary;
+    let late: Vec<u64> = s["tunnel"]["link_cost"]["agent_late_steps"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+    let in_trace: Vec<u64> = f.trace.iter().filter(|r| r["reason"] == "agent_late").map(|r| num(r, "step") as u64).collect();
+    assert_eq!(late, in_trace, "link_cost names exactly the trace's agent_late steps");
+    assert!(f.trace.iter().filter(|r| r["reason"] == "agent_late").all(|r| r["source"] == "optimiser"), "every late step served by the optimiser");
+    assert_eq!(s["fallback_reasons"]["agent_late"].as_u64().unwrap_or(0), late.len() as u64, "every late step counted: {s}");
+    late
+}
+
+/// 10 ± 2 ms each way with `--realtime 100` (the WAN goal), through `tc netem` where the
+/// kernel has it and through the tunnels' delay line where it does not (the run says which).
+/// The agent deadline (40 ms) covers the round trip (16–24 ms): no step should be late, yet
+/// whatever the link does every step is served and safe. A second run with a 21 ms deadline
+/// puts the same round trip across the deadline, so that late proposals do happen and each
+/// must be served by the optimiser and counted.
 #[test]
 fn a_slow_link_is_covered_by_the_optimiser_and_counted() {
     need_root!();
-    if let Some(why) = netem_missing() {
-        eprintln!("SKIPPED: {why}");
-        return;
+    let substitute = netem_missing();
+    if let Some(why) = &substitute {
+        eprintln!("NOTE: {why}; --netem runs through the tunnels' delay line");
     }
-    // 10 ± 2 ms each way: the proposal of a step arrives after the agent deadline (40 % of 100 ms)
-    // only when the jitter adds up; whatever the link does, every step is served and safe.
-    let f = run_hosts(&["--days", "2", "--realtime", "100", "--agent", "rule", "--guard", "exact", "--netns-demo", "agent", "--netem", "10,2"]);
+    for deadline in [None, Some("21")] {
+        let mut args = vec!["--days", "2", "--realtime", "100", "--agent", "rule", "--guard", "exact", "--netns-demo", "agent", "--netem", "10,2"];
+        if let Some(d) = deadline {
+            args.extend(["--agent-deadline-ms", d]);
+        }
+        let f = run_hosts(&args);
+        let s = &f.summary;
+        assert_eq!(s["steps"], 48, "no step lost: {}", f.stderr);
+        assert_eq!(s["unsafe_executed"], 0);
+        assert_eq!(s["refused_commands"], 0);
+        assert_replays(&f.trace);
+        let wan = s["tunnel"]["wan"].as_str().unwrap_or_default();
+        assert_eq!(wan.contains("delay line"), substitute.is_some(), "{wan}");
+        assert_eq!(f.stderr.contains("WARNING: this kernel has no tc netem"), substitute.is_some(), "the run says loudly that netem was replaced");
+        let late = late_steps_served_and_counted(&f);
+        // The delay is there: a step's command comes after a round trip of at least 2 × 8 ms
+        // (served by the agent) or after the deadline (by the optimiser); on one host, < 1 ms.
+        let p50 = s["latency_us"]["end_to_end"]["p50"].as_f64().unwrap();
+        assert!(p50 >= 16_000.0, "end to end p50 {p50} µs: the link's delay was applied");
+        match deadline {
+            None => assert!(late.len() <= 2, "a 40 ms deadline covers a 16–24 ms round trip: {late:?}"),
+            Some(_) => assert!(!late.is_empty() && late.len() < 48, "a 21 ms deadline splits the 16–24 ms round trips: {late:?}"),
+        }
+        println!("HOSTS 10±2 ms ({wan}), --realtime 100, agent deadline {} ms: {} of 48 steps late, end to end p50 {p50:.0} µs", deadline.unwrap_or("40"), late.len());
+    }
+}
+
+/// The veth taken down for 1.5 s mid-run and brought back: the steps the link cost go to the
+/// optimiser and are counted, nothing unassessed executes, no step is lost, and the remote
+/// agent serves again once TCP retransmits (its back-off after a 1.5 s cut: about 3 s).
+#[test]
+fn a_cut_link_is_covered_and_recovers() {
+    need_root!();
+    // 240 steps of 50 ms: 12 s; the cut from about 2 s to 3.5 s.
+    let mut r = start(&["--days", "10", "--realtime", "50", "--agent", "rule", "--guard", "exact", "--netns-demo", "agent"]);
+    let sweep = Sweep(r.run_id.clone());
+    r.wait_started();
+    let short = sweep.0[sweep.0.len() - 8..].to_string();
+    let (ns, veth) = (format!("sa2co-{short}-a"), format!("s2c{short}a"));
+    let set = |state: &str| assert!(Command::new("ip").args(["netns", "exec", &ns, "ip", "link", "set", &veth, state]).status().unwrap().success(), "ip link set {veth} {state}");
+    std::thread::sleep(Duration::from_secs(2));
+    set("down");
+    std::thread::sleep(Duration::from_millis(1500));
+    set("up");
+    let f = r.finish();
+    assert_cleaned(&sweep.0);
     let s = &f.summary;
-    assert_eq!(s["steps"], 48, "no step lost: {}", f.stderr);
+    assert_eq!(s["steps"], 240, "no step lost: {}", f.stderr);
     assert_eq!(s["unsafe_executed"], 0);
     assert_eq!(s["refused_commands"], 0);
     assert_replays(&f.trace);
-    let late = s["tunnel"]["link_cost"]["agent_late_steps"].as_array().unwrap().len() as u64;
-    assert_eq!(s["fallback_reasons"]["agent_late"].as_u64().unwrap_or(0), late, "every late step counted: {s}");
-    println!("HOSTS netem 10±2 ms, --realtime 100: {late} of 48 steps late, end to end p50 {} µs", s["latency_us"]["end_to_end"]["p50"]);
+    let late = late_steps_served_and_counted(&f);
+    // 1.5 s is 30 steps: at least those the cut spanned whole were late.
+    assert!(late.len() >= 28, "the cut's steps went to the optimiser: {late:?}");
+    // Recovered: the last 3 s (60 steps) are the remote agent's again, but for a rare late one.
+    let tail_agent = f.trace[180..].iter().filter(|r| r["source"] == "agent").count();
+    assert!(tail_agent >= 58, "the agent serves again after the link came back: {tail_agent} of the last 60 steps; late {late:?}");
+    let t = &s["tunnel"];
+    println!(
+        "HOSTS cut link 1.5 s: {} steps to the optimiser (steps {}..={}), disconnects {}, link errors {}; the agent served {tail_agent} of the last 60",
+        late.len(),
+        late.first().unwrap(),
+        late.last().unwrap(),
+        t["disconnects"],
+        t["link_errors"]
+    );
 }
 
 // ------------------------------------------------------------ who may speak (loopback, no root)
@@ -221,9 +294,8 @@ fn rogue(run: RunId, port: u16, prefix: &str, password: Option<&Path>, dir: &Pat
     let node = sa2co_link::domain_node(Some(prefix), "sa2co-rogue").unwrap();
     let pp = service::publisher::<topic::Proposal>(&service::open_topic::<topic::Proposal>(&node, run).unwrap(), 4).unwrap();
     let cp = service::publisher::<topic::Command>(&service::open_topic::<topic::Command>(&node, run).unwrap(), 4).unwrap();
-    let mut args: Vec<String> = ["--run", &run.to_string(), "--allow", "proposal", "--allow", "command", "--connect", &format!("tcp/127.0.0.1:{port}"), "--iox-prefix", prefix]
-        .map(String::from)
-        .to_vec();
+    let mut args: Vec<String> =
+        ["--run", &run.to_string(), "--allow", "proposal", "--allow", "command", "--connect", &format!("tcp/127.0.0.1:{port}"), "--iox-prefix", prefix].map(String::from).to_vec();
     match password {
         Some(p) => args.extend(["--password-file".into(), p.display().to_string()]),
         None => args.push("--insecure".into()),

@@ -28,7 +28,9 @@ const SETUP_TIMEOUT: Duration = Duration::from_secs(20);
 /// The Zenoh port the second host's tunnel listens on.
 const PORT: u16 = 7447;
 
-/// `--netem DELAY_MS[,JITTER_MS[,LOSS_PCT]]`: what `tc netem` adds on both ends of the veth.
+/// `--netem DELAY_MS[,JITTER_MS[,LOSS_PCT]]`: what `tc netem` adds on both ends of the veth;
+/// `--link-delay DELAY_MS[,JITTER_MS]`: the same delay from the tunnels' delay line instead.
+/// The units may be written (`10ms,2ms`, `1%`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Netem {
     pub delay_ms: f64,
@@ -39,10 +41,49 @@ pub struct Netem {
 impl std::str::FromStr for Netem {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>().map_err(|_| format!("'{s}': expected DELAY_MS[,JITTER_MS[,LOSS_PCT]]"))).collect::<Result<_, _>>()?;
+        let units = ["ms", "ms", "%"];
+        let v: Vec<f64> = s
+            .split(',')
+            .enumerate()
+            .map(|(i, x)| {
+                let x = x.trim();
+                x.strip_suffix(units.get(i).copied().unwrap_or(""))
+                    .unwrap_or(x)
+                    .trim()
+                    .parse::<f64>()
+                    .map_err(|_| format!("'{s}': expected DELAY_MS[,JITTER_MS[,LOSS_PCT]], e.g. 10ms,2ms"))
+            })
+            .collect::<Result<_, _>>()?;
         ensure_ok(!v.is_empty() && v.len() <= 3 && v.iter().all(|x| x.is_finite() && *x >= 0.0), format!("'{s}': expected up to three non-negative numbers"))?;
         Ok(Netem { delay_ms: v[0], jitter_ms: v.get(1).copied().unwrap_or(0.0), loss_pct: v.get(2).copied().unwrap_or(0.0) })
     }
+}
+
+impl Netem {
+    /// `--link-delay`: a delay and a jitter, no loss (the tunnel's channel is reliable).
+    pub fn parse_link_delay(s: &str) -> Result<Netem, String> {
+        let n: Netem = s.parse()?;
+        ensure_ok(n.loss_pct == 0.0, format!("'{s}': the tunnel's delay line delays frames, it cannot lose them: expected DELAY_MS[,JITTER_MS]"))?;
+        Ok(n)
+    }
+
+    /// What each tunnel's delay line holds a frame for.
+    fn line(&self) -> (u64, u64) {
+        ((self.delay_ms * 1e3).round() as u64, (self.jitter_ms * 1e3).round() as u64)
+    }
+}
+
+/// How the WAN is emulated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Wan {
+    /// `tc netem` on both ends of the veth.
+    Netem(Netem),
+    /// The tunnels' delay line (`--link-delay`, or `--netem` on a kernel without sch_netem).
+    Line(Netem),
+}
+
+fn fmt_netem(n: &Netem) -> String {
+    format!("{},{},{}", n.delay_ms, n.jitter_ms, n.loss_pct)
 }
 
 fn ensure_ok(ok: bool, msg: String) -> Result<(), String> {
@@ -58,6 +99,8 @@ fn ensure_ok(ok: bool, msg: String) -> Result<(), String> {
 pub struct Plan {
     pub remote: Remote,
     pub place: Where,
+    /// `--link-delay`: both tunnels delay every frame they send.
+    pub link_delay: Option<Netem>,
 }
 
 /// Where the second host is.
@@ -113,7 +156,7 @@ pub struct Hosts {
     domain: Option<PathBuf>,
     tunnels: Vec<Child>,
     stats: [PathBuf; 2],
-    netem: Option<Netem>,
+    wan: Option<Wan>,
     setup_ms: f64,
 }
 
@@ -135,14 +178,14 @@ impl Hosts {
     /// on the second host by [`procs::spawn`].
     pub fn start(plan: &Plan, run: RunId, tunnel_exe: &Path) -> Result<Hosts> {
         match &plan.place {
-            Where::Netns { netem } => Self::start_netns(plan.remote, *netem, run, tunnel_exe),
-            Where::Node { endpoint, password_file } => Self::start_node(plan.remote, endpoint, password_file, run, tunnel_exe),
+            Where::Netns { netem } => Self::start_netns(plan.remote, *netem, plan.link_delay, run, tunnel_exe),
+            Where::Node { endpoint, password_file } => Self::start_node(plan.remote, endpoint, password_file, plan.link_delay, run, tunnel_exe),
         }
     }
 
     /// `--remote ROLES@ENDPOINT`: the far tunnel and the remote roles are started on the node
     /// through `sa2co remote-exec`, each a local child standing in for the remote process.
-    fn start_node(remote: Remote, endpoint: &str, password_file: &Path, run: RunId, exe: &Path) -> Result<Hosts> {
+    fn start_node(remote: Remote, endpoint: &str, password_file: &Path, link_delay: Option<Netem>, run: RunId, exe: &Path) -> Result<Hosts> {
         let t0 = Instant::now();
         let id = format!("{run}");
         let far = tunnel_endpoint(endpoint).map_err(anyhow::Error::msg)?;
@@ -156,20 +199,21 @@ impl Hosts {
             domain: None,
             tunnels: Vec::new(),
             stats: [PathBuf::new(), PathBuf::new()],
-            netem: None,
+            wan: link_delay.map(Wan::Line),
             setup_ms: 0.0,
         };
         std::fs::create_dir_all(&h.dir)?;
         h.stats = [h.dir.join("tunnel-a.json"), PathBuf::new()];
         let password_file = std::path::absolute(password_file)?;
         let allow = sa2co_link::allowed(remote);
+        let line = h.line();
         let mut prefix = vec![exe.display().to_string(), "remote-exec".to_string()];
         prefix.extend(sa2co_ipc::args::RemoteExecArgs::prefix(&[endpoint.to_string()], &password_file));
-        let b = TunnelArgs { listen: vec![far.clone()], password_file: Some(password_file.clone()), ..TunnelArgs::new(run, allow.clone()) };
+        let b = TunnelArgs { listen: vec![far.clone()], password_file: Some(password_file.clone()), ..line(TunnelArgs::new(run, allow.clone())) };
         let mut cmd = Command::new(&prefix[0]);
         cmd.args(&prefix[1..]).arg(exe).arg("tunnel").args(b.to_args());
         h.tunnels.push(spawn_child(cmd).context("starting the node's tunnel")?);
-        let a = TunnelArgs { connect: vec![far.clone()], password_file: Some(password_file), stats: Some(h.stats[0].clone()), ..TunnelArgs::new(run, allow) };
+        let a = TunnelArgs { connect: vec![far.clone()], password_file: Some(password_file), stats: Some(h.stats[0].clone()), ..line(TunnelArgs::new(run, allow)) };
         let mut cmd = Command::new(exe);
         cmd.arg("tunnel").args(a.to_args());
         h.tunnels.push(spawn_child(cmd).context("starting this host's tunnel")?);
@@ -202,7 +246,7 @@ impl Hosts {
         Ok(())
     }
 
-    fn start_netns(remote: Remote, netem: Option<Netem>, run: RunId, tunnel_exe: &Path) -> Result<Hosts> {
+    fn start_netns(remote: Remote, netem: Option<Netem>, link_delay: Option<Netem>, run: RunId, tunnel_exe: &Path) -> Result<Hosts> {
         if let Some(why) = unavailable() {
             bail!("--netns-demo: {why}");
         }
@@ -221,7 +265,7 @@ impl Hosts {
             domain: Some(PathBuf::from(format!("/dev/shm/sa2co-host-b-{id}"))),
             tunnels: Vec::new(),
             stats: [PathBuf::new(), PathBuf::new()],
-            netem,
+            wan: link_delay.map(Wan::Line),
             setup_ms: 0.0,
         };
         let domain = h.domain.clone().expect("set above");
@@ -242,30 +286,69 @@ impl Hosts {
             netns_exec(&ns[i], &["ip", "link", "set", "lo", "up"])?;
         }
         if let Some(n) = netem {
+            h.wan = Some(Wan::Netem(n));
             for i in 0..2 {
                 let (d, j, l) = (format!("{}ms", n.delay_ms), format!("{}ms", n.jitter_ms), format!("{}%", n.loss_pct));
-                netns_exec(&ns[i], &["tc", "qdisc", "add", "dev", &veth[i], "root", "netem", "delay", &d, &j, "loss", &l])
-                    .context("--netem: tc netem (this kernel may lack the sch_netem module)")?;
+                let out = Command::new("ip")
+                    .args(["netns", "exec", &ns[i], "tc", "qdisc", "add", "dev", &veth[i], "root", "netem", "delay", &d, &j, "loss", &l])
+                    .stdin(Stdio::null())
+                    .output()
+                    .context("running tc")?;
+                let err = String::from_utf8_lossy(&out.stderr).trim().to_string();
+                if out.status.success() {
+                    continue;
+                }
+                ensure!(i == 0 && err.contains("qdisc kind is unknown"), "--netem: tc qdisc add dev {} root netem delay {d} {j} loss {l}: {err}", veth[i]);
+                ensure!(
+                    n.loss_pct == 0.0,
+                    "--netem {}: this kernel has no tc netem (tc: {err}), and the tunnels' delay line, which stands in for it, cannot lose frames: drop the loss",
+                    fmt_netem(&n)
+                );
+                eprintln!(
+                    "sa2co run {run}: WARNING: this kernel has no tc netem (tc: {err}). --netem {} is emulated by the tunnels' delay line instead (as --link-delay): each tunnel sends every frame of the run {} ms ± {} ms late; Zenoh's own handshakes and keep-alives are not delayed.",
+                    fmt_netem(&n),
+                    n.delay_ms,
+                    n.jitter_ms
+                );
+                h.wan = Some(Wan::Line(n));
+                break;
             }
         }
+        let line = h.line();
         let password = h.dir.join("password");
         sa2co_link::write_password_file(&password)?;
         h.stats = [h.dir.join("tunnel-a.json"), h.dir.join("tunnel-b.json")];
         let allow = sa2co_link::allowed(remote);
         let endpoint = format!("tcp/{}:{PORT}", h.addr[1]);
-        let b = TunnelArgs { listen: vec![endpoint.clone()], password_file: Some(password.clone()), stats: Some(h.stats[1].clone()), ..TunnelArgs::new(run, allow.clone()) };
+        let b = TunnelArgs { listen: vec![endpoint.clone()], password_file: Some(password.clone()), stats: Some(h.stats[1].clone()), ..line(TunnelArgs::new(run, allow.clone())) };
         let mut cmd = h.host_b_command();
         cmd.arg(tunnel_exe).arg("tunnel").args(b.to_args());
         h.tunnels.push(spawn_child(cmd).context("starting the second host's tunnel")?);
-        let a = TunnelArgs { connect: vec![endpoint], password_file: Some(password), stats: Some(h.stats[0].clone()), ..TunnelArgs::new(run, allow) };
+        let a = TunnelArgs { connect: vec![endpoint], password_file: Some(password), stats: Some(h.stats[0].clone()), ..line(TunnelArgs::new(run, allow)) };
         let mut cmd = Command::new("ip");
         cmd.args(["netns", "exec", &ns[0]]).arg(tunnel_exe).arg("tunnel").args(a.to_args());
         h.tunnels.push(spawn_child(cmd).context("starting this host's tunnel")?);
         h.wait_up(t0, 2)?;
         let roles: Vec<Role> = [Role::Agent, Role::Guard, Role::Solver].into_iter().filter(|r| remote.is_remote(*r)).collect();
         procs::place_elsewhere(roles, h.host_b_prefix());
-        eprintln!("sa2co run {run}: {} on the second host (netns {}, {}); tunnel over Zenoh tcp/{}:{PORT} up after {:.0} ms", remote.roles().join(", "), ns[1], h.addr[1], h.addr[1], h.setup_ms);
+        eprintln!(
+            "sa2co run {run}: {} on the second host (netns {}, {}); tunnel over Zenoh tcp/{}:{PORT} up after {:.0} ms",
+            remote.roles().join(", "),
+            ns[1],
+            h.addr[1],
+            h.addr[1],
+            h.setup_ms
+        );
         Ok(h)
+    }
+
+    /// What sets each tunnel's delay line (nothing unless the WAN is emulated by it).
+    fn line(&self) -> impl Fn(TunnelArgs) -> TunnelArgs {
+        let (delay_us, jitter_us) = match self.wan {
+            Some(Wan::Line(n)) => n.line(),
+            _ => (0, 0),
+        };
+        move |a| TunnelArgs { delay_us, jitter_us, ..a }
     }
 
     /// `ip netns exec B sh -c 'bind-mount the second host's domain; exec "$@"' …`: what starts
@@ -301,7 +384,10 @@ impl Hosts {
             authentication: format!("{} (user {}, a password made for the run)", a.authentication, sa2co_link::USER),
             listen: vec![self.addr[1].clone()].into_iter().map(|a| if a.starts_with("tcp/") { a } else { format!("tcp/{a}:{PORT}") }).collect(),
             connect: a.connect.clone(),
-            netem: self.netem.map(|n| format!("delay {} ms, jitter {} ms, loss {} %", n.delay_ms, n.jitter_ms, n.loss_pct)),
+            wan: self.wan.map(|w| match w {
+                Wan::Netem(n) => format!("tc netem on both ends of the veth: delay {} ms, jitter {} ms, loss {} %", n.delay_ms, n.jitter_ms, n.loss_pct),
+                Wan::Line(n) => format!("the tunnels' delay line (not netem): every frame of the run sent {} ms ± {} ms late, each way", n.delay_ms, n.jitter_ms),
+            }),
             setup_ms: self.setup_ms,
             services: a.allowed.iter().map(|n| n.rsplit_once(&format!("{}/", self.run)).map_or(n.clone(), |x| x.1.to_string())).collect(),
             to_remote: Direction { messages: om, bytes: ob },
@@ -386,8 +472,9 @@ pub struct TunnelReport {
     /// The second host's endpoint(s), and what the simulator's host connected to.
     pub listen: Vec<String>,
     pub connect: Vec<String>,
+    /// How a WAN was emulated, if it was (`--netem`, `--link-delay`).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub netem: Option<String>,
+    pub wan: Option<String>,
     /// Both tunnels started → connected, every service of the run bridged both ways, ms.
     pub setup_ms: f64,
     /// The run's services the tunnel carried (the allow-list; nothing else crosses).
@@ -441,5 +528,10 @@ mod tests {
         assert_eq!("5,1,0.5".parse::<Netem>().unwrap().loss_pct, 0.5);
         assert!("x".parse::<Netem>().is_err());
         assert!("-1".parse::<Netem>().is_err());
+        assert_eq!("10ms,2ms".parse::<Netem>().unwrap(), "10,2".parse::<Netem>().unwrap());
+        assert_eq!("5, 1ms, 0.5%".parse::<Netem>().unwrap().loss_pct, 0.5);
+        assert!("10s".parse::<Netem>().is_err());
+        assert_eq!(Netem::parse_link_delay("10ms,2ms").unwrap().line(), (10_000, 2_000));
+        assert!(Netem::parse_link_delay("10,2,1").unwrap_err().contains("cannot lose"));
     }
 }

@@ -104,7 +104,17 @@ pub fn execute(a: &Plan, agent: &AgentSpec, guard: &GuardSpec, stop_flag: &Atomi
 
     let bar = indicatif::ProgressBar::new(planned as u64);
     bar.set_style(indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} steps, {per_sec} {msg}").expect("a valid template"));
-    let mut out = Outcome { run, steps: Vec::with_capacity(planned), planned, agent_exits: Vec::new(), swaps: Vec::new(), faults: Vec::new(), rss: Vec::new(), interrupted: false, hosts: None };
+    let mut out = Outcome {
+        run,
+        steps: Vec::with_capacity(planned),
+        planned,
+        agent_exits: Vec::new(),
+        swaps: Vec::new(),
+        faults: Vec::new(),
+        rss: Vec::new(),
+        interrupted: false,
+        hosts: None,
+    };
     let mut rss = soak::RssSampler::new(planned, a.rss_samples);
     let mut generation = 0;
     let mut pending: Option<PendingSwap> = None;
