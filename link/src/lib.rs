@@ -213,6 +213,9 @@ pub struct Stats {
     /// Times the peer was lost after it had connected.
     pub disconnects: u64,
     pub wakeups: u64,
+    /// Propagations that moved frames although no wake came (found at the discovery tick): a
+    /// missed wake-up costs up to a tick.
+    pub moved_without_wake: u64,
     /// Propagation or discovery errors the link reported (it stays usable).
     pub errors: u64,
     pub last_error: Option<String>,
@@ -254,6 +257,11 @@ impl Counter {
 struct Counts(Mutex<BTreeMap<String, Arc<(Counter, Counter)>>>);
 
 impl Counts {
+    /// Messages moved so far, both ways, all services.
+    fn moved(&self) -> u64 {
+        self.0.lock().expect("not poisoned").values().map(|c| c.0.get().0 + c.1.get().0).sum()
+    }
+
     fn channel(&self, name: &str) -> Arc<(Counter, Counter)> {
         self.0.lock().expect("not poisoned").entry(name.to_string()).or_default().clone()
     }
@@ -494,11 +502,12 @@ fn write_stats(path: &Option<PathBuf>, s: &Stats) {
     }
 }
 
-fn wait_fds(fds: &[i32], timeout: Duration) {
+/// Whether a descriptor became readable before `timeout`.
+fn wait_fds(fds: &[i32], timeout: Duration) -> bool {
     let mut pfds: Vec<libc::pollfd> = fds.iter().map(|&fd| libc::pollfd { fd, events: libc::POLLIN, revents: 0 }).collect();
     let ts = libc::timespec { tv_sec: timeout.as_secs() as libc::time_t, tv_nsec: timeout.subsec_nanos() as libc::c_long };
     // SAFETY: valid pollfds and timeout; no signal mask change.
-    unsafe { libc::ppoll(pfds.as_mut_ptr(), pfds.len() as libc::nfds_t, &ts, std::ptr::null()) };
+    unsafe { libc::ppoll(pfds.as_mut_ptr(), pfds.len() as libc::nfds_t, &ts, std::ptr::null()) > 0 }
 }
 
 /// Runs the tunnel until `stop` is set: opens the run's services in the local domain, the
@@ -510,7 +519,14 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     let names: Vec<String> = o.allow.iter().map(|leaf| format!("sa2co/{}/{leaf}", o.run)).collect();
     let holder = domain_node(o.iox_prefix.as_deref(), &format!("sa2co-tunnel-held-{}", o.run))?;
     let held = hold(&holder, o.run)?;
-    let listeners = held.wakes.iter().map(|w| w.listener_builder().create().map_err(|e| anyhow!("a listener on a wake event: {e:?}"))).collect::<Result<Vec<_>>>()?;
+    // Woken by the wake events the tunnel carries (a local process published what crosses, then
+    // rang one of them); the others would wake it for nothing.
+    let listeners = held
+        .wakes
+        .iter()
+        .filter(|w| names.iter().any(|n| n == w.name().as_str()))
+        .map(|w| w.listener_builder().create().map_err(|e| anyhow!("a listener on a wake event: {e:?}")))
+        .collect::<Result<Vec<_>>>()?;
     let node = domain_node(o.iox_prefix.as_deref(), &format!("sa2co-tunnel-{}", o.run))?;
     let session = zenoh::open(zenoh_config(o)?).wait().map_err(|e| anyhow!("opening the Zenoh session (listen {:?}, connect {:?}): {e}", o.listen, o.connect))?;
     let counts = Arc::new(Counts::default());
@@ -544,6 +560,9 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     let mut last_discover = Instant::now() - discover;
     let mut last_write = Instant::now();
     let mut had_peer = false;
+    let (mut woken, mut moved) = (false, 0);
+    // (A delay line's thread sends at its own times, which would count here.)
+    let line_off = o.delay.is_none();
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
         if now.duration_since(last_discover) >= discover {
@@ -569,17 +588,26 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
             s.errors += 1;
             s.last_error = Some(format!("propagation: {e}"));
         }
+        let now_moved = counts.moved();
+        if !woken && now_moved != moved && line_off {
+            s.moved_without_wake += 1;
+        }
+        moved = now_moved;
         if last_write.elapsed() > Duration::from_millis(200) {
             last_write = Instant::now();
             fill(&mut s, &counts);
             write_stats(&o.stats, &s);
         }
-        let left = discover.saturating_sub(last_discover.elapsed());
-        wait_fds(&fds, left.max(Duration::from_micros(100)));
-        s.wakeups += 1;
-        let _ = wake.try_wait(|_| {});
-        for l in &listeners {
-            let _ = l.try_wait(|_| {});
+        // Sleep only after a pass that found no notification pending: iceoryx2's listener can be
+        // left marked notified with nothing to read on its descriptor (a notification that
+        // raced the previous drain), and a later notification then writes nothing, so a ppoll
+        // entered without this check would sleep through it until the discovery tick.
+        let pending = wake.try_wait(|_| {}).unwrap_or(0) + listeners.iter().map(|l| l.try_wait(|_| {}).unwrap_or(0)).sum::<u64>();
+        woken = pending > 0;
+        if !woken {
+            let left = discover.saturating_sub(last_discover.elapsed());
+            woken = wait_fds(&fds, left.max(Duration::from_micros(100)));
+            s.wakeups += 1;
         }
     }
     let _ = link.propagate();

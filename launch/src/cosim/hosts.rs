@@ -397,6 +397,7 @@ impl Hosts {
             refused_peers: a.refused_peers + b.refused_peers,
             disconnects: a.disconnects + b.disconnects,
             link_errors: a.errors + b.errors,
+            moved_without_wake: a.moved_without_wake + b.moved_without_wake,
             link_cost,
         };
         (placement, report)
@@ -487,6 +488,9 @@ pub struct TunnelReport {
     pub refused_peers: u64,
     pub disconnects: u64,
     pub link_errors: u64,
+    /// Both tunnels: frames found only at the 10 ms discovery tick, no wake having announced
+    /// them (each such step waited up to a tick; 0 when every wake arrives).
+    pub moved_without_wake: u64,
     pub link_cost: LinkCost,
 }
 
