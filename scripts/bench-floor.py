@@ -26,13 +26,16 @@ def cpu():
     return name, mhz, simd
 
 
-def measured_peak():
-    """GFLOP/s of scripts/fma_peak.c (AVX2+FMA, in registers), or None without a C compiler."""
+def measured_peak(simd):
+    """GFLOP/s and vector width of scripts/fma_peak.c (AVX-512F where the CPU has it, else
+    AVX2+FMA; in registers), or None without a C compiler."""
     src = os.path.join(os.path.dirname(os.path.abspath(__file__)), "fma_peak.c")
     exe = os.path.join(tempfile.mkdtemp(), "fma_peak")
     try:
-        subprocess.run(["cc", "-O2", "-mavx2", "-mfma", "-o", exe, src], check=True, capture_output=True)
-        return float(subprocess.run([exe], check=True, capture_output=True, text=True).stdout.split()[0])
+        wide = ["-mavx512f"] if "avx512f" in simd else []
+        subprocess.run(["cc", "-O2", "-mavx2", "-mfma", *wide, "-o", exe, src], check=True, capture_output=True)
+        out = subprocess.run([exe], check=True, capture_output=True, text=True).stdout.split()
+        return float(out[0]), int(out[1])
     except (OSError, subprocess.CalledProcessError):
         return None
 
@@ -65,12 +68,14 @@ def thread_time(f, n):
 def main():
     name, mhz, simd = cpu()
     print(f"CPU: {name}, {mhz:.0f} MHz by /proc/cpuinfo, {' '.join(simd)}")
-    peak = measured_peak() if "fma" in simd else None
-    if peak is None:
+    measured = measured_peak(simd) if "fma" in simd else None
+    if measured is None:
         peak = mhz * 1e6 * (16 if "avx512f" in simd else 8) * 2 * 2 / 1e9  # two FMA pipes, two flops an FMA
         print(f"  fp32 FMA peak, one core, from the nominal clock: {peak:.1f} GFLOP/s")
     else:
-        print(f"  fp32 FMA peak, one core, measured (scripts/fma_peak.c, AVX2, in registers): {peak:.1f} GFLOP/s")
+        peak, width = measured
+        isa = "AVX-512F" if width == 16 else "AVX2"
+        print(f"  fp32 FMA peak, one core, measured (scripts/fma_peak.c, {isa}, in registers): {peak:.1f} GFLOP/s")
     best = 0.0
     for m, k, n in [(B, H, H), (H, B, H), (B, OBS + ACT, H)]:
         a, b = np.random.rand(m, k).astype(np.float32), np.random.rand(k, n).astype(np.float32)
