@@ -11,7 +11,9 @@
 //!   ([`refusals`]), from Zenoh's own report of the failure.
 //! - **Latency**: the tunnel spawns no threads; [`drive`] wakes on the carrier's reactive wake
 //!   (a Zenoh sample arrived) and on the run's own wake events (a local process sent something),
-//!   and discovers every [`Options::discover_ms`]. No polling interval sits in the data path.
+//!   and discovers every [`Options::discover_ms`]. No polling interval sits in the data path. The
+//!   wake events themselves are rung on each host by its tunnel, after it published what the
+//!   peer sent, not bridged (a bridged wake could overtake its sample).
 //! - **What it moved**: per service and direction, messages and bytes ([`Stats`]), from a
 //!   wrapper around the carrier's channels.
 //! - **A slow link without netem** ([`Options::delay`]): the same wrapper can hold every frame
@@ -262,6 +264,11 @@ impl Counts {
         self.0.lock().expect("not poisoned").values().map(|c| c.0.get().0 + c.1.get().0).sum()
     }
 
+    /// Messages received from the peer so far, all services.
+    fn received(&self) -> u64 {
+        self.0.lock().expect("not poisoned").values().map(|c| c.1.get().0).sum()
+    }
+
     fn channel(&self, name: &str) -> Arc<(Counter, Counter)> {
         self.0.lock().expect("not poisoned").entry(name.to_string()).or_default().clone()
     }
@@ -493,6 +500,11 @@ pub fn domain_node(prefix: Option<&str>, name: &str) -> Result<Node<Ipc>> {
     NodeBuilder::new().config(&cfg).name(&name).signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().map_err(|e| anyhow!("creating the tunnel's node: {e:?}"))
 }
 
+/// A run's wake event (`sa2co/<run>/wake/<role>`), as opposed to a topic.
+fn is_wake(name: &str) -> bool {
+    name.rsplit('/').nth(1) == Some("wake")
+}
+
 fn write_stats(path: &Option<PathBuf>, s: &Stats) {
     if let Some(p) = path {
         let tmp = p.with_extension("tmp");
@@ -533,7 +545,19 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     let offered = Arc::new(Mutex::new(std::collections::BTreeSet::new()));
     let carrier = ZenohCarrier::open(session.clone()).map_err(|e| anyhow!("the Zenoh carrier: {e}"))?;
     let iox = iox_config(o.iox_prefix.as_deref())?;
-    let admitted = names.clone();
+    // The wake events are rung, not bridged. Zenoh carries each service on a channel of its
+    // own, so a bridged wake can land before the sample it announces: the process it wakes finds
+    // nothing, sleeps on, and the sample waits for some later wake (measured: most steps waited
+    // for the 10 ms discovery tick). Instead the tunnel rings the run's wakes on this host after
+    // each pass that published what the peer sent; a process with nothing new just waits again.
+    let bridged: Vec<String> = names.iter().filter(|n| !is_wake(n)).cloned().collect();
+    let doorbells = held
+        .wakes
+        .iter()
+        .filter(|w| names.iter().any(|n| n == w.name().as_str()))
+        .map(|w| w.notifier_builder().create().map_err(|e| anyhow!("a notifier on a wake event: {e:?}")))
+        .collect::<Result<Vec<_>>>()?;
+    let admitted = bridged.clone();
     let line = o.delay.map(DelayLine::start).transpose()?.map(Arc::new);
     let mut link = Link::new(node, Tunnel::new(Counted { inner: carrier, counts: counts.clone(), offered: offered.clone(), delay: line }, &iox))
         .with_filter(move |n: &ServiceName| admitted.iter().any(|a| a == n.as_str()));
@@ -560,7 +584,7 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     let mut last_discover = Instant::now() - discover;
     let mut last_write = Instant::now();
     let mut had_peer = false;
-    let (mut woken, mut moved) = (false, 0);
+    let (mut woken, mut moved, mut received) = (false, 0, 0);
     // (A delay line's thread sends at its own times, which would count here.)
     let line_off = o.delay.is_none();
     while !stop.load(Ordering::Relaxed) {
@@ -579,7 +603,7 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
             s.peers = peers;
             s.bridged = counts.0.lock().expect("not poisoned").keys().cloned().collect();
             let theirs = offered.lock().expect("not poisoned").clone();
-            if s.setup_ms.is_none() && peers > 0 && names.iter().all(|n| s.bridged.contains(n) && theirs.contains(n)) {
+            if s.setup_ms.is_none() && peers > 0 && bridged.iter().all(|n| s.bridged.contains(n) && theirs.contains(n)) {
                 s.setup_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
                 write_stats(&o.stats, &s);
             }
@@ -593,6 +617,16 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
             s.moved_without_wake += 1;
         }
         moved = now_moved;
+        let now_received = counts.received();
+        if now_received != received {
+            for d in &doorbells {
+                if let Err(e) = d.notify() {
+                    s.errors += 1;
+                    s.last_error = Some(format!("ringing a wake: {e:?}"));
+                }
+            }
+        }
+        received = now_received;
         if last_write.elapsed() > Duration::from_millis(200) {
             last_write = Instant::now();
             fill(&mut s, &counts);

@@ -119,7 +119,7 @@ fn two_hosts_in_lockstep_give_the_one_host_trajectory() {
 }
 
 #[test]
-#[ignore = "issue 16 open: on the 2026-12-20 VM each tunnel crossing waits for the 10 ms discovery tick (wake-ups missed: end to end p50 8-19 ms in lockstep), so its timing assertions fail; the safety ones pass"]
+#[ignore = "issue 16 open: with the run paced (--realtime), many tunnel crossings still wait for the 10 ms discovery tick (a wake-up missed), so the timing assertions fail; the safety ones pass"]
 fn a_remote_agent_killed_is_restarted_on_its_host() {
     need_root!();
     let mut r = start(&["--days", "5", "--realtime", "50", "--agent", "rule", "--netns-demo", "agent"]);
@@ -181,7 +181,7 @@ fn late_steps_served_and_counted(f: &Finished) -> Vec<u64> {
 /// puts the same round trip across the deadline, so that late proposals do happen and each
 /// must be served by the optimiser and counted.
 #[test]
-#[ignore = "issue 16 open: on the 2026-12-20 VM each tunnel crossing waits for the 10 ms discovery tick (wake-ups missed: end to end p50 8-19 ms in lockstep), so its timing assertions fail; the safety ones pass"]
+#[ignore = "issue 16 open: with the run paced (--realtime), many tunnel crossings still wait for the 10 ms discovery tick (a wake-up missed), so the timing assertions fail; the safety ones pass"]
 fn a_slow_link_is_covered_by_the_optimiser_and_counted() {
     need_root!();
     let substitute = netem_missing();
@@ -219,7 +219,7 @@ fn a_slow_link_is_covered_by_the_optimiser_and_counted() {
 /// optimiser and are counted, nothing unassessed executes, no step is lost, and the remote
 /// agent serves again once TCP retransmits (its back-off after a 1.5 s cut: about 3 s).
 #[test]
-#[ignore = "issue 16 open: on the 2026-12-20 VM each tunnel crossing waits for the 10 ms discovery tick (wake-ups missed: end to end p50 8-19 ms in lockstep), so its timing assertions fail; the safety ones pass"]
+#[ignore = "issue 16 open: with the run paced (--realtime), many tunnel crossings still wait for the 10 ms discovery tick (a wake-up missed), so the timing assertions fail; the safety ones pass"]
 fn a_cut_link_is_covered_and_recovers() {
     need_root!();
     // 240 steps of 50 ms: 12 s; the cut from about 2 s to 3.5 s.
@@ -343,14 +343,14 @@ fn a_rogue_peer_gets_nothing_in_and_is_counted() {
         std::thread::sleep(Duration::from_millis(20));
     }
 
-    let (p, c) = rogue(run, port, "rg1_", None, dir.path(), 1500);
+    let (p, c) = rogue(run, port, "rg1_", None, dir.path(), 3000);
     assert_eq!((p, c), (0, 0), "a peer without credentials: nothing in");
     let refused_after_none = wait_refused(&host_stats, 1);
     assert!(refused_after_none >= 1, "the run's tunnel counted the refusal: {}", stats(&host_stats));
 
     let wrong = dir.path().join("wrong");
     sa2co_link::write_password_file(&wrong).unwrap();
-    let (p, c) = rogue(run, port, "rg2_", Some(&wrong), dir.path(), 1500);
+    let (p, c) = rogue(run, port, "rg2_", Some(&wrong), dir.path(), 3000);
     assert_eq!((p, c), (0, 0), "a peer with a wrong password: nothing in");
     let refused = wait_refused(&host_stats, refused_after_none + 1);
     assert!(refused > refused_after_none, "counted again: {}", stats(&host_stats));
@@ -368,7 +368,8 @@ fn wait_refused(p: &Path, at_least: u64) -> u64 {
     let t0 = Instant::now();
     loop {
         let n = stats(p)["refused_peers"].as_u64().unwrap_or(0);
-        if n >= at_least || t0.elapsed() > Duration::from_secs(5) {
+        // Generous: on a loaded 2-core machine the rogue's session can take seconds to start.
+        if n >= at_least || t0.elapsed() > Duration::from_secs(15) {
             return n;
         }
         std::thread::sleep(Duration::from_millis(50));
@@ -479,7 +480,7 @@ impl Drop for NodeHost {
 }
 
 #[test]
-#[ignore = "issue 16 open: on the 2026-12-20 VM each tunnel crossing waits for the 10 ms discovery tick (wake-ups missed: end to end p50 8-19 ms in lockstep), so its timing assertions fail; the safety ones pass"]
+#[ignore = "issue 16 open: with the run paced (--realtime), many tunnel crossings still wait for the 10 ms discovery tick (a wake-up missed), so the timing assertions fail; the safety ones pass"]
 fn a_node_on_another_host_serves_the_remote_agent_and_survives_its_kill() {
     need_root!();
     let dir = tempfile::tempdir().unwrap();
