@@ -135,7 +135,8 @@ pub struct Options {
     pub stats: Option<PathBuf>,
     /// iceoryx2 prefix of the local domain (default: iceoryx2's, `iox2_`).
     pub iox_prefix: Option<String>,
-    /// Discovery interval, ms.
+    /// Discovery interval until the run's services are bridged both ways, ms (then
+    /// [`SETTLED_DISCOVERY`]).
     pub discover_ms: u64,
     /// Hold every frame this side sends for a delay with jitter (`None`: send at once).
     pub delay: Option<Delay>,
@@ -215,6 +216,9 @@ pub struct Stats {
     /// Times the peer was lost after it had connected.
     pub disconnects: u64,
     pub wakeups: u64,
+    /// Discovery passes, and the longest: nothing propagates during one.
+    pub discoveries: u64,
+    pub discover_ms_max: f64,
     /// Propagations that moved frames although no wake came (found at the discovery tick): a
     /// missed wake-up costs up to a tick.
     pub moved_without_wake: u64,
@@ -500,6 +504,12 @@ pub fn domain_node(prefix: Option<&str>, name: &str) -> Result<Node<Ipc>> {
     NodeBuilder::new().config(&cfg).name(&name).signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>().map_err(|e| anyhow!("creating the tunnel's node: {e:?}"))
 }
 
+/// Discovery interval once the run's services are bridged both ways. A discovery pass lists every
+/// local service from the file system (iceoryx2's `Service::list`, milliseconds on a loaded
+/// machine) and nothing propagates meanwhile; the run creates all its services before the tunnel
+/// starts, so after set-up a pass only notices a peer lost (which makes it fast again).
+pub const SETTLED_DISCOVERY: Duration = Duration::from_millis(250);
+
 /// A run's wake event (`sa2co/<run>/wake/<role>`), as opposed to a topic.
 fn is_wake(name: &str) -> bool {
     name.rsplit('/').nth(1) == Some("wake")
@@ -585,16 +595,20 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     let mut last_write = Instant::now();
     let mut had_peer = false;
     let (mut woken, mut moved, mut received) = (false, 0, 0);
+    let mut settled = false;
     // (A delay line's thread sends at its own times, which would count here.)
     let line_off = o.delay.is_none();
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
-        if now.duration_since(last_discover) >= discover {
+        let period = if settled { SETTLED_DISCOVERY } else { discover };
+        if now.duration_since(last_discover) >= period {
             last_discover = now;
             if let Err(e) = link.discover() {
                 s.errors += 1;
                 s.last_error = Some(format!("discovery: {e}"));
             }
+            s.discoveries += 1;
+            s.discover_ms_max = s.discover_ms_max.max(now.elapsed().as_secs_f64() * 1e3);
             let peers = session.info().peers_zid().wait().count();
             if had_peer && peers == 0 {
                 s.disconnects += 1;
@@ -603,7 +617,8 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
             s.peers = peers;
             s.bridged = counts.0.lock().expect("not poisoned").keys().cloned().collect();
             let theirs = offered.lock().expect("not poisoned").clone();
-            if s.setup_ms.is_none() && peers > 0 && bridged.iter().all(|n| s.bridged.contains(n) && theirs.contains(n)) {
+            settled = peers > 0 && bridged.iter().all(|n| s.bridged.contains(n) && theirs.contains(n));
+            if s.setup_ms.is_none() && settled {
                 s.setup_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
                 write_stats(&o.stats, &s);
             }
@@ -639,7 +654,7 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
         let pending = wake.try_wait(|_| {}).unwrap_or(0) + listeners.iter().map(|l| l.try_wait(|_| {}).unwrap_or(0)).sum::<u64>();
         woken = pending > 0;
         if !woken {
-            let left = discover.saturating_sub(last_discover.elapsed());
+            let left = if settled { SETTLED_DISCOVERY } else { discover }.saturating_sub(last_discover.elapsed());
             woken = wait_fds(&fds, left.max(Duration::from_micros(100)));
             s.wakeups += 1;
         }

@@ -119,7 +119,6 @@ fn two_hosts_in_lockstep_give_the_one_host_trajectory() {
 }
 
 #[test]
-#[ignore = "issue 16 open: with the run paced (--realtime), many tunnel crossings still wait for the 10 ms discovery tick (a wake-up missed), so the timing assertions fail; the safety ones pass"]
 fn a_remote_agent_killed_is_restarted_on_its_host() {
     need_root!();
     let mut r = start(&["--days", "5", "--realtime", "50", "--agent", "rule", "--netns-demo", "agent"]);
@@ -181,7 +180,6 @@ fn late_steps_served_and_counted(f: &Finished) -> Vec<u64> {
 /// puts the same round trip across the deadline, so that late proposals do happen and each
 /// must be served by the optimiser and counted.
 #[test]
-#[ignore = "issue 16 open: with the run paced (--realtime), many tunnel crossings still wait for the 10 ms discovery tick (a wake-up missed), so the timing assertions fail; the safety ones pass"]
 fn a_slow_link_is_covered_by_the_optimiser_and_counted() {
     need_root!();
     let substitute = netem_missing();
@@ -219,7 +217,6 @@ fn a_slow_link_is_covered_by_the_optimiser_and_counted() {
 /// optimiser and are counted, nothing unassessed executes, no step is lost, and the remote
 /// agent serves again once TCP retransmits (its back-off after a 1.5 s cut: about 3 s).
 #[test]
-#[ignore = "issue 16 open: with the run paced (--realtime), many tunnel crossings still wait for the 10 ms discovery tick (a wake-up missed), so the timing assertions fail; the safety ones pass"]
 fn a_cut_link_is_covered_and_recovers() {
     need_root!();
     // 240 steps of 50 ms: 12 s; the cut from about 2 s to 3.5 s.
@@ -480,7 +477,6 @@ impl Drop for NodeHost {
 }
 
 #[test]
-#[ignore = "issue 16 open: with the run paced (--realtime), many tunnel crossings still wait for the 10 ms discovery tick (a wake-up missed), so the timing assertions fail; the safety ones pass"]
 fn a_node_on_another_host_serves_the_remote_agent_and_survives_its_kill() {
     need_root!();
     let dir = tempfile::tempdir().unwrap();
