@@ -541,14 +541,10 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     let names: Vec<String> = o.allow.iter().map(|leaf| format!("sa2co/{}/{leaf}", o.run)).collect();
     let holder = domain_node(o.iox_prefix.as_deref(), &format!("sa2co-tunnel-held-{}", o.run))?;
     let held = hold(&holder, o.run)?;
-    // Woken by the wake events the tunnel carries (a local process published what crosses, then
-    // rang one of them); the others would wake it for nothing.
-    let listeners = held
-        .wakes
-        .iter()
-        .filter(|w| names.iter().any(|n| n == w.name().as_str()))
-        .map(|w| w.listener_builder().create().map_err(|e| anyhow!("a listener on a wake event: {e:?}")))
-        .collect::<Result<Vec<_>>>()?;
+    // The wake events of the allow-list; the others would wake the tunnel for nothing.
+    let wakes = || held.wakes.iter().filter(|w| names.iter().any(|n| n == w.name().as_str()));
+    // Woken by them: a local process published what crosses, then rang one.
+    let listeners = wakes().map(|w| w.listener_builder().create().map_err(|e| anyhow!("a listener on a wake event: {e:?}"))).collect::<Result<Vec<_>>>()?;
     let node = domain_node(o.iox_prefix.as_deref(), &format!("sa2co-tunnel-{}", o.run))?;
     let session = zenoh::open(zenoh_config(o)?).wait().map_err(|e| anyhow!("opening the Zenoh session (listen {:?}, connect {:?}): {e}", o.listen, o.connect))?;
     let counts = Arc::new(Counts::default());
@@ -561,12 +557,7 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     // for the 10 ms discovery tick). Instead the tunnel rings the run's wakes on this host after
     // each pass that published what the peer sent; a process with nothing new just waits again.
     let bridged: Vec<String> = names.iter().filter(|n| !is_wake(n)).cloned().collect();
-    let doorbells = held
-        .wakes
-        .iter()
-        .filter(|w| names.iter().any(|n| n == w.name().as_str()))
-        .map(|w| w.notifier_builder().create().map_err(|e| anyhow!("a notifier on a wake event: {e:?}")))
-        .collect::<Result<Vec<_>>>()?;
+    let doorbells = wakes().map(|w| w.notifier_builder().create().map_err(|e| anyhow!("a notifier on a wake event: {e:?}"))).collect::<Result<Vec<_>>>()?;
     let admitted = bridged.clone();
     let line = o.delay.map(DelayLine::start).transpose()?.map(Arc::new);
     let mut link = Link::new(node, Tunnel::new(Counted { inner: carrier, counts: counts.clone(), offered: offered.clone(), delay: line }, &iox))
