@@ -263,14 +263,9 @@ impl Counter {
 struct Counts(Mutex<BTreeMap<String, Arc<(Counter, Counter)>>>);
 
 impl Counts {
-    /// Messages moved so far, both ways, all services.
-    fn moved(&self) -> u64 {
-        self.0.lock().expect("not poisoned").values().map(|c| c.0.get().0 + c.1.get().0).sum()
-    }
-
-    /// Messages received from the peer so far, all services.
-    fn received(&self) -> u64 {
-        self.0.lock().expect("not poisoned").values().map(|c| c.1.get().0).sum()
+    /// Messages sent to and received from the peer so far, all services (one pass, one lock).
+    fn messages(&self) -> (u64, u64) {
+        self.0.lock().expect("not poisoned").values().fold((0, 0), |(out, inn), c| (out + c.0.get().0, inn + c.1.get().0))
     }
 
     fn channel(&self, name: &str) -> Arc<(Counter, Counter)> {
@@ -556,9 +551,9 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     // nothing, sleeps on, and the sample waits for some later wake (measured: most steps waited
     // for the 10 ms discovery tick). Instead the tunnel rings the run's wakes on this host after
     // each pass that published what the peer sent; a process with nothing new just waits again.
-    let bridged: Vec<String> = names.iter().filter(|n| !is_wake(n)).cloned().collect();
+    let topics: Vec<String> = names.iter().filter(|n| !is_wake(n)).cloned().collect();
     let doorbells = wakes().map(|w| w.notifier_builder().create().map_err(|e| anyhow!("a notifier on a wake event: {e:?}"))).collect::<Result<Vec<_>>>()?;
-    let admitted = bridged.clone();
+    let admitted = topics.clone();
     let line = o.delay.map(DelayLine::start).transpose()?.map(Arc::new);
     let mut link = Link::new(node, Tunnel::new(Counted { inner: carrier, counts: counts.clone(), offered: offered.clone(), delay: line }, &iox))
         .with_filter(move |n: &ServiceName| admitted.iter().any(|a| a == n.as_str()));
@@ -587,12 +582,12 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     let mut had_peer = false;
     let (mut woken, mut moved, mut received) = (false, 0, 0);
     let mut settled = false;
+    let period = |settled: bool| if settled { SETTLED_DISCOVERY } else { discover };
     // (A delay line's thread sends at its own times, which would count here.)
     let line_off = o.delay.is_none();
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
-        let period = if settled { SETTLED_DISCOVERY } else { discover };
-        if now.duration_since(last_discover) >= period {
+        if now.duration_since(last_discover) >= period(settled) {
             last_discover = now;
             if let Err(e) = link.discover() {
                 s.errors += 1;
@@ -608,7 +603,7 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
             s.peers = peers;
             s.bridged = counts.0.lock().expect("not poisoned").keys().cloned().collect();
             let theirs = offered.lock().expect("not poisoned").clone();
-            settled = peers > 0 && bridged.iter().all(|n| s.bridged.contains(n) && theirs.contains(n));
+            settled = peers > 0 && topics.iter().all(|n| s.bridged.contains(n) && theirs.contains(n));
             if s.setup_ms.is_none() && settled {
                 s.setup_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
                 write_stats(&o.stats, &s);
@@ -618,12 +613,11 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
             s.errors += 1;
             s.last_error = Some(format!("propagation: {e}"));
         }
-        let now_moved = counts.moved();
-        if !woken && now_moved != moved && line_off {
+        let (sent, now_received) = counts.messages();
+        if !woken && sent + now_received != moved && line_off {
             s.moved_without_wake += 1;
         }
-        moved = now_moved;
-        let now_received = counts.received();
+        moved = sent + now_received;
         if now_received != received {
             for d in &doorbells {
                 if let Err(e) = d.notify() {
@@ -645,7 +639,7 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
         let pending = wake.try_wait(|_| {}).unwrap_or(0) + listeners.iter().map(|l| l.try_wait(|_| {}).unwrap_or(0)).sum::<u64>();
         woken = pending > 0;
         if !woken {
-            let left = if settled { SETTLED_DISCOVERY } else { discover }.saturating_sub(last_discover.elapsed());
+            let left = period(settled).saturating_sub(last_discover.elapsed());
             woken = wait_fds(&fds, left.max(Duration::from_micros(100)));
             s.wakeups += 1;
         }
