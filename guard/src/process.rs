@@ -10,11 +10,11 @@ use crate::assess::Assessor;
 use crate::fallback::{Optimiser, SolveInput};
 use crate::rule::{Guard, Mode};
 use anyhow::{Context, Result};
-use iceoryx2::port::client::Client;
+use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use sa2co_ipc::msg::*;
-use sa2co_ipc::service::{self, open_topic, Error, Ipc, Role, RunId, SolveFactory};
+use sa2co_ipc::service::{self, open_topic, Error, Ipc, Role, RunId, TopicFactory};
 use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown, MAX_BLOCK};
 use sa2co_ipc::{now_ns, topic, LifeKind, Meta, Objective, Reason, SolveStatus, Source, Trace, PROTOCOL_VERSION};
 use sa2co_sim::{PeriodName, Scenario};
@@ -53,12 +53,11 @@ pub struct Training {
 /// Shortest interval at which the guard looks for a state nobody has proposed for.
 const TICK_MIN_NS: u64 = 100_000;
 
-type SolveClient = Client<Ipc, [f64], SolveRequestHeader, [f64], SolveResponseHeader>;
-
 /// The solver process behind [`Optimiser`], bounded by the present step's deadline.
 struct RemoteSolver<'a> {
-    factory: &'a SolveFactory,
-    client: SolveClient,
+    requests: &'a TopicFactory<SolveRequestHeader>,
+    request_pub: Publisher<Ipc, [f64], SolveRequestHeader>,
+    answer_sub: Subscriber<Ipc, [f64], SolveResponseHeader>,
     inbox: &'a Inbox,
     bell: Doorbell,
     stop: &'a Shutdown,
@@ -80,7 +79,7 @@ impl RemoteSolver<'_> {
         };
         let len = 2 * n_bus + 2 * i.lo.len() + proposal.len();
         let mut values = i.injections.p_mw.iter().chain(&i.injections.q_mvar).chain(&i.lo).chain(&i.hi).chain(proposal).copied();
-        let mut req = self.client.loan_slice_uninit(len).map_err(service::context("loaning a solver request"))?.write_from_fn(|_| values.next().unwrap_or(f64::NAN));
+        let mut req = self.request_pub.loan_slice_uninit(len).map_err(service::context("loaning a solver request"))?.write_from_fn(|_| values.next().unwrap_or(f64::NAN));
         let sent = now_ns();
         *req.user_header_mut() = SolveRequestHeader {
             meta: Meta { sent_ns: sent, ..Meta::new(self.run.0, self.step) },
@@ -92,12 +91,19 @@ impl RemoteSolver<'_> {
             _reserved: 0,
             trace: self.trace,
         };
-        let pending = req.send().map_err(service::context("sending a solver request"))?;
+        req.send().map_err(service::context("sending a solver request"))?;
         self.trace.solver_sent_ns = sent;
         self.bell.ring()?;
+        let (run, answers) = (self.run.0, &self.answer_sub);
         let answer = self.inbox.until(Some(self.deadline_ns), self.stop, || {
-            let r = pending.receive().map_err(service::context("receiving the solver's answer"))?;
-            Ok(r.map(|r| (*r.user_header(), r.payload().to_vec())))
+            // Answers to earlier requests (given up at their deadline) are passed over.
+            while let Some(r) = answers.receive().map_err(service::context("receiving the solver's answer"))? {
+                let h = *r.user_header();
+                if h.meta.is_for(run) && h.trace.solver_sent_ns == sent {
+                    return Ok(Some((h, r.payload().to_vec())));
+                }
+            }
+            Ok(None)
         })?;
         if let Some((h, _)) = &answer {
             self.trace.solver_recv_ns = h.trace.solver_recv_ns;
@@ -110,7 +116,9 @@ impl RemoteSolver<'_> {
 
 impl Optimiser for RemoteSolver<'_> {
     fn solve(&mut self, i: &SolveInput) -> Result<Vec<f64>, Reason> {
-        if self.factory.dynamic_config().number_of_servers() == 0 {
+        // Nobody to ask on this host. (A solver on another host is reached through the tunnel,
+        // which subscribes for it: a dead one there shows as a late answer, and a hold.)
+        if self.requests.dynamic_config().number_of_subscribers() == 0 {
             return Err(Reason::SolverUnavailable);
         }
         match self.request(i) {
@@ -221,13 +229,14 @@ pub fn serve(a: GuardArgs, sc: &Scenario, assessor: Assessor, training: Option<T
     let proposal_sub = proposals.subscriber_builder().create().map_err(service::context("subscribing to proposals"))?;
     let commands = open_topic::<topic::Command>(&node, a.run)?;
     let command_pub = service::publisher::<topic::Command>(&commands, n_ess)?;
-    let solve = service::open_solve(&node, a.run)?;
-    let client = solve.client_builder().initial_max_slice_len(2 * sc.network.n_bus() + 3 * n_ess).create().map_err(service::context("creating the solver client"))?;
+    let requests = open_topic::<topic::SolveRequest>(&node, a.run)?;
+    let answers = open_topic::<topic::SolveResponse>(&node, a.run)?;
     let inbox = Inbox::new(&service::open_wake(&node, a.run, Role::Guard)?, a.spin)?;
     let sim = Doorbell::new(&service::open_wake(&node, a.run, Role::Sim)?, a.spin)?;
     let mut solver = RemoteSolver {
-        factory: &solve,
-        client,
+        requests: &requests,
+        request_pub: service::publisher::<topic::SolveRequest>(&requests, 2 * sc.network.n_bus() + 3 * n_ess)?,
+        answer_sub: answers.subscriber_builder().create().map_err(service::context("subscribing to the solver's answers"))?,
         inbox: &inbox,
         bell: Doorbell::new(&service::open_wake(&node, a.run, Role::Solver)?, a.spin)?,
         stop: &stop,

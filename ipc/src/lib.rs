@@ -52,7 +52,7 @@ pub use service::{open_topic, Error, Ipc, Topic};
 /// Topics (publish–subscribe services) with their header type and quality of service.
 #[cfg(feature = "transport")]
 pub mod topic {
-    pub use crate::service::{Command, Proposal, State, Telemetry, Transition};
+    pub use crate::service::{Command, Proposal, SolveRequest, SolveResponse, State, Telemetry, Transition};
 }
 
 /// CLOCK_MONOTONIC now, ns. The clock is system-wide, so stamps from different processes compare.

@@ -14,7 +14,6 @@ pub type Ipc = iceoryx2::service::ipc::Service;
 pub type TopicFactory<H> = publish_subscribe::PortFactory<Ipc, [f64], H>;
 pub type EventFactory = event::PortFactory<Ipc>;
 pub type LifecycleFactory = publish_subscribe::PortFactory<Ipc, Lifecycle, ()>;
-pub type SolveFactory = request_response::PortFactory<Ipc, [f64], SolveRequestHeader, [f64], SolveResponseHeader>;
 pub type SwapFactory = request_response::PortFactory<Ipc, SwapRequest, (), SwapResponse, ()>;
 
 /// Room for every process of a run plus a few overlapping agents during swaps and tools.
@@ -138,6 +137,35 @@ impl Topic for Telemetry {
     const MAX_SUBSCRIBERS: usize = 2 + LINK_PORTS;
 }
 
+/// The guard's requests to the solver, at most one a step. Publish–subscribe, not
+/// request–response, so that the tunnel between hosts can carry it (iceoryx2 0.10's link
+/// carries publish–subscribe and events only) and the solver can run apart from the guard. A
+/// stale request may be dropped: the guard waits only for the answer to its present one.
+pub struct SolveRequest;
+impl Topic for SolveRequest {
+    type Header = SolveRequestHeader;
+    const NAME: &'static str = "solve/request";
+    const BUFFER: usize = 2;
+    const HISTORY: usize = 0;
+    const SAFE_OVERFLOW: bool = true;
+    /// The guard and a replacement taking over from it.
+    const MAX_PUBLISHERS: usize = 2 + LINK_PORTS;
+    const MAX_SUBSCRIBERS: usize = 2 + LINK_PORTS;
+}
+
+/// The solver's answers; each names the request it answers by that request's send stamp
+/// (`trace.solver_sent_ns`), so the guard never takes a late answer to an earlier request.
+pub struct SolveResponse;
+impl Topic for SolveResponse {
+    type Header = SolveResponseHeader;
+    const NAME: &'static str = "solve/response";
+    const BUFFER: usize = 2;
+    const HISTORY: usize = 0;
+    const SAFE_OVERFLOW: bool = true;
+    const MAX_PUBLISHERS: usize = 2 + LINK_PORTS;
+    const MAX_SUBSCRIBERS: usize = 2 + LINK_PORTS;
+}
+
 /// Access to the [`Meta`] every header starts with.
 pub trait HasMeta {
     fn meta_mut(&mut self) -> &mut Meta;
@@ -214,23 +242,6 @@ pub fn open_lifecycle(node: &Node<Ipc>, run: RunId) -> Result<LifecycleFactory, 
         .subscriber_max_buffer_size(32)
         .max_publishers(MAX_NODES)
         .max_subscribers(4 + LINK_PORTS)
-        .max_nodes(MAX_NODES)
-        .open_or_create()
-        .map_err(context(format!("opening service {name}")))
-}
-
-/// The solver's request–response service; one request in flight per client plus one being
-/// abandoned at a deadline.
-pub fn open_solve(node: &Node<Ipc>, run: RunId) -> Result<SolveFactory, Error> {
-    let name = run.service_name("solve")?;
-    node.service_builder(&name)
-        .request_response::<[f64], [f64]>()
-        .request_user_header::<SolveRequestHeader>()
-        .response_user_header::<SolveResponseHeader>()
-        .max_active_requests_per_client(4)
-        .max_response_buffer_size(2)
-        .max_servers(2)
-        .max_clients(2)
         .max_nodes(MAX_NODES)
         .open_or_create()
         .map_err(context(format!("opening service {name}")))

@@ -129,8 +129,8 @@ pub struct RunArgs {
     /// Loop over the period (SoE carried on) so that --steps may exceed it: the soak test.
     #[arg(long)]
     repeat: bool,
-    /// Several hosts on one machine: run ROLES (agent, guard, solver; e.g. `agent,solver` is
-    /// refused, the solver sits beside the guard) on a second host, a network namespace with its
+    /// Several hosts on one machine: run ROLES (any of agent, guard, solver; e.g. `agent,solver`)
+    /// on a second host, a network namespace with its
     /// own iceoryx2 domain joined to this one by a veth pair, the run's services carried by
     /// iceoryx2's link tunnel over Zenoh. Needs root and `ip`; everything made is removed at the end.
     #[arg(long, value_name = "ROLES", value_parser = |s: &str| sa2co_link::Remote::parse(s))]

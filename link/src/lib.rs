@@ -4,8 +4,9 @@
 //!
 //! - **What crosses**: only the run's services that [`allowed`] names (an allow-list of exact
 //!   service names under `sa2co/<run>/`); the command service only when the guard is placed on
-//!   the other host. Request–response services (the solver's `solve`, `swap`) are not carried by
-//!   the 0.10 tunnel at all, so the solver always runs beside the guard.
+//!   the other host; the solver's requests and answers (a publish–subscribe pair, since the 0.10
+//!   tunnel carries no request–response) only when the solver is apart from the guard. `swap`
+//!   (request–response, the launcher's) never crosses.
 //! - **Who may speak**: every peer authenticates with Zenoh's user and password (the dictionary
 //!   file both sides share); a handshake that fails it is refused by Zenoh and counted here
 //!   ([`refusals`]), from Zenoh's own report of the failure.
@@ -54,8 +55,7 @@ pub struct Remote {
 }
 
 impl Remote {
-    /// `agent,solver`: the roles placed on the other host. The solver answers the guard over
-    /// request–response, which the 0.10 tunnel does not carry: it must sit beside the guard.
+    /// `agent,solver`: the roles placed on the other host.
     pub fn parse(s: &str) -> Result<Self, String> {
         let mut r = Remote::default();
         for item in s.split(',').map(str::trim).filter(|x| !x.is_empty()) {
@@ -69,12 +69,6 @@ impl Remote {
         }
         if r == Remote::default() {
             return Err("name at least one role (agent, guard, solver)".into());
-        }
-        if r.solver != r.guard {
-            return Err(format!(
-                "the solver must run on the guard's host: the guard asks it by request-response (sa2co/<run>/solve), which iceoryx2 0.10's tunnel does not carry; place {} as well",
-                if r.solver { "the guard" } else { "the solver" }
-            ));
         }
         Ok(r)
     }
@@ -94,8 +88,8 @@ impl Remote {
 }
 
 /// The run's services the tunnel carries for a placement, as leaves under `sa2co/<run>/`.
-/// Telemetry (simulator → launcher) and the request–response services stay on the
-/// simulator's host; the command service crosses only when the guard was placed remote.
+/// Telemetry (simulator → launcher) and the launcher's swap service stay on the simulator's
+/// host; the solver's requests cross only when it is apart from the guard; the command service crosses only when the guard was placed remote.
 pub fn allowed(remote: Remote) -> Vec<String> {
     let mut leaves = vec!["lifecycle".to_string()];
     if remote.agent || remote.guard {
@@ -116,6 +110,14 @@ pub fn allowed(remote: Remote) -> Vec<String> {
             leaves.push("wake/agent".into());
         }
     }
+    if remote.solver != remote.guard {
+        leaves.push(topic::SolveRequest::NAME.into());
+        leaves.push(topic::SolveResponse::NAME.into());
+        leaves.push("wake/solver".into());
+        leaves.push("wake/guard".into());
+    }
+    leaves.sort();
+    leaves.dedup();
     leaves
 }
 
@@ -477,7 +479,8 @@ fn hold(node: &Node<Ipc>, run: RunId) -> Result<Held> {
         Box::new(service::open_topic::<topic::Transition>(node, run).map_err(e)?),
         Box::new(service::open_topic::<topic::Telemetry>(node, run).map_err(e)?),
         Box::new(service::open_lifecycle(node, run).map_err(e)?),
-        Box::new(service::open_solve(node, run).map_err(e)?),
+        Box::new(service::open_topic::<topic::SolveRequest>(node, run).map_err(e)?),
+        Box::new(service::open_topic::<topic::SolveResponse>(node, run).map_err(e)?),
     ];
     let wakes = [Role::Sim, Role::Agent, Role::Guard, Role::Solver].into_iter().map(|r| service::open_wake(node, run, r).map_err(e)).collect::<Result<Vec<_>>>()?;
     Ok(Held { _topics: topics, wakes })
@@ -694,7 +697,10 @@ mod tests {
 
     #[test]
     fn placements_and_what_crosses() {
-        assert!(Remote::parse("solver").unwrap_err().contains("request-response"));
+        let s = Remote::parse("agent,solver").unwrap();
+        let al = allowed(s);
+        assert!(al.contains(&"solve/request".to_string()) && al.contains(&"solve/response".to_string()) && al.contains(&"wake/solver".to_string()), "{al:?}");
+        assert!(!allowed(Remote::parse("guard,solver").unwrap()).iter().any(|x| x.starts_with("solve/")), "solver beside the guard: its requests stay on their host");
         assert!(Remote::parse("sim").unwrap_err().contains("grid"));
         assert!(Remote::parse("gpu").is_err());
         let a = Remote::parse("agent").unwrap();
@@ -705,9 +711,9 @@ mod tests {
         assert!(allowed(g).contains(&"command".to_string()));
         let all = Remote::parse("agent,guard,solver").unwrap();
         assert!(!allowed(all).contains(&"proposal".to_string()), "agent and guard together: proposals stay on their host");
-        for r in [a, g, all] {
+        for r in [a, g, all, s] {
             let al = allowed(r);
-            assert!(!al.iter().any(|x| x == "telemetry" || x == "solve" || x == "swap"), "{al:?}");
+            assert!(!al.iter().any(|x| x == "telemetry" || x == "swap"), "{al:?}");
         }
     }
 }

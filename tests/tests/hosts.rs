@@ -116,6 +116,17 @@ fn two_hosts_in_lockstep_give_the_one_host_trajectory() {
     let f = run_hosts(&["--days", "1", "--agent", "rule", "--guard", "exact", "--netns-demo", "guard,solver"]);
     assert_same(&f.trace, &reference[..24]);
     assert_two_hosts(&f, &["guard", "solver"]);
+    // The agent and the solver on the second host, the guard here: the guard's requests cross and
+    // the answers come back. Random proposals over 20 days fall back a few times.
+    let reference = in_process("random:7", 480, None);
+    let fallbacks = reference.iter().filter(|s| s.source == "optimiser").count() as u64;
+    assert!(fallbacks > 0, "no step fell back: the solver across the link was not exercised");
+    let f = run_hosts(&["--days", "20", "--agent", "random:7", "--guard", "exact", "--netns-demo", "agent,solver"]);
+    assert_same(&f.trace, &reference);
+    assert_two_hosts(&f, &["agent", "solver"]);
+    let t = &f.summary["tunnel"];
+    assert_eq!(t["to_remote_by_service"]["solve/request"]["messages"], fallbacks, "one request a fallback: {t}");
+    assert_eq!(t["from_remote_by_service"]["solve/response"]["messages"], fallbacks, "one answer a request: {t}");
 }
 
 #[test]

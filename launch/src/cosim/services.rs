@@ -29,7 +29,8 @@ pub struct Held {
     pub guard_wake: service::EventFactory,
     _solver_wake: service::EventFactory,
     pub lifecycle: service::LifecycleFactory,
-    _solve: service::SolveFactory,
+    _solve_request: service::TopicFactory<SolveRequestHeader>,
+    _solve_response: service::TopicFactory<SolveResponseHeader>,
     pub swap: service::SwapFactory,
 }
 
@@ -55,7 +56,8 @@ impl Held {
             guard_wake: service::open_wake(node, run, Role::Guard)?,
             _solver_wake: service::open_wake(node, run, Role::Solver)?,
             lifecycle: service::open_lifecycle(node, run)?,
-            _solve: service::open_solve(node, run)?,
+            _solve_request: open_topic::<topic::SolveRequest>(node, run)?,
+            _solve_response: open_topic::<topic::SolveResponse>(node, run)?,
             swap: service::open_swap(node, run)?,
         })
     }

@@ -1,6 +1,6 @@
 //! `sa2co-solver`: the optimisation process of a co-simulated run (started by `sa2co run`).
 //!
-//! Stateless request–response: each request carries one hour (base injections, ESS bounds,
+//! Stateless: each request (a publish–subscribe pair, so a tunnel can carry it) carries one hour (base injections, ESS bounds,
 //! prices), the answer is [`SafeDispatch::solve`]'s command with its status. The guard
 //! checks the answer again with its own exact power flow before anything is executed.
 
@@ -9,7 +9,7 @@ use sa2co_ipc::args::SolverArgs;
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, Role};
 use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown};
-use sa2co_ipc::{now_ns, LifeKind, Meta, SolveStatus, Trace};
+use sa2co_ipc::{now_ns, topic, LifeKind, Meta, SolveStatus, Trace};
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::Scenario;
 use sa2co_solver::{HourInput, Objective, SafeDispatch, Status};
@@ -29,8 +29,10 @@ fn main() -> Result<()> {
     let buses: Vec<usize> = sc.ess.iter().map(|e| e.bus).collect();
     let mut sd = SafeDispatch::new(&sc.network, &buses, sc.limits.vmin_pu, sc.limits.vmax_pu)?;
     let node = service::node(Role::Solver, a.run)?;
-    let solve = service::open_solve(&node, a.run)?;
-    let server = solve.server_builder().initial_max_slice_len(sc.ess.len()).create().map_err(service::context("creating the solver server"))?;
+    let requests = service::open_topic::<topic::SolveRequest>(&node, a.run)?;
+    let request_sub = requests.subscriber_builder().create().map_err(service::context("subscribing to solver requests"))?;
+    let answers = service::open_topic::<topic::SolveResponse>(&node, a.run)?;
+    let answer_pub = service::publisher::<topic::SolveResponse>(&answers, sc.ess.len())?;
     let inbox = Inbox::new(&service::open_wake(&node, a.run, Role::Solver)?, a.spin)?;
     let guard = Doorbell::new(&service::open_wake(&node, a.run, Role::Guard)?, a.spin)?;
     let life = service::open_lifecycle(&node, a.run)?;
@@ -38,7 +40,7 @@ fn main() -> Result<()> {
     let ready = Lifecycle::new(a.run.0, 0, LifeKind::Ready, Role::Solver, 0);
     life_pub.send_copy(ready).map_err(service::context("announcing readiness"))?;
 
-    while let Some(req) = inbox.until(None, &stop, || server.receive().map_err(service::context("receiving a request")))? {
+    while let Some(req) = inbox.until(None, &stop, || request_sub.receive().map_err(service::context("receiving a request")))? {
         let recv = now_ns();
         let h = *req.user_header();
         if !h.meta.is_for(a.run.0) {
@@ -67,8 +69,7 @@ fn main() -> Result<()> {
             }
         };
         let trace = Trace { solver_sent_ns: h.meta.sent_ns, solver_recv_ns: recv, ..h.trace };
-        let mut resp = req.loan_slice_uninit(p.len()).map_err(service::context("loaning a response"))?.write_from_fn(|k| p[k]);
-        *resp.user_header_mut() = SolveResponseHeader {
+        let header = SolveResponseHeader {
             meta: Meta::new(a.run.0, h.meta.step),
             status: status.code(),
             _reserved: 0,
@@ -76,11 +77,9 @@ fn main() -> Result<()> {
             solve_ns: started.elapsed().as_nanos() as u64,
             trace,
         };
-        // Stamped last, as every message is: the guard's trace takes this as the reply time.
-        resp.user_header_mut().meta.sent_ns = now_ns();
-        // A guard that gave up at its deadline has dropped the request; that is not an error here.
-        if let Err(e) = resp.send() {
-            eprintln!("sa2co-solver: step {}: the answer was not delivered: {e:?}", h.meta.step);
+        // `send` stamps the send time last, as every message is: the guard's trace takes it as the reply time.
+        if let Err(e) = service::send(&answer_pub, header, &[&p]) {
+            eprintln!("sa2co-solver: step {}: the answer was not sent: {e}", h.meta.step);
         }
         guard.ring()?;
     }
