@@ -429,12 +429,17 @@ pub fn zenoh_config(o: &Options) -> Result<zenoh::Config> {
     // Reconnect quickly when the link comes back, and keep trying (the run's deadlines cover the gap).
     set(&mut c, "connect/retry", r#"{"period_init_ms": 20, "period_max_ms": 500, "period_increase_factor": 2.0}"#)?;
     set(&mut c, "connect/exit_on_failure", "false")?;
+    // Zenoh's low-latency transport writes each frame from the sending thread instead of handing
+    // it to a transmit task: one wake-up fewer a crossing (lockstep end to end, agent remote, p50:
+    // median of six runs 232 → 199 µs, README "Several hosts"). It needs QoS off on both ends.
+    set(&mut c, "transport/unicast/lowlatency", "true")?;
+    set(&mut c, "transport/unicast/qos/enabled", "false")?;
     set(&mut c, "listen/exit_on_failure", "true")?;
     // `SA2CO_ZENOH='KEY=JSON5;KEY=JSON5'`: Zenoh settings over these (e.g. TLS between real
-    // hosts, or `transport/unicast/lowlatency=false`), applied to every session sa2co opens.
+    // hosts, or `transport/unicast/lowlatency=false;transport/unicast/qos/enabled=true`), applied to every session sa2co opens.
     if let Ok(extra) = std::env::var("SA2CO_ZENOH") {
         for item in extra.split(';').map(str::trim).filter(|x| !x.is_empty()) {
-            let (key, value) = item.split_once('=').ok_or_else(|| anyhow!("SA2CO_ZENOH: '{item}': expected KEY=JSON5, e.g. transport/unicast/lowlatency=true"))?;
+            let (key, value) = item.split_once('=').ok_or_else(|| anyhow!("SA2CO_ZENOH: '{item}': expected KEY=JSON5, e.g. transport/unicast/lowlatency=false"))?;
             set(&mut c, key.trim(), value.trim()).context("SA2CO_ZENOH")?;
         }
     }
