@@ -211,6 +211,13 @@ mod tests {
         Assessor::load(Some(&sa2co_sim::data_dir().join("../models/ieee33-sa2co/security")), sc).unwrap()
     }
 
+    /// A frozen network known to pass some unsafe full-charge hours (the paper-settings model's,
+    /// kept in results/): the shipped one passes none of them, so it cannot show what the
+    /// verification catches.
+    fn fallible_network(sc: &Scenario) -> Assessor {
+        Assessor::load(Some(&sa2co_sim::data_dir().join("../results/ieee33/paper-settings/sa2co-s0/security")), sc).unwrap()
+    }
+
     struct Fixed(std::result::Result<Vec<f64>, Reason>);
     impl Optimiser for Fixed {
         fn solve(&mut self, _: &SolveInput) -> std::result::Result<Vec<f64>, Reason> {
@@ -315,8 +322,8 @@ mod tests {
         assert!(unsafe_seen > 0, "the draws include unsafe proposals");
     }
 
-    /// Every ESS charging at full power each hour of the test period, judged by the shipped
-    /// security network. Independently of the guard, the network's verdict and the exact power
+    /// Every ESS charging at full power each hour of the test period, judged by a fallible
+    /// security network ([`fallible_network`]). Independently of the guard, the network's verdict and the exact power
     /// flow are computed for each hour's proposal on the guard's own trajectory. The verified
     /// guard must execute nothing unsafe and count as caught exactly the hours the network passes
     /// and the power flow refuses (and as false positives those it flags and the power flow
@@ -325,10 +332,10 @@ mod tests {
     fn verification_catches_what_the_network_lets_through() {
         let sc = scenario();
         let mut opt = LocalSolver::new(&sc).unwrap();
-        let mut net = shipped_network(&sc);
+        let mut net = fallible_network(&sc);
         let hours = Replica::new(&sc, PeriodName::Test).unwrap().env().hours();
         for mode in [Mode::Verified, Mode::Paper] {
-            let mut g = Guard::new(&sc, PeriodName::Test, shipped_network(&sc), mode).unwrap();
+            let mut g = Guard::new(&sc, PeriodName::Test, fallible_network(&sc), mode).unwrap();
             let (mut fns, mut fps, mut exact_unsafe, mut executed_unsafe) = (0, 0, 0, 0);
             for _ in 0..hours {
                 let full: Vec<f64> = g.replica().env().bounds().iter().map(|b| b.1).collect();

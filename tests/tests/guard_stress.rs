@@ -35,7 +35,8 @@ fn the_default_guard_executes_nothing_unsafe_for_any_stress_policy() {
 #[test]
 fn the_papers_guard_executes_exactly_the_false_negatives_guard_eval_predicts() {
     let security = shipped_security();
-    for policy in ["max-charge", "extremes:1"] {
+    let mut executed = 0;
+    for policy in ["max-charge", "max-discharge", "extremes:1"] {
         let f = run(&["--agent", policy, "--guard", &security, "--guard-mode", "paper"]);
         assert_eq!(f.summary["guard_mode"], "paper");
         let unsafe_hours = replay(&f.trace, false);
@@ -48,6 +49,7 @@ fn the_papers_guard_executes_exactly_the_false_negatives_guard_eval_predicts() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         assert_eq!(r["agent_false_negatives"], unsafe_hours, "{policy}: {r}");
-        assert!(unsafe_hours > 0, "{policy}: the network lets some unsafe proposals through");
+        executed += unsafe_hours;
     }
+    assert!(executed > 0, "the network lets some unsafe proposals through, or the equalities above could not fail");
 }
