@@ -1,5 +1,6 @@
 //! sa2co-agent: what proposes ESS powers. SAC with prioritised replay ([`sac`], [`replay`]).
 
+mod hand;
 pub mod policy;
 #[cfg(feature = "process")]
 pub mod process;

@@ -6,6 +6,7 @@
 //! stored in checkpoints); actions live in [−1, 1]^K and are mapped onto ESS powers by
 //! [`crate::action_to_power`].
 
+use crate::hand::{Hand, Inputs};
 use crate::replay::{Batch, PrioritizedReplay};
 use sa2co_nn::mlp::Mlp;
 use sa2co_nn::optim::AdamW;
@@ -126,8 +127,8 @@ impl ObsNorm {
     }
 }
 
-const LOG_STD_MIN: f64 = -5.0;
-const LOG_STD_MAX: f64 = 2.0;
+const LOG_STD_MIN: f64 = crate::hand::LOG_STD_MIN as f64;
+const LOG_STD_MAX: f64 = crate::hand::LOG_STD_MAX as f64;
 
 fn mlp(p: nn::Path, input: i64, hidden: i64, output: i64) -> nn::Sequential {
     nn::seq()
@@ -166,6 +167,8 @@ pub struct Sac {
     critic_opt: AdamW,
     alpha_opt: AdamW,
     target_entropy: f64,
+    /// The hand-written update ([`crate::hand`]), on the CPU; `None`: autograd's.
+    hand: Option<Hand>,
     pub norm: ObsNorm,
     pub updates: u64,
 }
@@ -188,7 +191,7 @@ impl Sac {
         let actor_opt = AdamW::new(&actor_vs, cfg.lr_actor, cfg.weight_decay);
         let critic_opt = AdamW::new(&critic_vs, cfg.lr_critic, cfg.weight_decay);
         let alpha_opt = AdamW::new(&alpha_vs, cfg.lr_actor, 0.0);
-        Ok(Sac {
+        let mut sac = Sac {
             cfg,
             obs_dim,
             act_dim,
@@ -207,9 +210,38 @@ impl Sac {
             critic_opt,
             alpha_opt,
             target_entropy: -(act_dim as f64),
+            hand: None,
             norm: ObsNorm::new(obs_dim, cfg.relative_prices),
             updates: 0,
-        })
+        };
+        // SA2CO_SAC_AUTOGRAD=1: the reference update on the CPU too (to compare runs).
+        sac.set_autograd(device != Device::Cpu || std::env::var_os("SA2CO_SAC_AUTOGRAD").is_some_and(|v| v == "1"));
+        Ok(sac)
+    }
+
+    /// Chooses libtorch's autograd for the update (any device; the reference) or, on the CPU,
+    /// the hand-written one ([`crate::hand`]), the default there.
+    pub fn set_autograd(&mut self, on: bool) {
+        let trainable = |vs: &nn::VarStore| vs.trainable_variables();
+        if on || self.device != Device::Cpu {
+            if self.hand.take().is_some() {
+                // What the hand-written backward left: autograd accumulates onto it.
+                for mut p in [&self.critic_vs, &self.actor_vs, &self.alpha_vs].into_iter().flat_map(trainable) {
+                    p.zero_grad();
+                }
+            }
+            return;
+        }
+        if self.hand.is_none() {
+            // The hand-written backward writes into the gradients; a backward pass of zero makes
+            // them (zeros, contiguous, libtorch's own) once.
+            for p in [&self.critic_vs, &self.actor_vs, &self.alpha_vs].into_iter().flat_map(trainable) {
+                if !p.grad().defined() {
+                    (p.sum(Kind::Float) * 0.0).backward();
+                }
+            }
+            self.hand = Some(Hand::new(&self.actor_vs.variables(), &self.critic_vs.variables(), &self.target_vs.variables(), &self.log_alpha));
+        }
     }
 
     /// Squashed Gaussian draw: (action in [−1, 1], log-probability with the tanh correction).
@@ -257,7 +289,41 @@ impl Sac {
     /// already normalised), on the reward r − λ·c (λ = `penalty`, 0 but for CSAC). Returns the
     /// per-item TD errors for the new priorities.
     pub fn update(&mut self, b: &Batch, penalty: f64) -> (UpdateStats, Vec<f32>) {
-        let n = b.rew.len() as i64;
+        let alpha = self.log_alpha.exp().detach();
+        let (critic_loss, td) = self.critic_grads(b, penalty, &alpha);
+        let hand = self.hand.is_some();
+        let step = |opt: &mut AdamW| if hand { opt.step_keep_grads() } else { opt.step() };
+        step(&mut self.critic_opt);
+        let (actor_loss, entropy) = self.actor_grads(b, &alpha);
+        step(&mut self.actor_opt);
+        step(&mut self.alpha_opt);
+        match &mut self.hand {
+            Some(h) => h.polyak(self.cfg.tau as f32),
+            None => tch::no_grad(|| {
+                let src = self.critic_vs.variables();
+                for (name, mut dst) in self.target_vs.variables() {
+                    let _ = dst.lerp_(&src[&name], self.cfg.tau);
+                }
+            }),
+        }
+        self.updates += 1;
+        (UpdateStats { critic_loss, actor_loss, alpha: alpha.double_value(&[0]), entropy }, td)
+    }
+
+    /// The critics' gradients (left in their `grad()`): the loss ½·(mean(w·(Q1 − y)²) +
+    /// mean(w·(Q2 − y)²)), y = r + γ·(1 − done)·(min(Q1′, Q2′)(s′, a′) − α·log π(a′|s′)), a′ ~ π(s′).
+    /// Returns the loss and the TD errors Q1 − y.
+    fn critic_grads(&mut self, b: &Batch, penalty: f64, alpha: &Tensor) -> (f64, Vec<f32>) {
+        let n = b.rew.len();
+        if let Some(h) = &mut self.hand {
+            let scale = self.cfg.reward_scale as f32;
+            // As the tensor ops below round: (r − λ·c)·scale in f32.
+            let rew: Vec<f32> = if penalty == 0.0 { b.rew.clone() } else { b.rew.iter().zip(&b.cost).map(|(&r, &c)| r - penalty as f32 * c).collect() };
+            let rew: Vec<f32> = if scale == 1.0 { rew } else { rew.iter().map(|r| r * scale).collect() };
+            let inputs = Inputs { obs: &b.obs, act: &b.act, next: &b.next_obs, rew: &rew, done: &b.done, w: &b.weight };
+            return h.critic_grads(&inputs, self.cfg.gamma as f32, alpha.double_value(&[0]) as f32);
+        }
+        let n = n as i64;
         let dev = self.device;
         let t = |v: &[f32], cols: usize| Tensor::from_slice(v).to_device(dev).view([n, cols as i64]);
         let obs = t(&b.obs, self.obs_dim);
@@ -267,49 +333,48 @@ impl Sac {
         let rew = if self.cfg.reward_scale == 1.0 { rew } else { rew * self.cfg.reward_scale };
         let done = t(&b.done, 1);
         let w = t(&b.weight, 1);
-        let alpha = self.log_alpha.exp().detach();
-
         let target = tch::no_grad(|| {
             let (a2, logp2) = self.sample(&next);
             let x2 = Tensor::cat(&[&next, &a2], -1);
-            let qt = self.q1_t.forward(&x2).min_other(&self.q2_t.forward(&x2)) - &alpha * logp2;
+            let qt = self.q1_t.forward(&x2).min_other(&self.q2_t.forward(&x2)) - alpha * logp2;
             &rew + self.cfg.gamma * (1.0 - &done) * qt
         });
         let x = Tensor::cat(&[&obs, &act], -1);
         let q1 = self.q1.forward(&x);
         let q2 = self.q2.forward(&x);
         let td = (&q1 - &target).detach();
-        let critic_loss = 0.5 * ((&w * (&q1 - &target).square()).mean(Kind::Float) + (&w * (&q2 - &target).square()).mean(Kind::Float));
-        self.critic_opt.backward_step(&critic_loss);
+        let critic_loss: Tensor = 0.5 * ((&w * (&q1 - &target).square()).mean(Kind::Float) + (&w * (&q2 - &target).square()).mean(Kind::Float));
+        critic_loss.backward();
+        let td: Vec<f32> = Vec::<f32>::try_from(td.view([-1]).to_device(Device::Cpu)).expect("flat TD errors");
+        (critic_loss.double_value(&[]), td)
+    }
 
+    /// The actor's and the temperature's gradients: mean(w·(α·log π − min(Q1, Q2)(s, a_π))),
+    /// a_π ~ π(s), through the critics as they are (their weights get none), and
+    /// −mean(log α·(log π + target entropy)) with log π held. Returns the actor's loss and the
+    /// entropy estimate −mean(log π).
+    fn actor_grads(&mut self, b: &Batch, alpha: &Tensor) -> (f64, f64) {
+        if let Some(h) = &mut self.hand {
+            let inputs = Inputs { obs: &b.obs, act: &b.act, next: &b.next_obs, rew: &b.rew, done: &b.done, w: &b.weight };
+            return h.actor_grads(&inputs, alpha.double_value(&[0]) as f32, self.target_entropy as f32);
+        }
+        let n = b.rew.len() as i64;
+        let dev = self.device;
+        let t = |v: &[f32], cols: usize| Tensor::from_slice(v).to_device(dev).view([n, cols as i64]);
+        let obs = t(&b.obs, self.obs_dim);
+        let w = t(&b.weight, 1);
         // The actor's loss flows through the critics; their weight gradients would be thrown
         // away (the next critic step zeroes them), so they are not computed at all.
         self.critic_vs.freeze();
         let (a_pi, logp) = self.sample(&obs);
         let x_pi = Tensor::cat(&[&obs, &a_pi], -1);
         let q_pi = self.q1.forward(&x_pi).min_other(&self.q2.forward(&x_pi));
-        let actor_loss = (&w * (&alpha * &logp - q_pi)).mean(Kind::Float);
-        self.actor_opt.backward_step(&actor_loss);
+        let actor_loss: Tensor = (&w * (alpha * &logp - q_pi)).mean(Kind::Float);
+        actor_loss.backward();
         self.critic_vs.unfreeze();
-
         let alpha_loss = -(&self.log_alpha * (logp.detach() + self.target_entropy)).mean(Kind::Float);
-        self.alpha_opt.backward_step(&alpha_loss);
-
-        tch::no_grad(|| {
-            let src = self.critic_vs.variables();
-            for (name, mut dst) in self.target_vs.variables() {
-                let _ = dst.lerp_(&src[&name], self.cfg.tau);
-            }
-        });
-        self.updates += 1;
-        let stats = UpdateStats {
-            critic_loss: critic_loss.double_value(&[]),
-            actor_loss: actor_loss.double_value(&[]),
-            alpha: alpha.double_value(&[0]),
-            entropy: -logp.mean(Kind::Float).double_value(&[]),
-        };
-        let td: Vec<f32> = Vec::<f32>::try_from(td.view([-1]).to_device(Device::Cpu)).expect("flat TD errors");
-        (stats, td)
+        alpha_loss.backward();
+        (actor_loss.double_value(&[]), -logp.mean(Kind::Float).double_value(&[]))
     }
 
     /// Samples a prioritised batch of raw transitions, normalises it with the present
@@ -402,7 +467,184 @@ struct Checkpoint {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
     use sa2co_sim::scenario::PRICE_HORIZON;
+
+    /// libtorch's generator is global: the tests that seed it and draw from it take turns.
+    static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+    /// Two agents with the same weights: (autograd's update, the hand-written one).
+    fn pair(obs: usize, act: usize, cfg: SacConfig) -> (Sac, Sac) {
+        tch::manual_seed(7);
+        let mut a = Sac::new(obs, act, cfg, Device::Cpu).unwrap();
+        a.set_autograd(true);
+        tch::manual_seed(7);
+        let mut b = Sac::new(obs, act, cfg, Device::Cpu).unwrap();
+        b.set_autograd(false);
+        assert!(a.hand.is_none() && b.hand.is_some());
+        (a, b)
+    }
+
+    fn batch(n: usize, obs: usize, act: usize, seed: u64) -> Batch {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut v = |len: usize, lo: f32, hi: f32| -> Vec<f32> { (0..len).map(|_| rng.gen_range(lo..hi)).collect() };
+        let done = v(n, 0.0, 1.0).into_iter().map(|u| if u < 0.2 { 1.0 } else { 0.0 }).collect();
+        Batch {
+            idx: (0..n).collect(),
+            obs: v(n * obs, -2.0, 2.0),
+            act: v(n * act, -1.0, 1.0),
+            rew: v(n, -1.0, 0.5),
+            cost: v(n, 0.0, 1.0),
+            next_obs: v(n * obs, -2.0, 2.0),
+            done,
+            weight: v(n, 0.2, 1.0),
+        }
+    }
+
+    /// Every trainable tensor's gradient, by name.
+    fn grads(sac: &Sac) -> Vec<(String, Tensor)> {
+        let mut out: Vec<(String, Tensor)> = Vec::new();
+        for (prefix, vs) in [("critic", &sac.critic_vs), ("actor", &sac.actor_vs), ("alpha", &sac.alpha_vs)] {
+            out.extend(vs.variables().into_iter().map(|(k, t)| (format!("{prefix}/{k}"), t.grad().copy())));
+        }
+        out.sort_by(|x, y| x.0.cmp(&y.0));
+        out
+    }
+
+    /// Every tensor of the state an update changes, by name.
+    fn params(sac: &Sac) -> Vec<(String, Tensor)> {
+        let mut out: Vec<(String, Tensor)> = Vec::new();
+        for (prefix, vs) in [("critic", &sac.critic_vs), ("target", &sac.target_vs), ("actor", &sac.actor_vs), ("alpha", &sac.alpha_vs)] {
+            out.extend(vs.variables().into_iter().map(|(k, t)| (format!("{prefix}/{k}"), t.detach().copy())));
+        }
+        out.sort_by(|x, y| x.0.cmp(&y.0));
+        out
+    }
+
+    /// max |got − want| / max |want|, over tensors matched by name; `want` must not be all zero.
+    fn max_rel(want: &[(String, Tensor)], got: &[(String, Tensor)], only: &str) -> f64 {
+        let mut worst = 0.0f64;
+        for ((name, w), (name2, g)) in want.iter().zip(got) {
+            assert_eq!(name, name2);
+            if !name.starts_with(only) {
+                continue;
+            }
+            let scale = w.abs().max().double_value(&[]);
+            assert!(scale > 0.0, "{name}: the reference gradient is zero everywhere, nothing is tested");
+            let d = (g - w).abs().max().double_value(&[]) / scale;
+            assert!(d.is_finite(), "{name}: {d}");
+            worst = worst.max(d);
+            assert!(d <= 1e-4, "{name}: hand-written vs autograd differ by {d:e} of the gradient's scale {scale:e}");
+        }
+        worst
+    }
+
+    fn close(x: f64, y: f64, tol: f64, what: &str) {
+        assert!((x - y).abs() <= tol * (1.0 + y.abs()), "{what}: hand-written {x} vs autograd {y}");
+    }
+
+    /// Spreads the actor's log σ outputs over [−9, 5], so that clamp holds some at −5 or 2 (no
+    /// gradient there) and lets the others through.
+    fn spread_log_std(sac: &Sac) {
+        let k = sac.act_dim as i64;
+        let vars = sac.actor_vs.variables();
+        tch::no_grad(|| {
+            let _ = vars["actor.l3.weight"].narrow(0, k, k).g_mul_scalar_(60.0);
+            let _ = vars["actor.l3.bias"].narrow(0, k, k).fill_(-2.0);
+        });
+    }
+
+    /// The hand-written gradients of every parameter (critics, actor, log α) against autograd's
+    /// on the same batch, weights and ε: at the deployed sizes, and at small odd ones with a
+    /// penalty, a reward scale, log σ clamped in places, and the two critics equal (every
+    /// min(Q1, Q2) a tie, whose gradient libtorch splits in half).
+    #[test]
+    fn hand_written_gradients_match_autograd() {
+        let _g = TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
+        let cases = [(80, 4, SacConfig::default(), 64, 0.0, false), (7, 3, SacConfig { hidden: 24, reward_scale: 5.0, alpha_init: 0.3, ..SacConfig::default() }, 9, 0.3, true)];
+        for (obs, act, cfg, n, penalty, ties) in cases {
+            let (mut a, mut b) = pair(obs, act, cfg);
+            for s in [&a, &b] {
+                spread_log_std(s);
+                if ties {
+                    let v = s.critic_vs.variables();
+                    tch::no_grad(|| {
+                        for (k, mut t) in v.iter().filter(|(k, _)| k.starts_with("q2.")).map(|(k, t)| (k.clone(), t.shallow_clone())) {
+                            t.copy_(&v[&k.replacen("q2.", "q1.", 1)]);
+                        }
+                    });
+                }
+            }
+            let bt = batch(n, obs, act, 3);
+            let ls = tch::no_grad(|| a.actor.forward(&Tensor::from_slice(&bt.obs).view([n as i64, obs as i64])).narrow(1, act as i64, act as i64));
+            let held = ls.lt(LOG_STD_MIN).logical_or(&ls.gt(LOG_STD_MAX)).sum(Kind::Int64).int64_value(&[]);
+            assert!(held > 0 && held < (n * act) as i64, "{held} of {} log σ clamped", n * act);
+
+            let (alpha_a, alpha_b) = (a.log_alpha.exp().detach(), b.log_alpha.exp().detach());
+            tch::manual_seed(11);
+            let (loss_a, td_a) = a.critic_grads(&bt, penalty, &alpha_a);
+            tch::manual_seed(11);
+            let (loss_b, td_b) = b.critic_grads(&bt, penalty, &alpha_b);
+            let worst = max_rel(&grads(&a), &grads(&b), "critic/");
+            eprintln!("obs {obs} act {act} batch {n}: critics' gradients within {worst:e} of their scale");
+            close(loss_b, loss_a, 1e-5, "critic loss");
+            for (x, y) in td_b.iter().zip(&td_a) {
+                close(f64::from(*x), f64::from(*y), 1e-5, "TD error");
+            }
+
+            a.critic_opt.step();
+            b.critic_opt.step_keep_grads();
+            b.critic_vs.copy(&a.critic_vs).unwrap();
+            tch::manual_seed(12);
+            let (actor_a, ent_a) = a.actor_grads(&bt, &alpha_a);
+            tch::manual_seed(12);
+            let (actor_b, ent_b) = b.actor_grads(&bt, &alpha_b);
+            let (ga, gb) = (grads(&a), grads(&b));
+            let worst = max_rel(&ga, &gb, "actor/").max(max_rel(&ga, &gb, "alpha/"));
+            eprintln!("obs {obs} act {act} batch {n}: actor's and log α's gradients within {worst:e} of their scale");
+            close(actor_b, actor_a, 1e-5, "actor loss");
+            close(ent_b, ent_a, 1e-5, "entropy");
+        }
+    }
+
+    /// Several whole updates from the same state and seed (ε drawn in the same order, so the
+    /// same noise): every tensor the update changes, the statistics and the TD errors stay
+    /// within float tolerance of autograd's.
+    #[test]
+    fn hand_written_updates_track_autograd() {
+        let _g = TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
+        let (obs, act, n) = (80, 4, 64);
+        let (mut a, mut b) = pair(obs, act, SacConfig { reward_scale: 10.0, alpha_init: 0.1, ..SacConfig::default() });
+        let start = params(&a);
+        let batches: Vec<Batch> = (0..6).map(|k| batch(n, obs, act, 100 + k)).collect();
+        tch::manual_seed(21);
+        let ra: Vec<_> = batches.iter().map(|bt| a.update(bt, 0.2)).collect();
+        tch::manual_seed(21);
+        let rb: Vec<_> = batches.iter().map(|bt| b.update(bt, 0.2)).collect();
+        for (k, ((sa, ta), (sb, tb))) in ra.iter().zip(&rb).enumerate() {
+            let what = format!("update {k}");
+            close(sb.critic_loss, sa.critic_loss, 1e-4, &format!("{what}: critic loss"));
+            close(sb.actor_loss, sa.actor_loss, 1e-4, &format!("{what}: actor loss"));
+            close(sb.alpha, sa.alpha, 1e-6, &format!("{what}: α"));
+            close(sb.entropy, sa.entropy, 1e-4, &format!("{what}: entropy"));
+            for (x, y) in tb.iter().zip(ta) {
+                close(f64::from(*x), f64::from(*y), 1e-4, &format!("{what}: TD error"));
+            }
+        }
+        // What each tensor moved, compared in norm: Adam's step is about ±lr wherever a
+        // gradient is not tiny, so an element whose gradient is ~0 may step differently on a
+        // rounding; that is rare and small beside the whole tensor's move.
+        let mut worst = 0.0f64;
+        for (((name, p0), (_, pa)), (_, pb)) in start.iter().zip(params(&a)).zip(params(&b)) {
+            let (da, db) = (&pa - p0, &pb - p0);
+            let moved = da.norm().double_value(&[]);
+            assert!(moved > 0.0, "{name} did not move");
+            let d = (&db - &da).norm().double_value(&[]) / moved;
+            worst = worst.max(d);
+            assert!(d <= 1e-3, "{name}: the hand-written updates moved it {d:e} (relative) away from autograd's");
+        }
+        eprintln!("after {} updates every tensor's move is within {worst:e} (relative, in norm) of autograd's", batches.len());
+    }
 
     /// Relative prices: a window shifted by a constant looks the same to the networks, the other
     /// features are untouched, and the z-scores of a window sum to zero.

@@ -40,10 +40,26 @@ impl AdamW {
         AdamW { m: zeros(&params), v: zeros(&params), denom: params.iter().map(|_| None).collect(), params, step: 0, lr, wd }
     }
 
-    /// Back-propagates `loss` and takes one step. The step consumes the gradients: it leaves
-    /// them at zero for the next backward pass (so no separate zeroing pass is needed).
+    /// Back-propagates `loss` and takes one step ([`step`](Self::step)).
     pub fn backward_step(&mut self, loss: &Tensor) {
         loss.backward();
+        self.step();
+    }
+
+    /// One step on the gradients already there. It consumes them: it leaves them at zero for
+    /// the next backward pass (so no separate zeroing pass is needed).
+    pub fn step(&mut self) {
+        self.step_with(true);
+    }
+
+    /// One step that leaves the gradients as they are, for a caller that overwrites every one
+    /// before the next step (a hand-written backward): on the CPU that saves a write of each.
+    /// Off the CPU they are zeroed all the same.
+    pub fn step_keep_grads(&mut self) {
+        self.step_with(false);
+    }
+
+    fn step_with(&mut self, zero: bool) {
         self.step += 1;
         let bc1 = 1.0 - Self::B1.powi(self.step as i32);
         let bc2 = 1.0 - Self::B2.powi(self.step as i32);
@@ -51,7 +67,7 @@ impl AdamW {
         // p ← p + m / d, d = a·√ṽ + b: a = −bc1·√((1 − β2)/bc2)/lr, b = −bc1·ε/lr.
         let a = -bc1 * ((1.0 - Self::B2) / bc2).sqrt() / self.lr;
         let b = -bc1 * Self::EPS / self.lr;
-        let c = Step { b1c: (1.0 - Self::B1) as f32, b2: Self::B2 as f32, a: a as f32, b: b as f32, decay: (self.wd != 0.0).then_some((1.0 - self.lr * self.wd) as f32) };
+        let c = Step { b1c: (1.0 - Self::B1) as f32, b2: Self::B2 as f32, a: a as f32, b: b as f32, decay: (self.wd != 0.0).then_some((1.0 - self.lr * self.wd) as f32), zero };
         tch::no_grad(|| {
             for ((((_, p), m), v), d) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v).zip(&mut self.denom) {
                 let mut g = p.grad();
@@ -119,6 +135,8 @@ struct Step {
     a: f32,
     b: f32,
     decay: Option<f32>,
+    /// Whether the pass leaves the gradient at zero.
+    zero: bool,
 }
 
 /// The step over one parameter, with the widest SIMD this CPU has (the same result on each).
@@ -151,7 +169,7 @@ unsafe fn fused_avx2(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32],
 
 /// Element by element what the tensor path does: m.lerp_(g, 1 − β1) (libtorch's fma(w, g − m, m)
 /// for w < ½), ṽ ← fma(g, g, β2·ṽ) (addcmul_), d = a·√ṽ + b, p ← p·(1 − lr·wd), p ← p + m / d;
-/// then g ← 0.
+/// then g ← 0 if asked.
 #[inline(always)]
 fn fused_body(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], c: Step) {
     for (((p, g), m), v) in p.iter_mut().zip(g.iter_mut()).zip(m.iter_mut()).zip(v.iter_mut()) {
@@ -162,7 +180,9 @@ fn fused_body(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], c: Ste
             *p *= k;
         }
         *p += *m / d;
-        *g = 0.0;
+        if c.zero {
+            *g = 0.0;
+        }
     }
 }
 
@@ -210,7 +230,7 @@ mod tests {
             tensor_step(&mut p1, &mut g1, &mut m1, &mut v1, &mut d, (a, b, lrwd));
             let (mut p2, mut g2, mut m2, mut v2) =
                 (Vec::<f32>::try_from(&p).unwrap(), Vec::<f32>::try_from(&g).unwrap(), Vec::<f32>::try_from(&m).unwrap(), Vec::<f32>::try_from(&v).unwrap());
-            let c = Step { b1c: (1.0 - AdamW::B1) as f32, b2: AdamW::B2 as f32, a: a as f32, b: b as f32, decay: Some((1.0 - lrwd) as f32) };
+            let c = Step { b1c: (1.0 - AdamW::B1) as f32, b2: AdamW::B2 as f32, a: a as f32, b: b as f32, decay: Some((1.0 - lrwd) as f32), zero: true };
             fused(&mut p2, &mut g2, &mut m2, &mut v2, c);
             for (name, want, got) in [("p", &p1, &p2), ("m", &m1, &m2), ("v", &v1, &v2)] {
                 let want = Vec::<f32>::try_from(want).unwrap();

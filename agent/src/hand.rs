@@ -1,0 +1,459 @@
+//! SAC's update on the CPU with the backward pass written out: no autograd graph, the GEMMs
+//! through libtorch (MKL) into buffers made once per batch size, weight gradients written
+//! straight into the parameters' gradient tensors, and the element-wise work (ReLU masks, bias
+//! sums, the squashed Gaussian and its derivatives, the losses) as loops over f32 slices.
+//!
+//! An autograd update spent more than half its time outside the GEMMs, on ~300 dispatched ops,
+//! the graph's bookkeeping and their temporaries. [`crate::sac::Sac`] takes this path on the
+//! CPU; the autograd one (other devices) is the reference it is tested against. Every gradient
+//! is overwritten here, never accumulated, so the optimiser need not zero them.
+
+use std::collections::HashMap;
+use tch::{Device, Kind, Tensor};
+
+pub(crate) const LOG_STD_MIN: f32 = -5.0;
+pub(crate) const LOG_STD_MAX: f32 = 2.0;
+const HALF_LOG_2PI: f32 = 0.918_938_5; // ½ ln 2π, as libtorch rounds the f64 scalar to f32.
+
+/// A contiguous f32 CPU tensor of `len` elements as a slice.
+///
+/// SAFETY (callers): `t` is contiguous, f32, on the CPU, with `len` elements, and nothing else
+/// reads or writes its storage while the slice lives (libtorch calls are not made on it then).
+unsafe fn slice(t: &Tensor, len: usize) -> &[f32] {
+    std::slice::from_raw_parts(t.data_ptr() as *const f32, len)
+}
+
+/// As [`slice`], mutably. SAFETY: as there, and no other slice of the storage lives.
+#[allow(clippy::mut_from_ref)]
+unsafe fn slice_mut(t: &Tensor, len: usize) -> &mut [f32] {
+    std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, len)
+}
+
+fn host(t: &Tensor) -> bool {
+    t.defined() && t.device() == Device::Cpu && t.kind() == Kind::Float && t.is_contiguous()
+}
+
+/// A buffer made here (contiguous f32 CPU, never resized: every `out=` call into it has its
+/// shape), with its transpose as a view for the GEMMs.
+struct Mat {
+    t: Tensor,
+    tr: Tensor,
+    len: usize,
+}
+
+impl Mat {
+    fn new(rows: usize, cols: usize) -> Mat {
+        let t = Tensor::zeros([rows as i64, cols as i64], (Kind::Float, Device::Cpu));
+        Mat { tr: t.tr(), len: rows * cols, t }
+    }
+    fn s(&self) -> &[f32] {
+        // SAFETY: made contiguous f32 CPU of `len` elements in `new`; the borrow of self keeps
+        // libtorch calls off it (they take `&self.t`) while the slice lives.
+        unsafe { slice(&self.t, self.len) }
+    }
+    fn m(&mut self) -> &mut [f32] {
+        // SAFETY: as in `s`, borrowed mutably.
+        unsafe { slice_mut(&self.t, self.len) }
+    }
+}
+
+/// One linear layer of a var store: detached handles on its weight [out × in] and bias and on
+/// their gradients, sharing storage with the var store and the optimiser (which step in place).
+struct Lin {
+    w: Tensor,
+    wt: Tensor,
+    b: Tensor,
+    gw: Tensor,
+    gb: Tensor,
+    n_in: usize,
+    n_out: usize,
+}
+
+impl Lin {
+    fn new(vars: &HashMap<String, Tensor>, name: &str, grads: bool) -> Lin {
+        let get = |k: &str| vars.get(&format!("{name}.{k}")).unwrap_or_else(|| panic!("no tensor {name}.{k}"));
+        let (w, b) = (get("weight"), get("bias"));
+        let (gw, gb) = if grads { (w.grad(), b.grad()) } else { (Tensor::new(), Tensor::new()) };
+        for t in [w, b].into_iter().chain(grads.then_some([&gw, &gb]).into_iter().flatten()) {
+            assert!(host(t), "{name}: the hand-written update needs defined, contiguous f32 CPU tensors and gradients");
+        }
+        let size = w.size();
+        let (w, b) = (w.detach(), b.detach());
+        Lin { wt: w.tr(), w, b, gw, gb, n_in: size[1] as usize, n_out: size[0] as usize }
+    }
+    // SAFETY (all five): the tensors were checked contiguous f32 CPU in `new` and keep their
+    // shapes; parameters change only in the optimiser's step and `Hand::polyak`, gradients only
+    // here, never while one of these slices lives.
+    fn w(&self) -> &[f32] {
+        unsafe { slice(&self.w, self.n_in * self.n_out) }
+    }
+    fn b(&self) -> &[f32] {
+        unsafe { slice(&self.b, self.n_out) }
+    }
+    fn w_b_mut(&mut self) -> (&mut [f32], &mut [f32]) {
+        unsafe { (slice_mut(&self.w, self.n_in * self.n_out), slice_mut(&self.b, self.n_out)) }
+    }
+    fn gw(&mut self) -> &mut [f32] {
+        unsafe { slice_mut(&self.gw, self.n_in * self.n_out) }
+    }
+    fn gb(&mut self) -> &mut [f32] {
+        unsafe { slice_mut(&self.gb, self.n_out) }
+    }
+}
+
+/// `mlp()`'s three layers.
+struct Net([Lin; 3]);
+
+impl Net {
+    fn new(vars: &HashMap<String, Tensor>, prefix: &str, grads: bool) -> Net {
+        Net([1, 2, 3].map(|k| Lin::new(vars, &format!("{prefix}.l{k}"), grads)))
+    }
+
+    /// out = l3(relu(l2(relu(l1(x))))), keeping the hidden activations for the backward pass.
+    fn forward(&self, x: &Tensor, z: &mut Acts) {
+        let [l1, l2, l3] = &self.0;
+        let _ = l1.b.addmm_out(&z.h1.t, x, &l1.wt);
+        relu(z.h1.m());
+        let _ = l2.b.addmm_out(&z.h2.t, &z.h1.t, &l2.wt);
+        relu(z.h2.m());
+        let _ = l3.b.addmm_out(&z.out.t, &z.h2.t, &l3.wt);
+    }
+
+    /// A critic's (one output) backward from dL/dq down to dz1 = dL/d(first layer's output),
+    /// masked; with `train`, writing the gradients of layers 3 and 2 on the way.
+    fn critic_back(&mut self, dq: &[f32], z: &Acts, dz2: &mut Mat, dz1: &mut Mat, train: bool) {
+        let h = self.0[1].n_out;
+        {
+            let w3 = self.0[2].w();
+            let h2 = z.h2.s();
+            let d = dz2.m();
+            for ((d, h2), &g) in d.chunks_exact_mut(h).zip(h2.chunks_exact(h)).zip(dq) {
+                for ((d, &a), &w) in d.iter_mut().zip(h2).zip(w3) {
+                    *d = if a > 0.0 { g * w } else { 0.0 };
+                }
+            }
+        }
+        if train {
+            let gw3 = self.0[2].gw();
+            gw3.fill(0.0);
+            for (h2, &g) in z.h2.s().chunks_exact(h).zip(dq) {
+                for (o, &a) in gw3.iter_mut().zip(h2) {
+                    *o += g * a;
+                }
+            }
+            self.0[2].gb()[0] = dq.iter().sum();
+            col_sums(dz2.s(), self.0[1].gb());
+            let _ = dz2.tr.mm_out(&self.0[1].gw, &z.h1.t);
+        }
+        let _ = dz2.t.mm_out(&dz1.t, &self.0[1].w);
+        let gb1 = if train { Some(self.0[0].gb()) } else { None };
+        relu_back(dz1.m(), z.h1.s(), gb1);
+    }
+
+    /// The actor's backward from dL/d(out) (in `dout`), writing every gradient; `x` its input.
+    fn actor_back(&mut self, dout: &Mat, z: &Acts, x: &Tensor, dz2: &mut Mat, dz1: &mut Mat) {
+        let [l1, l2, l3] = &mut self.0;
+        let _ = dout.tr.mm_out(&l3.gw, &z.h2.t);
+        col_sums(dout.s(), l3.gb());
+        let _ = dout.t.mm_out(&dz2.t, &l3.w);
+        relu_back(dz2.m(), z.h2.s(), Some(l2.gb()));
+        let _ = dz2.tr.mm_out(&l2.gw, &z.h1.t);
+        let _ = dz2.t.mm_out(&dz1.t, &l2.w);
+        relu_back(dz1.m(), z.h1.s(), Some(l1.gb()));
+        let _ = dz1.tr.mm_out(&l1.gw, x);
+    }
+}
+
+/// ReLU that lets NaN through, as libtorch's does.
+fn relu(v: &mut [f32]) {
+    for v in v {
+        if *v <= 0.0 {
+            *v = 0.0;
+        }
+    }
+}
+
+/// ReLU's backward (libtorch's threshold_backward: the gradient where the output is > 0), and
+/// the column sums of the result (the bias gradient) when asked.
+fn relu_back(d: &mut [f32], out: &[f32], bias_grad: Option<&mut [f32]>) {
+    for (d, &o) in d.iter_mut().zip(out) {
+        if o <= 0.0 {
+            *d = 0.0;
+        }
+    }
+    if let Some(g) = bias_grad {
+        col_sums(d, g);
+    }
+}
+
+/// Column sums of a row-major matrix with `out.len()` columns.
+fn col_sums(m: &[f32], out: &mut [f32]) {
+    out.fill(0.0);
+    for row in m.chunks_exact(out.len()) {
+        for (o, &v) in out.iter_mut().zip(row) {
+            *o += v;
+        }
+    }
+}
+
+/// Hidden activations and output of one pass through a network.
+struct Acts {
+    h1: Mat,
+    h2: Mat,
+    out: Mat,
+}
+
+impl Acts {
+    fn new(n: usize, h: usize, out: usize) -> Acts {
+        Acts { h1: Mat::new(n, h), h2: Mat::new(n, h), out: Mat::new(n, out) }
+    }
+}
+
+/// A squashed Gaussian draw per row: a = tanh(mean + σ·ε), σ = exp(clamp(log σ)), and log π(a).
+struct Draw {
+    eps: Mat,
+    a: Vec<f32>,
+    std: Vec<f32>,
+    logp: Vec<f32>,
+}
+
+impl Draw {
+    fn new(n: usize, k: usize) -> Draw {
+        Draw { eps: Mat::new(n, k), a: vec![0.0; n * k], std: vec![0.0; n * k], logp: vec![0.0; n] }
+    }
+
+    /// Draws ε as `randn_like(mean)` does (the same generator, shape and order: a chunk of the
+    /// actor's output is filled as a contiguous tensor), then the action and its log-probability
+    /// from the actor's output rows [mean, log σ].
+    fn draw(&mut self, out: &[f32]) {
+        let _ = self.eps.t.normal_(0.0, 1.0);
+        let k = self.std.len() / self.logp.len();
+        let eps = self.eps.s();
+        for (i, row) in out.chunks_exact(2 * k).enumerate() {
+            let (mut gauss, mut squash) = (0.0f32, 0.0f32);
+            for j in 0..k {
+                let ls = row[k + j].clamp(LOG_STD_MIN, LOG_STD_MAX);
+                let s = ls.exp();
+                let e = eps[i * k + j];
+                let a = (row[j] + s * e).tanh();
+                gauss += e * e * -0.5 - ls - HALF_LOG_2PI;
+                squash += (1.0 - a * a + 1e-6).ln();
+                self.a[i * k + j] = a;
+                self.std[i * k + j] = s;
+            }
+            self.logp[i] = gauss - squash;
+        }
+    }
+
+    /// dL/d(actor output) from dL/da (`ga`, n × k) and dL/d log π (`gl`, n): through tanh, the
+    /// tanh correction, u = mean + σ·ε and σ = exp(log σ), zero where the clamp held log σ.
+    fn backward(&self, out: &[f32], ga: &[f32], gl: &[f32], dout: &mut [f32]) {
+        let k = self.std.len() / self.logp.len();
+        for (i, (row, d)) in out.chunks_exact(2 * k).zip(dout.chunks_exact_mut(2 * k)).enumerate() {
+            for j in 0..k {
+                let ij = i * k + j;
+                let a = self.a[ij];
+                let one = 1.0 - a * a;
+                let du = (ga[ij] + gl[i] * 2.0 * a / (one + 1e-6)) * one;
+                d[j] = du;
+                let held = !(LOG_STD_MIN..=LOG_STD_MAX).contains(&row[k + j]);
+                d[k + j] = if held { 0.0 } else { du * self.eps.s()[ij] * self.std[ij] - gl[i] };
+            }
+        }
+    }
+}
+
+/// What one batch size needs, made at its first update.
+struct Bufs {
+    n: usize,
+    /// The actor's input (s′, then s) and the critics' ([s′, a′], then [s, a], then [s, a_π]).
+    s: Mat,
+    x: Mat,
+    pi: Acts,
+    q: [Acts; 2],
+    draw: Draw,
+    y: Vec<f32>,
+    dq: [Vec<f32>; 2],
+    gl: Vec<f32>,
+    ga: Vec<f32>,
+    dz1: Mat,
+    dz2: Mat,
+    dout: Mat,
+    dxa: [Mat; 2],
+}
+
+/// The batch as the update sees it (observations already normalised).
+pub(crate) struct Inputs<'a> {
+    pub obs: &'a [f32],
+    pub act: &'a [f32],
+    pub next: &'a [f32],
+    /// r − λ·c, times the reward scale.
+    pub rew: &'a [f32],
+    pub done: &'a [f32],
+    pub w: &'a [f32],
+}
+
+/// The hand-written update's handles on SAC's networks and its buffers.
+pub(crate) struct Hand {
+    actor: Net,
+    q: [Net; 2],
+    qt: [Net; 2],
+    log_alpha_grad: Tensor,
+    obs_dim: usize,
+    act_dim: usize,
+    bufs: Option<Box<Bufs>>,
+}
+
+impl Hand {
+    /// Handles on the var stores' tensors; their gradients must already be defined.
+    pub(crate) fn new(actor: &HashMap<String, Tensor>, critic: &HashMap<String, Tensor>, target: &HashMap<String, Tensor>, log_alpha: &Tensor) -> Hand {
+        let actor = Net::new(actor, "actor", true);
+        let q = ["q1", "q2"].map(|p| Net::new(critic, p, true));
+        let qt = ["q1", "q2"].map(|p| Net::new(target, p, false));
+        let log_alpha_grad = log_alpha.grad();
+        assert!(host(&log_alpha_grad) && log_alpha_grad.numel() == 1, "log_alpha needs a defined f32 CPU gradient");
+        let act_dim = actor.0[2].n_out / 2;
+        let obs_dim = actor.0[0].n_in;
+        assert_eq!(q[0].0[0].n_in, obs_dim + act_dim);
+        assert_eq!(q[0].0[0].n_out, actor.0[0].n_out, "actor and critics share the hidden width (and the scratch)");
+        Hand { actor, q, qt, log_alpha_grad, obs_dim, act_dim, bufs: None }
+    }
+
+    fn bufs(&mut self, n: usize) -> Box<Bufs> {
+        match self.bufs.take() {
+            Some(b) if b.n == n => b,
+            _ => {
+                let (o, k, h) = (self.obs_dim, self.act_dim, self.actor.0[0].n_out);
+                Box::new(Bufs {
+                    n,
+                    s: Mat::new(n, o),
+                    x: Mat::new(n, o + k),
+                    pi: Acts::new(n, h, 2 * k),
+                    q: [Acts::new(n, h, 1), Acts::new(n, h, 1)],
+                    draw: Draw::new(n, k),
+                    y: vec![0.0; n],
+                    dq: [vec![0.0; n], vec![0.0; n]],
+                    gl: vec![0.0; n],
+                    ga: vec![0.0; n * k],
+                    dz1: Mat::new(n, h),
+                    dz2: Mat::new(n, h),
+                    dout: Mat::new(n, 2 * k),
+                    dxa: [Mat::new(n, k), Mat::new(n, k)],
+                })
+            }
+        }
+    }
+
+    /// The critics' step's gradients: the target from the target critics at (s′, a′ ~ π(s′)),
+    /// the loss ½·(mean(w·(Q1 − y)²) + mean(w·(Q2 − y)²)). Returns the loss and Q1 − y.
+    pub(crate) fn critic_grads(&mut self, b: &Inputs, gamma: f32, alpha: f32) -> (f64, Vec<f32>) {
+        let n = b.w.len();
+        let mut z = self.bufs(n);
+        let (o, k) = (self.obs_dim, self.act_dim);
+        let Bufs { s, x, pi, q, draw, y, dq, dz1, dz2, .. } = &mut *z;
+        let _guard = tch::no_grad_guard();
+
+        s.m().copy_from_slice(b.next);
+        self.actor.forward(&s.t, pi);
+        draw.draw(pi.out.s());
+        fill_x(x.m(), b.next, &draw.a, o, k);
+        self.qt[0].forward(&x.t, &mut q[0]);
+        self.qt[1].forward(&x.t, &mut q[1]);
+        for i in 0..n {
+            let qt = q[0].out.s()[i].min(q[1].out.s()[i]) - alpha * draw.logp[i];
+            y[i] = b.rew[i] + gamma * (1.0 - b.done[i]) * qt;
+        }
+
+        fill_x(x.m(), b.obs, b.act, o, k);
+        let mut loss = 0.0f64;
+        let inv_n = 1.0 / n as f32;
+        for (c, net) in self.q.iter().enumerate() {
+            net.forward(&x.t, &mut q[c]);
+            for i in 0..n {
+                let d = q[c].out.s()[i] - y[i];
+                loss += f64::from(b.w[i] * (d * d));
+                dq[c][i] = b.w[i] * d * inv_n;
+            }
+        }
+        let td: Vec<f32> = q[0].out.s().iter().zip(y.iter()).map(|(q, y)| q - y).collect();
+        for (c, net) in self.q.iter_mut().enumerate() {
+            net.critic_back(&dq[c], &q[c], dz2, dz1, true);
+            let _ = dz1.tr.mm_out(&net.0[0].gw, &x.t);
+        }
+        self.bufs = Some(z);
+        (0.5 * loss / n as f64, td)
+    }
+
+    /// The actor's and the temperature's gradients, through the critics as they are now (their
+    /// weights get none): mean(w·(α·log π − min(Q1, Q2)(s, a_π))) and
+    /// −mean(log α·(log π + target entropy)). Returns the actor's loss and −mean(log π).
+    pub(crate) fn actor_grads(&mut self, b: &Inputs, alpha: f32, target_entropy: f32) -> (f64, f64) {
+        let n = b.w.len();
+        let mut z = self.bufs(n);
+        let (o, k) = (self.obs_dim, self.act_dim);
+        let Bufs { s, x, pi, q, draw, dq, gl, ga, dz1, dz2, dout, dxa, .. } = &mut *z;
+        let _guard = tch::no_grad_guard();
+
+        s.m().copy_from_slice(b.obs);
+        self.actor.forward(&s.t, pi);
+        draw.draw(pi.out.s());
+        fill_x(x.m(), b.obs, &draw.a, o, k);
+        self.q[0].forward(&x.t, &mut q[0]);
+        self.q[1].forward(&x.t, &mut q[1]);
+        let inv_n = 1.0 / n as f32;
+        let mut loss = 0.0f64;
+        for i in 0..n {
+            let (q1, q2) = (q[0].out.s()[i], q[1].out.s()[i]);
+            loss += f64::from(b.w[i] * (alpha * draw.logp[i] - q1.min(q2)));
+            gl[i] = b.w[i] * alpha * inv_n;
+            // minimum's gradient goes to the smaller, half to each on a tie (as libtorch's).
+            let g = -b.w[i] * inv_n;
+            let (g1, g2) = if q1 < q2 {
+                (g, 0.0)
+            } else if q2 < q1 {
+                (0.0, g)
+            } else {
+                (0.5 * g, 0.5 * g)
+            };
+            dq[0][i] = g1;
+            dq[1][i] = g2;
+        }
+        for (c, net) in self.q.iter_mut().enumerate() {
+            net.critic_back(&dq[c], &q[c], dz2, dz1, false);
+            let _ = dz1.t.mm_out(&dxa[c].t, &net.0[0].w.narrow(1, o as i64, k as i64));
+        }
+        for ((g, &d1), &d2) in ga.iter_mut().zip(dxa[0].s()).zip(dxa[1].s()) {
+            *g = d1 + d2;
+        }
+        draw.backward(pi.out.s(), ga, gl, dout.m());
+        self.actor.actor_back(dout, pi, &s.t, dz2, dz1);
+
+        let sum_logp: f64 = draw.logp.iter().map(|&l| f64::from(l)).sum();
+        let g_alpha: f32 = -draw.logp.iter().map(|&l| l + target_entropy).sum::<f32>() * inv_n;
+        // SAFETY: checked a one-element f32 CPU tensor in `new`; nothing else touches it now.
+        unsafe { slice_mut(&self.log_alpha_grad, 1)[0] = g_alpha };
+        self.bufs = Some(z);
+        (loss / n as f64, -sum_logp / n as f64)
+    }
+
+    /// Polyak averaging of the target critics toward the critics, θ′ ← θ′ + τ·(θ − θ′), with the
+    /// fused multiply-add libtorch's `lerp_` uses for τ < ½.
+    pub(crate) fn polyak(&mut self, tau: f32) {
+        for (t, c) in self.qt.iter_mut().zip(&self.q) {
+            for (t, c) in t.0.iter_mut().zip(&c.0) {
+                let (tw, tb) = t.w_b_mut();
+                for (t, &c) in tw.iter_mut().zip(c.w()).chain(tb.iter_mut().zip(c.b())) {
+                    *t = tau.mul_add(c - *t, *t);
+                }
+            }
+        }
+    }
+}
+
+/// Rows [s, a] of the critics' input.
+fn fill_x(x: &mut [f32], s: &[f32], a: &[f32], o: usize, k: usize) {
+    for ((row, s), a) in x.chunks_exact_mut(o + k).zip(s.chunks_exact(o)).zip(a.chunks_exact(k)) {
+        row[..o].copy_from_slice(s);
+        row[o..].copy_from_slice(a);
+    }
+}
