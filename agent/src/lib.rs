@@ -8,6 +8,10 @@ pub mod replay;
 pub mod sac;
 pub mod train;
 
+/// libtorch's generator is global: the tests that seed it or draw from it take turns.
+#[cfg(test)]
+pub(crate) static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Maps an action in [−1, 1] onto an ESS's power bounds [lo, hi] of eq. 5–6 (MW), affinely:
 /// −1 → lo, +1 → hi. Every action is then a feasible power, whatever the SoE, and the bounds
 /// are part of the observation so the agent can tell where zero lies.

@@ -470,8 +470,7 @@ mod tests {
     use rand::{Rng, SeedableRng};
     use sa2co_sim::scenario::PRICE_HORIZON;
 
-    /// libtorch's generator is global: the tests that seed it and draw from it take turns.
-    static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    use crate::TORCH_RNG;
 
     /// Two agents with the same weights: (autograd's update, the hand-written one).
     fn pair(obs: usize, act: usize, cfg: SacConfig) -> (Sac, Sac) {

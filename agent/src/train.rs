@@ -521,6 +521,7 @@ mod tests {
     /// stays put through the warm-up, and only CSAC's learner has one.
     #[test]
     fn lagrange_multiplier_follows_dual_ascent() {
+        let _g = crate::TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
         let cfg = SacConfig { hidden: 8, warmup: 3, buffer: 100, ..SacConfig::default() };
         let csac = CsacConfig { cost_limit: 2.0, lambda_lr: 0.1, lambda_init: 1.0 };
         let mut l = Learner::new(2, 1, cfg, 0, 100, tch::Device::Cpu, Some(csac)).unwrap();
