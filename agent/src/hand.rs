@@ -11,6 +11,39 @@
 use std::collections::HashMap;
 use tch::{Device, Kind, Tensor};
 
+/// An element-wise loop compiled for the widest SIMD this CPU has, picked at run time as in
+/// `sa2co_nn::optim` (the default target has neither AVX nor FMA: `mul_add` would be a call).
+/// No fast-math: every variant gives the same result.
+macro_rules! simd {
+    ($(#[$m:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $body:block) => {
+        $(#[$m])*
+        fn $name($($arg: $ty),*) {
+            #[inline(always)]
+            fn body($($arg: $ty),*) $body
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,fma")]
+                unsafe fn avx512($($arg: $ty),*) {
+                    body($($arg),*)
+                }
+                #[target_feature(enable = "avx2,fma")]
+                unsafe fn avx2($($arg: $ty),*) {
+                    body($($arg),*)
+                }
+                if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("fma") {
+                    // SAFETY: the features were just detected.
+                    return unsafe { avx512($($arg),*) };
+                }
+                if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+                    // SAFETY: the features were just detected.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            body($($arg),*)
+        }
+    };
+}
+
 pub(crate) const LOG_STD_MIN: f32 = -5.0;
 pub(crate) const LOG_STD_MAX: f32 = 2.0;
 const HALF_LOG_2PI: f32 = 0.918_938_5; // ½ ln 2π, as libtorch rounds the f64 scalar to f32.
@@ -122,25 +155,9 @@ impl Net {
     /// A critic's (one output) backward from dL/dq down to dz1 = dL/d(first layer's output),
     /// masked; with `train`, writing the gradients of layers 3 and 2 on the way.
     fn critic_back(&mut self, dq: &[f32], z: &Acts, dz2: &mut Mat, dz1: &mut Mat, train: bool) {
-        let h = self.0[1].n_out;
-        {
-            let w3 = self.0[2].w();
-            let h2 = z.h2.s();
-            let d = dz2.m();
-            for ((d, h2), &g) in d.chunks_exact_mut(h).zip(h2.chunks_exact(h)).zip(dq) {
-                for ((d, &a), &w) in d.iter_mut().zip(h2).zip(w3) {
-                    *d = if a > 0.0 { g * w } else { 0.0 };
-                }
-            }
-        }
+        head_back(dq, self.0[2].w(), z.h2.s(), dz2.m());
         if train {
-            let gw3 = self.0[2].gw();
-            gw3.fill(0.0);
-            for (h2, &g) in z.h2.s().chunks_exact(h).zip(dq) {
-                for (o, &a) in gw3.iter_mut().zip(h2) {
-                    *o += g * a;
-                }
-            }
+            outer_sum(dq, z.h2.s(), self.0[2].gw());
             self.0[2].gb()[0] = dq.iter().sum();
             col_sums(dz2.s(), self.0[1].gb());
             let _ = dz2.tr.mm_out(&self.0[1].gw, &z.h1.t);
@@ -164,34 +181,73 @@ impl Net {
     }
 }
 
-/// ReLU that lets NaN through, as libtorch's does.
-fn relu(v: &mut [f32]) {
-    for v in v {
-        if *v <= 0.0 {
-            *v = 0.0;
+simd! {
+    /// ReLU that lets NaN through, as libtorch's does (a select, not a branch: the signs are
+    /// random, a branch would mispredict half the time).
+    fn relu(v: &mut [f32]) {
+        for v in v {
+            *v = if *v <= 0.0 { 0.0 } else { *v };
         }
     }
 }
 
-/// ReLU's backward (libtorch's threshold_backward: the gradient where the output is > 0), and
-/// the column sums of the result (the bias gradient) when asked.
-fn relu_back(d: &mut [f32], out: &[f32], bias_grad: Option<&mut [f32]>) {
-    for (d, &o) in d.iter_mut().zip(out) {
-        if o <= 0.0 {
-            *d = 0.0;
+simd! {
+    /// ReLU's backward (libtorch's threshold_backward: the gradient where the output is > 0).
+    fn relu_mask(d: &mut [f32], out: &[f32]) {
+        for (d, &o) in d.iter_mut().zip(out) {
+            *d = if o <= 0.0 { 0.0 } else { *d };
         }
     }
+}
+
+/// [`relu_mask`], and the column sums of the result (the bias gradient) when asked.
+fn relu_back(d: &mut [f32], out: &[f32], bias_grad: Option<&mut [f32]>) {
+    relu_mask(d, out);
     if let Some(g) = bias_grad {
         col_sums(d, g);
     }
 }
 
-/// Column sums of a row-major matrix with `out.len()` columns.
-fn col_sums(m: &[f32], out: &mut [f32]) {
-    out.fill(0.0);
-    for row in m.chunks_exact(out.len()) {
-        for (o, &v) in out.iter_mut().zip(row) {
-            *o += v;
+simd! {
+    /// Column sums of a row-major matrix with `out.len()` columns.
+    fn col_sums(m: &[f32], out: &mut [f32]) {
+        out.fill(0.0);
+        for row in m.chunks_exact(out.len()) {
+            for (o, &v) in out.iter_mut().zip(row) {
+                *o += v;
+            }
+        }
+    }
+}
+
+simd! {
+    /// A one-output layer's backward to its (ReLU) input: d[i, j] = dq[i]·w[j] where h[i, j] > 0.
+    fn head_back(dq: &[f32], w: &[f32], h: &[f32], d: &mut [f32]) {
+        for ((d, h), &g) in d.chunks_exact_mut(w.len()).zip(h.chunks_exact(w.len())).zip(dq) {
+            for ((d, &a), &w) in d.iter_mut().zip(h).zip(w) {
+                *d = if a > 0.0 { g * w } else { 0.0 };
+            }
+        }
+    }
+}
+
+simd! {
+    /// out[j] = Σ_i dq[i]·h[i, j]: a one-output layer's weight gradient.
+    fn outer_sum(dq: &[f32], h: &[f32], out: &mut [f32]) {
+        out.fill(0.0);
+        for (h, &g) in h.chunks_exact(out.len()).zip(dq) {
+            for (o, &a) in out.iter_mut().zip(h) {
+                *o += g * a;
+            }
+        }
+    }
+}
+
+simd! {
+    /// t ← t + τ·(c − t), one fused multiply-add as libtorch's `lerp_` for τ < ½.
+    fn lerp(t: &mut [f32], c: &[f32], tau: f32) {
+        for (t, &c) in t.iter_mut().zip(c) {
+            *t = tau.mul_add(c - *t, *t);
         }
     }
 }
@@ -442,9 +498,8 @@ impl Hand {
         for (t, c) in self.qt.iter_mut().zip(&self.q) {
             for (t, c) in t.0.iter_mut().zip(&c.0) {
                 let (tw, tb) = t.w_b_mut();
-                for (t, &c) in tw.iter_mut().zip(c.w()).chain(tb.iter_mut().zip(c.b())) {
-                    *t = tau.mul_add(c - *t, *t);
-                }
+                lerp(tw, c.w(), tau);
+                lerp(tb, c.b(), tau);
             }
         }
     }
