@@ -114,17 +114,11 @@ impl Lin {
         let (w, b) = (w.detach(), b.detach());
         Lin { wt: w.tr(), w, b, gw, gb, n_in: size[1] as usize, n_out: size[0] as usize }
     }
-    // SAFETY (all five): the tensors were checked contiguous f32 CPU in `new` and keep their
-    // shapes; parameters change only in the optimiser's step and `Hand::polyak`, gradients only
-    // here, never while one of these slices lives.
+    // SAFETY (all four): the tensors were checked contiguous f32 CPU in `new` and keep their
+    // shapes; parameters change only in the optimiser's step (the targets' in the critics'),
+    // gradients only here, never while one of these slices lives.
     fn w(&self) -> &[f32] {
         unsafe { slice(&self.w, self.n_in * self.n_out) }
-    }
-    fn b(&self) -> &[f32] {
-        unsafe { slice(&self.b, self.n_out) }
-    }
-    fn w_b_mut(&mut self) -> (&mut [f32], &mut [f32]) {
-        unsafe { (slice_mut(&self.w, self.n_in * self.n_out), slice_mut(&self.b, self.n_out)) }
     }
     fn gw(&mut self) -> &mut [f32] {
         unsafe { slice_mut(&self.gw, self.n_in * self.n_out) }
@@ -239,15 +233,6 @@ simd! {
             for (o, &a) in out.iter_mut().zip(h) {
                 *o += g * a;
             }
-        }
-    }
-}
-
-simd! {
-    /// t ← t + τ·(c − t), one fused multiply-add as libtorch's `lerp_` for τ < ½.
-    fn lerp(t: &mut [f32], c: &[f32], tau: f32) {
-        for (t, &c) in t.iter_mut().zip(c) {
-            *t = tau.mul_add(c - *t, *t);
         }
     }
 }
@@ -423,19 +408,19 @@ impl Hand {
         fill_x(x.m(), b.obs, b.act, o, k);
         let mut loss = 0.0f64;
         let inv_n = 1.0 / n as f32;
-        for (c, net) in self.q.iter().enumerate() {
+        // Each critic's loss is its own: its backward follows its forward while its weights
+        // are still in cache.
+        for (c, net) in self.q.iter_mut().enumerate() {
             net.forward(&x.t, &mut q[c]);
             for i in 0..n {
                 let d = q[c].out.s()[i] - y[i];
                 loss += f64::from(b.w[i] * (d * d));
                 dq[c][i] = b.w[i] * d * inv_n;
             }
-        }
-        let td: Vec<f32> = q[0].out.s().iter().zip(y.iter()).map(|(q, y)| q - y).collect();
-        for (c, net) in self.q.iter_mut().enumerate() {
             net.critic_back(&dq[c], &q[c], dz2, dz1, true);
             let _ = dz1.tr.mm_out(&net.0[0].gw, &x.t);
         }
+        let td: Vec<f32> = q[0].out.s().iter().zip(y.iter()).map(|(q, y)| q - y).collect();
         self.bufs = Some(z);
         (0.5 * loss / n as f64, td)
     }
@@ -474,7 +459,8 @@ impl Hand {
             dq[0][i] = g1;
             dq[1][i] = g2;
         }
-        for (c, net) in self.q.iter_mut().enumerate() {
+        // Q2 first: its weights are the more recently read.
+        for (c, net) in self.q.iter_mut().enumerate().rev() {
             net.critic_back(&dq[c], &q[c], dz2, dz1, false);
             let _ = dz1.t.mm_out(&dxa[c].t, &net.0[0].w.narrow(1, o as i64, k as i64));
         }
@@ -490,18 +476,6 @@ impl Hand {
         unsafe { slice_mut(&self.log_alpha_grad, 1)[0] = g_alpha };
         self.bufs = Some(z);
         (loss / n as f64, -sum_logp / n as f64)
-    }
-
-    /// Polyak averaging of the target critics toward the critics, θ′ ← θ′ + τ·(θ − θ′), with the
-    /// fused multiply-add libtorch's `lerp_` uses for τ < ½.
-    pub(crate) fn polyak(&mut self, tau: f32) {
-        for (t, c) in self.qt.iter_mut().zip(&self.q) {
-            for (t, c) in t.0.iter_mut().zip(&c.0) {
-                let (tw, tb) = t.w_b_mut();
-                lerp(tw, c.w(), tau);
-                lerp(tb, c.b(), tau);
-            }
-        }
     }
 }
 

@@ -292,19 +292,23 @@ impl Sac {
         let alpha = self.log_alpha.exp().detach();
         let (critic_loss, td) = self.critic_grads(b, penalty, &alpha);
         let hand = self.hand.is_some();
-        let step = |opt: &mut AdamW| if hand { opt.step_keep_grads() } else { opt.step() };
-        step(&mut self.critic_opt);
+        if hand {
+            // The targets follow the critics in the same pass (the actor's step does not use them).
+            self.critic_opt.step_keep_grads_polyak(&self.target_vs.variables(), self.cfg.tau);
+        } else {
+            self.critic_opt.step();
+        }
         let (actor_loss, entropy) = self.actor_grads(b, &alpha);
+        let step = |opt: &mut AdamW| if hand { opt.step_keep_grads() } else { opt.step() };
         step(&mut self.actor_opt);
         step(&mut self.alpha_opt);
-        match &mut self.hand {
-            Some(h) => h.polyak(self.cfg.tau as f32),
-            None => tch::no_grad(|| {
+        if !hand {
+            tch::no_grad(|| {
                 let src = self.critic_vs.variables();
                 for (name, mut dst) in self.target_vs.variables() {
                     let _ = dst.lerp_(&src[&name], self.cfg.tau);
                 }
-            }),
+            });
         }
         self.updates += 1;
         (UpdateStats { critic_loss, actor_loss, alpha: alpha.double_value(&[0]), entropy }, td)

@@ -49,17 +49,25 @@ impl AdamW {
     /// One step on the gradients already there. It consumes them: it leaves them at zero for
     /// the next backward pass (so no separate zeroing pass is needed).
     pub fn step(&mut self) {
-        self.step_with(true);
+        self.step_with(true, None);
     }
 
     /// One step that leaves the gradients as they are, for a caller that overwrites every one
     /// before the next step (a hand-written backward): on the CPU that saves a write of each.
     /// Off the CPU they are zeroed all the same.
     pub fn step_keep_grads(&mut self) {
-        self.step_with(false);
+        self.step_with(false, None);
     }
 
-    fn step_with(&mut self, zero: bool) {
+    /// [`step_keep_grads`](Self::step_keep_grads), and, in the same pass over each parameter,
+    /// the Polyak average of its twin of the same name in `targets` toward the new value,
+    /// t ← t + τ·(p − t) as libtorch's `lerp_` (τ < ½): one read of the parameters fewer than
+    /// a separate pass.
+    pub fn step_keep_grads_polyak(&mut self, targets: &HashMap<String, Tensor>, tau: f64) {
+        self.step_with(false, Some((targets, tau)));
+    }
+
+    fn step_with(&mut self, zero: bool, polyak: Option<(&HashMap<String, Tensor>, f64)>) {
         self.step += 1;
         let bc1 = 1.0 - Self::B1.powi(self.step as i32);
         let bc2 = 1.0 - Self::B2.powi(self.step as i32);
@@ -67,25 +75,39 @@ impl AdamW {
         // p ← p + m / d, d = a·√ṽ + b: a = −bc1·√((1 − β2)/bc2)/lr, b = −bc1·ε/lr.
         let a = -bc1 * ((1.0 - Self::B2) / bc2).sqrt() / self.lr;
         let b = -bc1 * Self::EPS / self.lr;
-        let c = Step { b1c: (1.0 - Self::B1) as f32, b2: Self::B2 as f32, a: a as f32, b: b as f32, decay: (self.wd != 0.0).then_some((1.0 - self.lr * self.wd) as f32), zero };
+        let c = Step {
+            b1c: (1.0 - Self::B1) as f32,
+            b2: Self::B2 as f32,
+            a: a as f32,
+            b: b as f32,
+            decay: (self.wd != 0.0).then_some((1.0 - self.lr * self.wd) as f32),
+            zero,
+            tau: polyak.map_or(0.0, |p| p.1 as f32),
+        };
         tch::no_grad(|| {
-            for ((((_, p), m), v), d) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v).zip(&mut self.denom) {
+            for ((((name, p), m), v), d) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v).zip(&mut self.denom) {
                 let mut g = p.grad();
                 if !g.defined() {
                     continue;
                 }
+                let mut t = polyak.map(|(ts, _)| ts.get(name.as_str()).unwrap_or_else(|| panic!("no Polyak twin for {name}")).shallow_clone());
                 let host = |t: &Tensor| t.device() == tch::Device::Cpu && t.kind() == tch::Kind::Float && t.is_contiguous();
-                if host(p) && host(&g) && host(m) && host(v) {
-                    let n = p.numel();
-                    // SAFETY: four distinct contiguous f32 CPU tensors of n elements (m, ṽ were made
-                    // by zeros_like(p), g by autograd for p); no graph holds them during the step.
+                let n = p.numel();
+                if host(p) && host(&g) && host(m) && host(v) && t.as_ref().is_none_or(|t| host(t) && t.numel() == n) {
+                    // SAFETY: four (five with the twin) distinct contiguous f32 CPU tensors of n
+                    // elements (m, ṽ were made by zeros_like(p), g by autograd for p, the twin is
+                    // another var store's); no graph holds them during the step.
                     unsafe {
                         let s = |t: &Tensor| std::slice::from_raw_parts_mut(t.data_ptr() as *mut f32, n);
-                        fused(s(p), s(&g), s(m), s(v), c);
+                        let none: &mut [f32] = &mut [];
+                        fused(s(p), s(&g), s(m), s(v), t.as_ref().map_or(none, |t| s(t)), c);
                     }
                 } else {
                     let d = d.get_or_insert_with(|| p.zeros_like());
                     tensor_step(p, &mut g, m, v, d, (a, b, self.lr * self.wd));
+                    if let Some(t) = &mut t {
+                        let _ = t.lerp_(p, f64::from(c.tau));
+                    }
                 }
             }
         });
@@ -137,42 +159,46 @@ struct Step {
     decay: Option<f32>,
     /// Whether the pass leaves the gradient at zero.
     zero: bool,
+    /// τ of the Polyak average, when there are twins.
+    tau: f32,
 }
 
-/// The step over one parameter, with the widest SIMD this CPU has (the same result on each).
-fn fused(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], c: Step) {
+/// The step over one parameter (and its Polyak twin `t`, unless empty), with the widest SIMD
+/// this CPU has (the same result on each).
+fn fused(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], t: &mut [f32], c: Step) {
     #[cfg(target_arch = "x86_64")]
     {
         if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("fma") {
             // SAFETY: the feature was just detected.
-            return unsafe { fused_avx512(p, g, m, v, c) };
+            return unsafe { fused_avx512(p, g, m, v, t, c) };
         }
         if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
             // SAFETY: the feature was just detected.
-            return unsafe { fused_avx2(p, g, m, v, c) };
+            return unsafe { fused_avx2(p, g, m, v, t, c) };
         }
     }
-    fused_body(p, g, m, v, c)
+    fused_body(p, g, m, v, t, c)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,fma")]
-unsafe fn fused_avx512(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], c: Step) {
-    fused_body(p, g, m, v, c)
+unsafe fn fused_avx512(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], t: &mut [f32], c: Step) {
+    fused_body(p, g, m, v, t, c)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn fused_avx2(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], c: Step) {
-    fused_body(p, g, m, v, c)
+unsafe fn fused_avx2(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], t: &mut [f32], c: Step) {
+    fused_body(p, g, m, v, t, c)
 }
 
 /// Element by element what the tensor path does: m.lerp_(g, 1 − β1) (libtorch's fma(w, g − m, m)
 /// for w < ½), ṽ ← fma(g, g, β2·ṽ) (addcmul_), d = a·√ṽ + b, p ← p·(1 − lr·wd), p ← p + m / d;
-/// then g ← 0 if asked.
+/// then g ← 0 if asked; then the twin t ← fma(τ, p − t, t) (lerp_), if there is one.
 #[inline(always)]
-fn fused_body(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], c: Step) {
-    for (((p, g), m), v) in p.iter_mut().zip(g.iter_mut()).zip(m.iter_mut()).zip(v.iter_mut()) {
+fn fused_body(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], t: &mut [f32], c: Step) {
+    #[inline(always)]
+    fn one(p: &mut f32, g: &mut f32, m: &mut f32, v: &mut f32, c: Step) {
         *m = c.b1c.mul_add(*g - *m, *m);
         *v = g.mul_add(*g, *v * c.b2);
         let d = c.a * v.sqrt() + c.b;
@@ -182,6 +208,17 @@ fn fused_body(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], c: Ste
         *p += *m / d;
         if c.zero {
             *g = 0.0;
+        }
+    }
+    let all = p.iter_mut().zip(g.iter_mut()).zip(m.iter_mut()).zip(v.iter_mut());
+    if t.is_empty() {
+        for (((p, g), m), v) in all {
+            one(p, g, m, v, c);
+        }
+    } else {
+        for ((((p, g), m), v), t) in all.zip(t.iter_mut()) {
+            one(p, g, m, v, c);
+            *t = c.tau.mul_add(*p - *t, *t);
         }
     }
 }
@@ -230,8 +267,8 @@ mod tests {
             tensor_step(&mut p1, &mut g1, &mut m1, &mut v1, &mut d, (a, b, lrwd));
             let (mut p2, mut g2, mut m2, mut v2) =
                 (Vec::<f32>::try_from(&p).unwrap(), Vec::<f32>::try_from(&g).unwrap(), Vec::<f32>::try_from(&m).unwrap(), Vec::<f32>::try_from(&v).unwrap());
-            let c = Step { b1c: (1.0 - AdamW::B1) as f32, b2: AdamW::B2 as f32, a: a as f32, b: b as f32, decay: Some((1.0 - lrwd) as f32), zero: true };
-            fused(&mut p2, &mut g2, &mut m2, &mut v2, c);
+            let c = Step { b1c: (1.0 - AdamW::B1) as f32, b2: AdamW::B2 as f32, a: a as f32, b: b as f32, decay: Some((1.0 - lrwd) as f32), zero: true, tau: 0.0 };
+            fused(&mut p2, &mut g2, &mut m2, &mut v2, &mut [], c);
             for (name, want, got) in [("p", &p1, &p2), ("m", &m1, &m2), ("v", &v1, &v2)] {
                 let want = Vec::<f32>::try_from(want).unwrap();
                 for (i, (w, x)) in want.iter().zip(got).enumerate() {
