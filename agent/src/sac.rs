@@ -560,7 +560,8 @@ mod tests {
     /// The hand-written gradients of every parameter (critics, actor, log α) against autograd's
     /// on the same batch, weights and ε: at the deployed sizes, and at small odd ones with a
     /// penalty, a reward scale, log σ clamped in places, and the two critics equal (every
-    /// min(Q1, Q2) a tie, whose gradient libtorch splits in half).
+    /// min(Q1, Q2) a tie: that checks a tie's gradient is passed on once, not how it is split,
+    /// which with equal critics gives the same actor gradient either way).
     #[test]
     fn hand_written_gradients_match_autograd() {
         let _g = TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
