@@ -455,6 +455,10 @@ impl Sac {
             sac.critic_opt.restore("opt_critic", &saved)?;
             sac.alpha_opt.restore("opt_alpha", &saved)?;
         }
+        if sac.hand.take().is_some() {
+            // `VarStore::load` may give a variable new storage (`set_data`): fresh handles.
+            sac.set_autograd(false);
+        }
         Ok(sac)
     }
 }
