@@ -6,8 +6,9 @@ use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-/// Tiny and quick (a few seconds an episode), checkpointing after every episode.
-const TRAIN: [&str; 10] = ["--hidden", "32", "--warmup", "50", "--episodes", "3", "--checkpoint-every", "1", "--seed", "5"];
+/// Tiny and quick (about a second an episode), checkpointing after every episode.
+const TRAIN: [&str; 10] = ["--hidden", "32", "--warmup", "50", "--episodes", "5", "--checkpoint-every", "1", "--seed", "5"];
+const EPISODES: u64 = 5;
 
 fn train(out: &Path, extra: &[&str]) -> Command {
     let mut c = Command::new(bin("sa2co"));
@@ -57,20 +58,20 @@ fn a_killed_training_run_resumes_to_the_uninterrupted_result() {
         assert!(child.try_wait().unwrap().is_none(), "the run ended before it could be killed");
         std::thread::sleep(Duration::from_millis(20));
     }
-    // Into the second episode.
-    std::thread::sleep(Duration::from_millis(1500));
+    // Into the second episode (an episode takes about a second; the run has five).
+    std::thread::sleep(Duration::from_millis(200));
     kill9(child.id());
     let status = child.wait().unwrap();
-    assert!(!status.success());
+    assert!(!status.success(), "the run ended before it was killed");
     let kept = episodes_done(&cut).expect("the checkpoint survives the kill");
-    assert!((1..3).contains(&kept), "killed mid-run, after {kept} episodes");
+    assert!((1..EPISODES).contains(&kept), "killed mid-run, after {kept} episodes");
     // At most the episode in progress is lost: the checkpoint is of the last finished one.
     assert!(metrics(&cut).len() as u64 >= kept);
 
     assert!(train(&cut, &["--resume"]).status().unwrap().success());
-    assert_eq!(episodes_done(&cut), Some(3));
+    assert_eq!(episodes_done(&cut), Some(EPISODES));
     let (a, b) = (metrics(&whole), metrics(&cut));
-    assert_eq!(a.len(), 3);
+    assert_eq!(a.len() as u64, EPISODES);
     assert_eq!(a, b, "the resumed run's episodes are the uninterrupted run's, exactly");
     assert_clean(&cut);
     assert_clean(&whole);
