@@ -153,8 +153,12 @@ fn a_remote_agent_killed_is_restarted_on_its_host() {
     // shared with the suite's other tests): that one the optimiser serves and the record lists.
     let late_steps: Vec<u64> = s["tunnel"]["link_cost"]["agent_late_steps"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
     let after = &f.trace[back..];
-    let odd: Vec<(usize, &str)> = after.iter().enumerate().filter(|(_, r)| !(r["source"] == "agent" && r["generation"] == "1")).map(|(i, r)| (back + i, r["source"].as_str())).collect();
-    assert!(odd.iter().all(|&(i, src)| src == "optimiser" && late_steps.contains(&(i as u64))), "the replacement, on the second host, serves every step after, or a late step goes to the optimiser and is counted: {odd:?}, late {late_steps:?}");
+    let odd: Vec<(usize, &str)> =
+        after.iter().enumerate().filter(|(_, r)| !(r["source"] == "agent" && r["generation"] == "1")).map(|(i, r)| (back + i, r["source"].as_str())).collect();
+    assert!(
+        odd.iter().all(|&(i, src)| src == "optimiser" && late_steps.contains(&(i as u64))),
+        "the replacement, on the second host, serves every step after, or a late step goes to the optimiser and is counted: {odd:?}, late {late_steps:?}"
+    );
     assert!(odd.len() * 10 <= after.len(), "the replacement serves at least 90 % of the steps after it: {odd:?} of {}", after.len());
     assert_eq!(s["placement"]["agent"].as_str().map(|h| h.starts_with("second host")), Some(true));
     let late = late_steps.len();
