@@ -8,41 +8,9 @@
 //! CPU; the autograd one (other devices) is the reference it is tested against. Every gradient
 //! is overwritten here, never accumulated, so the optimiser need not zero them.
 
+use sa2co_nn::simd;
 use std::collections::HashMap;
 use tch::{Device, Kind, Tensor};
-
-/// An element-wise loop compiled for the widest SIMD this CPU has, picked at run time as in
-/// `sa2co_nn::optim` (the default target has neither AVX nor FMA: `mul_add` would be a call).
-/// No fast-math: every variant gives the same result.
-macro_rules! simd {
-    ($(#[$m:meta])* fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $body:block) => {
-        $(#[$m])*
-        fn $name($($arg: $ty),*) {
-            #[inline(always)]
-            fn body($($arg: $ty),*) $body
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f,fma")]
-                unsafe fn avx512($($arg: $ty),*) {
-                    body($($arg),*)
-                }
-                #[target_feature(enable = "avx2,fma")]
-                unsafe fn avx2($($arg: $ty),*) {
-                    body($($arg),*)
-                }
-                if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("fma") {
-                    // SAFETY: the features were just detected.
-                    return unsafe { avx512($($arg),*) };
-                }
-                if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
-                    // SAFETY: the features were just detected.
-                    return unsafe { avx2($($arg),*) };
-                }
-            }
-            body($($arg),*)
-        }
-    };
-}
 
 pub(crate) const LOG_STD_MIN: f32 = -5.0;
 pub(crate) const LOG_STD_MAX: f32 = 2.0;

@@ -508,24 +508,22 @@ mod tests {
         }
     }
 
-    /// Every trainable tensor's gradient, by name.
-    fn grads(sac: &Sac) -> Vec<(String, Tensor)> {
-        let mut out: Vec<(String, Tensor)> = Vec::new();
-        for (prefix, vs) in [("critic", &sac.critic_vs), ("actor", &sac.actor_vs), ("alpha", &sac.alpha_vs)] {
-            out.extend(vs.variables().into_iter().map(|(k, t)| (format!("{prefix}/{k}"), t.grad().copy())));
-        }
+    /// `value` of every tensor of the named var stores, by store/name.
+    fn named(stores: &[(&str, &nn::VarStore)], value: impl Fn(&Tensor) -> Tensor) -> Vec<(String, Tensor)> {
+        let mut out: Vec<(String, Tensor)> =
+            stores.iter().flat_map(|(prefix, vs)| vs.variables().into_iter().map(move |(k, t)| (format!("{prefix}/{k}"), t))).map(|(k, t)| (k, value(&t))).collect();
         out.sort_by(|x, y| x.0.cmp(&y.0));
         out
     }
 
+    /// Every trainable tensor's gradient, by name.
+    fn grads(sac: &Sac) -> Vec<(String, Tensor)> {
+        named(&[("critic", &sac.critic_vs), ("actor", &sac.actor_vs), ("alpha", &sac.alpha_vs)], |t| t.grad().copy())
+    }
+
     /// Every tensor of the state an update changes, by name.
     fn params(sac: &Sac) -> Vec<(String, Tensor)> {
-        let mut out: Vec<(String, Tensor)> = Vec::new();
-        for (prefix, vs) in [("critic", &sac.critic_vs), ("target", &sac.target_vs), ("actor", &sac.actor_vs), ("alpha", &sac.alpha_vs)] {
-            out.extend(vs.variables().into_iter().map(|(k, t)| (format!("{prefix}/{k}"), t.detach().copy())));
-        }
-        out.sort_by(|x, y| x.0.cmp(&y.0));
-        out
+        named(&[("critic", &sac.critic_vs), ("target", &sac.target_vs), ("actor", &sac.actor_vs), ("alpha", &sac.alpha_vs)], |t| t.detach().copy())
     }
 
     /// max |got − want| / max |want|, over tensors matched by name; `want` must not be all zero.

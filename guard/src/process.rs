@@ -77,12 +77,8 @@ impl RemoteSolver<'_> {
             (Objective::Project, Some(p)) => (Objective::Project, p.as_slice()),
             _ => (Objective::Cost, &[][..]),
         };
-        let len = 2 * n_bus + 2 * i.lo.len() + proposal.len();
-        let mut values = i.injections.p_mw.iter().chain(&i.injections.q_mvar).chain(&i.lo).chain(&i.hi).chain(proposal).copied();
-        let mut req = self.request_pub.loan_slice_uninit(len).map_err(service::context("loaning a solver request"))?.write_from_fn(|_| values.next().unwrap_or(f64::NAN));
-        let sent = now_ns();
-        *req.user_header_mut() = SolveRequestHeader {
-            meta: Meta { sent_ns: sent, ..Meta::new(self.run.0, self.step) },
+        let header = SolveRequestHeader {
+            meta: Meta::new(self.run.0, self.step),
             c_e: i.c_e,
             c_r: i.c_r,
             objective: objective.code(),
@@ -91,7 +87,8 @@ impl RemoteSolver<'_> {
             _reserved: 0,
             trace: self.trace,
         };
-        req.send().map_err(service::context("sending a solver request"))?;
+        let parts = [&i.injections.p_mw[..], &i.injections.q_mvar, &i.lo, &i.hi, proposal];
+        let sent = service::send(&self.request_pub, header, &parts).map_err(|e| Error(format!("a solver request: {e}")))?;
         self.trace.solver_sent_ns = sent;
         self.bell.ring()?;
         let (run, answers) = (self.run.0, &self.answer_sub);

@@ -163,62 +163,37 @@ struct Step {
     tau: f32,
 }
 
-/// The step over one parameter (and its Polyak twin `t`, unless empty), with the widest SIMD
-/// this CPU has (the same result on each).
-fn fused(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], t: &mut [f32], c: Step) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("fma") {
-            // SAFETY: the feature was just detected.
-            return unsafe { fused_avx512(p, g, m, v, t, c) };
+crate::simd! {
+    /// The step over one parameter (and its Polyak twin `t`, unless empty), with the widest SIMD
+    /// this CPU has (the same result on each).
+    ///
+    /// Element by element what the tensor path does: m.lerp_(g, 1 − β1) (libtorch's fma(w, g − m, m)
+    /// for w < ½), ṽ ← fma(g, g, β2·ṽ) (addcmul_), d = a·√ṽ + b, p ← p·(1 − lr·wd), p ← p + m / d;
+    /// then g ← 0 if asked; then the twin t ← fma(τ, p − t, t) (lerp_), if there is one.
+    fn fused(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], t: &mut [f32], c: Step) {
+        #[inline(always)]
+        fn one(p: &mut f32, g: &mut f32, m: &mut f32, v: &mut f32, c: Step) {
+            *m = c.b1c.mul_add(*g - *m, *m);
+            *v = g.mul_add(*g, *v * c.b2);
+            let d = c.a * v.sqrt() + c.b;
+            if let Some(k) = c.decay {
+                *p *= k;
+            }
+            *p += *m / d;
+            if c.zero {
+                *g = 0.0;
+            }
         }
-        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
-            // SAFETY: the feature was just detected.
-            return unsafe { fused_avx2(p, g, m, v, t, c) };
-        }
-    }
-    fused_body(p, g, m, v, t, c)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,fma")]
-unsafe fn fused_avx512(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], t: &mut [f32], c: Step) {
-    fused_body(p, g, m, v, t, c)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn fused_avx2(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], t: &mut [f32], c: Step) {
-    fused_body(p, g, m, v, t, c)
-}
-
-/// Element by element what the tensor path does: m.lerp_(g, 1 − β1) (libtorch's fma(w, g − m, m)
-/// for w < ½), ṽ ← fma(g, g, β2·ṽ) (addcmul_), d = a·√ṽ + b, p ← p·(1 − lr·wd), p ← p + m / d;
-/// then g ← 0 if asked; then the twin t ← fma(τ, p − t, t) (lerp_), if there is one.
-#[inline(always)]
-fn fused_body(p: &mut [f32], g: &mut [f32], m: &mut [f32], v: &mut [f32], t: &mut [f32], c: Step) {
-    #[inline(always)]
-    fn one(p: &mut f32, g: &mut f32, m: &mut f32, v: &mut f32, c: Step) {
-        *m = c.b1c.mul_add(*g - *m, *m);
-        *v = g.mul_add(*g, *v * c.b2);
-        let d = c.a * v.sqrt() + c.b;
-        if let Some(k) = c.decay {
-            *p *= k;
-        }
-        *p += *m / d;
-        if c.zero {
-            *g = 0.0;
-        }
-    }
-    let all = p.iter_mut().zip(g.iter_mut()).zip(m.iter_mut()).zip(v.iter_mut());
-    if t.is_empty() {
-        for (((p, g), m), v) in all {
-            one(p, g, m, v, c);
-        }
-    } else {
-        for ((((p, g), m), v), t) in all.zip(t.iter_mut()) {
-            one(p, g, m, v, c);
-            *t = c.tau.mul_add(*p - *t, *t);
+        let all = p.iter_mut().zip(g.iter_mut()).zip(m.iter_mut()).zip(v.iter_mut());
+        if t.is_empty() {
+            for (((p, g), m), v) in all {
+                one(p, g, m, v, c);
+            }
+        } else {
+            for ((((p, g), m), v), t) in all.zip(t.iter_mut()) {
+                one(p, g, m, v, c);
+                *t = c.tau.mul_add(*p - *t, *t);
+            }
         }
     }
 }
