@@ -9,7 +9,7 @@
 use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
-use sa2co_agent::policy::Trained;
+use sa2co_agent::policy::{Precision, Trained};
 use sa2co_agent::replay::{Batch, PrioritizedReplay};
 use sa2co_agent::sac::{Sac, SacConfig};
 
@@ -78,9 +78,11 @@ fn update(c: &mut Criterion) {
     // What deployment runs: the same actor in plain Rust (sa2co_nn::mlp), normalisation included.
     let dir = tempfile::tempdir().unwrap();
     sac.save_policy(dir.path()).unwrap();
-    let mut plain = Trained::load(dir.path()).unwrap();
     let mut a = vec![0.0; ACT];
-    c.bench_function("sac_act_plain/h512", |b| b.iter(|| plain.mean_action(&obs, &mut a)));
+    for (suffix, precision) in [("", Precision::F32), ("_int8", Precision::Int8)] {
+        let mut plain = Trained::load(dir.path(), precision).unwrap();
+        c.bench_function(&format!("sac_act_plain{suffix}/h512"), |b| b.iter(|| plain.mean_action(&obs, &mut a)));
+    }
 }
 
 criterion_group! {

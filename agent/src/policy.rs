@@ -7,6 +7,7 @@ use crate::sac::{ObsNorm, Sac};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sa2co_nn::mlp::Mlp;
+pub use sa2co_nn::mlp::Precision;
 use sa2co_sim::env::ObsLayout;
 use sa2co_sim::Scenario;
 use sa2co_solver::mpc::Mpc;
@@ -40,7 +41,8 @@ pub trait Policy {
 /// A policy by name, as `--agent` takes it: `idle`, `rule[:MARGIN_GBP_PER_MWH]`, `random[:SEED]`,
 /// `mpc[:SCENARIO_FILE]` (`sa2co run` gives a bare `mpc` the run's scenario), or the path of a
 /// trained SAC policy folder (`sac.json` + `actor.safetensors`, as
-/// `sa2co train` writes into `<run>/policy/`).
+/// `sa2co train` writes into `<run>/policy/`), run in f32, or `int8:FOLDER` to run its actor's
+/// layers after the first with int8 weights ([`sa2co_nn::quant`]).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Spec {
     Idle,
@@ -61,8 +63,11 @@ pub enum Spec {
     Mpc {
         scenario: Option<PathBuf>,
     },
-    Checkpoint(PathBuf),
+    Checkpoint(PathBuf, Precision),
 }
+
+/// How `--agent` asks for a trained policy's actor in int8.
+pub const INT8_PREFIX: &str = "int8:";
 
 /// Default margin of the rule: an eighth of the test period's mean daily price spread.
 pub const DEFAULT_MARGIN_GBP_PER_MWH: f64 = 3.0;
@@ -75,13 +80,20 @@ impl FromStr for Spec {
             None => (s, None),
         };
         let bad = |what: &str| format!("'{s}': {what}");
-        let path = Path::new(s);
+        let (precision, folder) = match s.strip_prefix(INT8_PREFIX) {
+            Some(f) => (Precision::Int8, f),
+            None => (Precision::F32, s),
+        };
+        let path = Path::new(folder);
         if path.is_dir() {
             return if sa2co_store::PolicyFolder::new(path).exists() {
-                Ok(Spec::Checkpoint(path.to_path_buf()))
+                Ok(Spec::Checkpoint(path.to_path_buf(), precision))
             } else {
                 Err(bad("a folder, but not a SAC policy (no sac.json in it)"))
             };
+        }
+        if precision == Precision::Int8 {
+            return Err(bad("int8: takes a trained policy folder, and there is no such folder"));
         }
         match (name, arg) {
             ("idle", None) => Ok(Spec::Idle),
@@ -120,13 +132,14 @@ impl Spec {
                 Box::new(MpcPolicy::new(Mpc::for_scenario(&sc)?))
             }
             Spec::Mpc { scenario: None } => anyhow::bail!("mpc needs the scenario whose network and ESS it controls: mpc:SCENARIO_FILE"),
-            Spec::Checkpoint(dir) => Box::new(Trained::load(dir)?),
+            Spec::Checkpoint(dir, precision) => Box::new(Trained::load(dir, *precision)?),
         })
     }
 }
 
 /// A trained SAC actor, acting with its mean action (no exploration noise at deployment),
-/// evaluated in plain Rust: the same numbers as libtorch's forward pass, without its dispatch.
+/// evaluated in plain Rust: in f32 the same numbers as libtorch's forward pass, without its
+/// dispatch; in int8 within the roundings' bound of them.
 pub struct Trained {
     norm: ObsNorm,
     actor: Mlp,
@@ -134,9 +147,9 @@ pub struct Trained {
 }
 
 impl Trained {
-    pub fn load(dir: &Path) -> anyhow::Result<Self> {
+    pub fn load(dir: &Path, precision: Precision) -> anyhow::Result<Self> {
         let sac = Sac::load(dir, tch::Device::Cpu)?;
-        Ok(Trained { actor: sac.actor_mlp()?, norm: sac.norm, x: Vec::new() })
+        Ok(Trained { actor: sac.actor_mlp()?.with_precision(precision), norm: sac.norm, x: Vec::new() })
     }
 
     /// The mean action in [−1, 1] for a raw observation.
@@ -351,5 +364,12 @@ mod tests {
         assert!("mpc:no-such.toml".parse::<Spec>().unwrap_err().contains("scenario file"));
         assert!(Spec::Mpc { scenario: None }.build().err().unwrap().to_string().contains("mpc:SCENARIO_FILE"));
         assert!("sac.ckpt".parse::<Spec>().unwrap_err().contains("unknown policy"));
+        assert!("int8:no-such-folder".parse::<Spec>().unwrap_err().contains("trained policy folder"));
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path().display();
+        assert!(format!("int8:{d}").parse::<Spec>().unwrap_err().contains("not a SAC policy"));
+        std::fs::write(dir.path().join("sac.json"), "{}").unwrap();
+        assert_eq!(format!("int8:{d}").parse::<Spec>().unwrap(), Spec::Checkpoint(dir.path().to_path_buf(), Precision::Int8));
+        assert_eq!(format!("{d}").parse::<Spec>().unwrap(), Spec::Checkpoint(dir.path().to_path_buf(), Precision::F32));
     }
 }

@@ -8,7 +8,7 @@
 
 use rand::SeedableRng;
 use sa2co_agent::action_to_power;
-use sa2co_agent::policy::Trained;
+use sa2co_agent::policy::{Precision, Trained};
 use sa2co_agent::replay::{Batch, PrioritizedReplay};
 use sa2co_agent::sac::{Sac, SacConfig};
 use sa2co_sim::ess::EssParams;
@@ -104,7 +104,7 @@ fn the_plain_rust_actor_acts_as_libtorch_does() {
     }
     let dir = tempfile::tempdir().unwrap();
     sac.save_policy(dir.path()).unwrap();
-    let mut plain = Trained::load(dir.path()).unwrap();
+    let mut plain = Trained::load(dir.path(), Precision::F32).unwrap();
     let mut a = [0.0; 2];
     for t in 0..4 {
         for soe in [0.0, 0.45, 1.0] {

@@ -1,11 +1,13 @@
 //! One forward pass of the two deployed networks on every kernel this CPU has, side by side: the
 //! SAC actor (80 → 512 → 512 → 8, ieee33) and the security network (66 → 128 → 128 → 12).
-//! Random weights of the shipped shapes: the time does not depend on their values.
+//! Random weights of the shipped shapes: the time does not depend on their values. The int8 rows
+//! run the best f32 kernel for the first layer and each int8 kernel for the others.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
 use sa2co_nn::kernel::Kernel;
-use sa2co_nn::mlp::Mlp;
+use sa2co_nn::mlp::{Mlp, Precision};
+use sa2co_nn::quant::IntKernel;
 
 fn network(sizes: &[usize]) -> Mlp {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
@@ -23,6 +25,10 @@ fn forward(c: &mut Criterion) {
         let x: Vec<f32> = (0..sizes[0]).map(|i| (i as f32 * 0.37).sin()).collect();
         for kernel in Kernel::available() {
             let mut net = network(&sizes).with_kernel(kernel);
+            c.bench_function(&format!("mlp/{name}/{}", kernel.name()), |b| b.iter(|| net.forward(x.iter().copied())[0]));
+        }
+        for kernel in IntKernel::available() {
+            let mut net = network(&sizes).with_precision(Precision::Int8).with_int_kernel(kernel);
             c.bench_function(&format!("mlp/{name}/{}", kernel.name()), |b| b.iter(|| net.forward(x.iter().copied())[0]));
         }
     }

@@ -6,4 +6,5 @@
 pub mod kernel;
 pub mod mlp;
 pub mod optim;
+pub mod quant;
 pub mod simd;

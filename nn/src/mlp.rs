@@ -6,6 +6,7 @@
 //! The layers run the widest SIMD kernel the CPU has ([`Kernel::best`]).
 
 use crate::kernel::Kernel;
+use crate::quant::{IntKernel, QDense};
 use anyhow::{anyhow, Result};
 use std::path::Path;
 
@@ -58,11 +59,65 @@ struct Dense {
     n_out: usize,
 }
 
+/// A layer's weights: f32, or int8 rows for a layer whose input is a ReLU's output.
+#[derive(Debug, Clone)]
+enum Layer {
+    F32(Dense),
+    Int8(QDense),
+}
+
+impl Layer {
+    fn n_in(&self) -> usize {
+        match self {
+            Layer::F32(d) => d.n_in,
+            Layer::Int8(q) => q.n_in(),
+        }
+    }
+    fn n_out(&self) -> usize {
+        match self {
+            Layer::F32(d) => d.n_out,
+            Layer::Int8(q) => q.n_out(),
+        }
+    }
+}
+
+/// Which weights an [`Mlp`] computes with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Precision {
+    /// f32 throughout: libtorch's forward pass to f32 rounding.
+    #[default]
+    F32,
+    /// The first layer in f32 (its input may be negative), every later one with int8 weights and
+    /// u8 inputs ([`crate::quant`]): a quarter of the memory, off by the roundings' bound.
+    Int8,
+}
+
+impl std::fmt::Display for Precision {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(match self {
+            Precision::F32 => "f32",
+            Precision::Int8 => "int8",
+        })
+    }
+}
+
+impl std::str::FromStr for Precision {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "f32" => Ok(Precision::F32),
+            "int8" => Ok(Precision::Int8),
+            _ => Err(format!("'{s}': the precision is f32 or int8")),
+        }
+    }
+}
+
 /// `l1 → ReLU → l2 → ReLU → … → l_n`, the last layer linear.
 #[derive(Debug, Clone)]
 pub struct Mlp {
-    layers: Vec<Dense>,
+    layers: Vec<Layer>,
     kernel: Kernel,
+    int_kernel: IntKernel,
     x: Aligned,
     h: Aligned,
 }
@@ -73,7 +128,7 @@ pub type NamedTensors = [(String, Vec<usize>, Vec<f32>)];
 impl Mlp {
     /// Builds from the tensors `{prefix}l{k}.weight` and `{prefix}l{k}.bias`, k = 1..=layers.
     pub fn from_tensors(prefix: &str, layers: usize, tensors: &NamedTensors) -> Result<Self> {
-        let mut out: Vec<Dense> = Vec::new();
+        let mut out: Vec<Layer> = Vec::new();
         for k in 1..=layers {
             let find = |n: String| tensors.iter().find(|t| t.0 == n).ok_or_else(|| anyhow!("the network lacks tensor {n}"));
             let w = find(format!("{prefix}l{k}.weight"))?;
@@ -83,16 +138,16 @@ impl Mlp {
                 return Err(anyhow!("{prefix}l{k}: {} weights and {} biases for shape {n_out} × {n_in}", w.2.len(), b.2.len()));
             }
             if let Some(prev) = out.last() {
-                if prev.n_out != n_in {
-                    return Err(anyhow!("layers do not chain: {prefix}l{} gives {} outputs, {prefix}l{k} takes {n_in} inputs", k - 1, prev.n_out));
+                if prev.n_out() != n_in {
+                    return Err(anyhow!("layers do not chain: {prefix}l{} gives {} outputs, {prefix}l{k} takes {n_in} inputs", k - 1, prev.n_out()));
                 }
             }
-            out.push(Dense { w: Aligned::from_slice(&w.2), b: b.2.clone(), n_in, n_out });
+            out.push(Layer::F32(Dense { w: Aligned::from_slice(&w.2), b: b.2.clone(), n_in, n_out }));
         }
         if out.is_empty() {
             return Err(anyhow!("a network needs at least one layer"));
         }
-        Ok(Mlp { layers: out, kernel: Kernel::best(), x: Aligned::default(), h: Aligned::default() })
+        Ok(Mlp { layers: out, kernel: Kernel::best(), int_kernel: IntKernel::best(), x: Aligned::default(), h: Aligned::default() })
     }
 
     /// Reads every F32 tensor of a safetensors file.
@@ -120,11 +175,29 @@ impl Mlp {
         self.kernel
     }
 
+    /// The same network on another int8 kernel (they give the same bits; this is to time them).
+    pub fn with_int_kernel(mut self, kernel: IntKernel) -> Self {
+        self.int_kernel = kernel;
+        self
+    }
+
+    /// The same network computing with `precision` (rounding f32 weights to int8 is one way).
+    pub fn with_precision(mut self, precision: Precision) -> Self {
+        if precision == Precision::Int8 {
+            for l in self.layers.iter_mut().skip(1) {
+                if let Layer::F32(d) = l {
+                    *l = Layer::Int8(QDense::new(d.w.as_slice(), &d.b, d.n_in));
+                }
+            }
+        }
+        self
+    }
+
     pub fn n_in(&self) -> usize {
-        self.layers[0].n_in
+        self.layers[0].n_in()
     }
     pub fn n_out(&self) -> usize {
-        self.layers[self.layers.len() - 1].n_out
+        self.layers[self.layers.len() - 1].n_out()
     }
 
     /// The network's output for `input` (which must have [`n_in`](Self::n_in) values).
@@ -139,9 +212,12 @@ impl Mlp {
         }
         assert_eq!(count + input.count(), n_in, "input size");
         let last = self.layers.len() - 1;
-        for (k, l) in self.layers.iter().enumerate() {
-            self.h.resize(l.n_out);
-            self.kernel.dense(l.w.as_slice(), &l.b, self.x.as_slice(), self.h.as_mut_slice());
+        for (k, l) in self.layers.iter_mut().enumerate() {
+            self.h.resize(l.n_out());
+            match l {
+                Layer::F32(d) => self.kernel.dense(d.w.as_slice(), &d.b, self.x.as_slice(), self.h.as_mut_slice()),
+                Layer::Int8(q) => q.forward(self.int_kernel, self.x.as_slice(), self.h.as_mut_slice()),
+            }
             if k != last {
                 // ReLU that lets NaN through (f32::max would turn it into 0 and hide a broken network).
                 for v in self.h.as_mut_slice() {
@@ -213,6 +289,7 @@ mod tests {
             let x = Tensor::randn([32, n_in], (Kind::Float, tch::Device::Cpu)) * 2.0;
             let want = Vec::<f32>::try_from(tch::no_grad(|| net.forward(&x)).flatten(0, -1)).unwrap();
             let xs = Vec::<f32>::try_from(x.flatten(0, -1)).unwrap();
+            int8_within_the_roundings_spread(&named, &xs, n_in as usize, &want);
             for kernel in Kernel::available() {
                 let mut m = Mlp::from_tensors("", 3, &named).unwrap().with_kernel(kernel);
                 for (row, want) in xs.chunks(n_in as usize).zip(want.chunks(n_out as usize)) {
@@ -222,6 +299,42 @@ mod tests {
                         assert!((g - w).abs() < 1e-5 * (1.0 + w.abs()), "{} {n_in}→{h}→{n_out}: {g} vs libtorch {w}", kernel.name());
                     }
                 }
+            }
+        }
+    }
+
+    /// The int8 network against libtorch's f32 forward pass. A worst-case bound carried through
+    /// two layers would pass a 10 % error, so this checks the roundings' statistics instead: each
+    /// rounding is uniform within half a step (variance step²/12) and independent of the others,
+    /// so layer 2's error at output o has variance σ₂² = Σ_i (w_oi² s_x² + x_i² s_w²)/12; layer 3
+    /// carries Σ_i w_oi² σ₂ᵢ² and adds its own. Every output must lie within 6 σ.
+    fn int8_within_the_roundings_spread(named: &NamedTensors, xs: &[f32], n_in: usize, want: &[f32]) {
+        let get = |n: &str| named.iter().find(|t| t.0 == n).unwrap();
+        let (w1, b1, w2, b2, w3) = (get("l1.weight"), get("l1.bias"), get("l2.weight"), get("l2.bias"), get("l3.weight"));
+        let (h, n_out) = (w1.1[0], w3.1[0]);
+        let dense = |w: &[f32], b: &[f32], x: &[f64]| -> Vec<f64> {
+            b.iter().enumerate().map(|(o, &bo)| f64::from(bo) + x.iter().enumerate().map(|(i, &v)| f64::from(w[o * x.len() + i]) * v).sum::<f64>()).collect()
+        };
+        // Variance of the roundings of one layer's row w on input x (input step max x / 255,
+        // weight step max |w| / 127).
+        let rounding_var = |w: &[f32], x: &[f64]| -> f64 {
+            let sx = x.iter().fold(0.0f64, |m, &v| m.max(v)) / 255.0;
+            let sw = w.iter().fold(0.0f64, |m, &v| m.max(f64::from(v).abs())) / 127.0;
+            w.iter().zip(x).map(|(&a, &v)| (f64::from(a).powi(2) * sx * sx + v * v * sw * sw) / 12.0).sum()
+        };
+        let mut m = Mlp::from_tensors("", 3, named).unwrap().with_precision(Precision::Int8);
+        for (row, want) in xs.chunks(n_in).zip(want.chunks(n_out)) {
+            let x: Vec<f64> = row.iter().map(|&v| f64::from(v)).collect();
+            let h1: Vec<f64> = dense(&w1.2, &b1.2, &x).into_iter().map(|v| v.max(0.0)).collect();
+            let h2: Vec<f64> = dense(&w2.2, &b2.2, &h1).into_iter().map(|v| v.max(0.0)).collect();
+            let var2: Vec<f64> = (0..h).map(|o| rounding_var(&w2.2[o * h..(o + 1) * h], &h1)).collect();
+            let got = m.forward(row.iter().copied()).to_vec();
+            for o in 0..n_out {
+                let w = &w3.2[o * h..(o + 1) * h];
+                let carried: f64 = w.iter().zip(&var2).map(|(&a, &v)| f64::from(a).powi(2) * v).sum();
+                let sigma = (carried + rounding_var(w, &h2)).sqrt();
+                let err = (f64::from(got[o]) - f64::from(want[o])).abs();
+                assert!(err <= 6.0 * sigma + 1e-5 * (1.0 + f64::from(want[o]).abs()), "int8 {n_in}→{h}→{n_out} output {o}: {} vs libtorch {}, σ {sigma}", got[o], want[o]);
             }
         }
     }

@@ -7,7 +7,7 @@
 //! alone, the same ground truth for all six.
 
 use anyhow::{bail, ensure, Context, Result};
-use sa2co_agent::policy::{MpcPolicy, Observation, Policy, Trained};
+use sa2co_agent::policy::{MpcPolicy, Observation, Policy, Precision, Trained};
 use sa2co_agent::train::Algo;
 use sa2co_guard::{Assessor, Fallback, Guard, LocalSolver, Mode, Optimiser};
 use sa2co_ipc::{Reason, Source};
@@ -132,6 +132,10 @@ pub struct EvalArgs {
     /// What the optimiser minimises when it replaces a proposal: cost (eq. 26) or project (closest to the proposal).
     #[arg(long, default_value = "cost")]
     pub fallback: Fallback,
+    /// The trained actor's weights: f32, or int8 for its layers after the first (as `--agent
+    /// int8:FOLDER` runs it).
+    #[arg(long, default_value = "f32")]
+    pub actor: Precision,
     /// Write the report as JSON to FILE (atomically).
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
@@ -147,6 +151,9 @@ pub struct EvalReport {
     pub algo: Row,
     pub period: String,
     pub checkpoint: Option<String>,
+    /// The actor's weights (RL rows): f32 or int8.
+    #[serde(default)]
+    pub actor: Option<String>,
     /// SA2CO and ACPF-SAC only.
     pub guard_mode: Option<GuardMode>,
     pub exact_band_pu: Option<f64>,
@@ -255,7 +262,7 @@ pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow
         }
         (Row::Rl(_), Some(dir)) => {
             let run = RunFolder::new(dir);
-            let policy = Trained::load(run.policy().dir())?;
+            let policy = Trained::load(run.policy().dir(), a.actor)?;
             let guard = match mode {
                 None => Guard::new(sc, a.period, Assessor::Exact, Mode::Unguarded)?,
                 Some(m) => m.guard(sc, a.period, Some(run.security().dir()), a.exact_band)?,
@@ -277,6 +284,7 @@ pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow
         scenario: sc.name.clone(),
         algo: a.algo,
         period: a.period.to_string(),
+        actor: ck.as_ref().map(|_| a.actor.to_string()),
         checkpoint: ck.map(|p| p.display().to_string()),
         guard_mode: mode,
         exact_band_pu: (mode == Some(GuardMode::Hybrid)).then_some(a.exact_band),

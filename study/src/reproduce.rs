@@ -11,6 +11,7 @@ use crate::eval::{evaluate, write_trace, EvalArgs, EvalReport, GuardMode, Row, T
 use crate::figures;
 use crate::learner::LearnerArgs;
 use anyhow::{bail, Context, Result};
+use sa2co_agent::policy::Precision;
 use sa2co_agent::train::{read_metrics, Algo, EpisodeMetrics, TrainConfig};
 use sa2co_guard::Fallback;
 use sa2co_sim::{PeriodName, Scenario};
@@ -362,6 +363,7 @@ fn eval_args(a: &ReproduceArgs, algo: Row, checkpoint: Option<PathBuf>) -> EvalA
         guard_mode: GuardMode::Paper,
         exact_band: DEFAULT_EXACT_BAND_PU,
         fallback: Fallback::Cost,
+        actor: Precision::F32,
         json: None,
         trace: None,
     }

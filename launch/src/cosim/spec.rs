@@ -3,7 +3,7 @@
 
 use super::procs::{sibling, spawn, Proc};
 use anyhow::Result;
-use sa2co_agent::policy::Spec;
+use sa2co_agent::policy::{Spec, INT8_PREFIX};
 use sa2co_ipc::args::{AgentArgs, PolicyAgentArgs};
 use sa2co_ipc::{Role, RunId};
 use sa2co_store::{shipped_model, RunFolder, SecurityFolder};
@@ -35,6 +35,11 @@ impl FromStr for AgentSpec {
             }
             // Absolute, so that `sa2co swap` run from another folder names the same file.
             return p.canonicalize().map(AgentSpec::Python).map_err(|e| format!("'{s}': {e}"));
+        }
+        if let Some(dir) = s.strip_prefix(INT8_PREFIX).filter(|d| Path::new(d).is_dir()) {
+            // Absolute, as a bare folder below.
+            let abs = format!("{INT8_PREFIX}{}", std::path::absolute(dir).map_err(|e| format!("'{s}': {e}"))?.display());
+            return abs.parse::<Spec>().map(|spec| AgentSpec::Policy(spec, abs));
         }
         let p = Path::new(s);
         if p.is_file() {
@@ -118,7 +123,7 @@ impl GuardSpec {
     /// writes `DIR/policy/` and `DIR/security/`), else the exact power flow.
     pub fn default_for(agent: &AgentSpec) -> Self {
         match agent {
-            AgentSpec::Policy(Spec::Checkpoint(dir), _) => {
+            AgentSpec::Policy(Spec::Checkpoint(dir, _), _) => {
                 dir.parent().map(|d| RunFolder::new(d).security()).filter(SecurityFolder::exists).map_or(GuardSpec::Exact, |s| GuardSpec::Network(s.dir().to_owned()))
             }
             _ => GuardSpec::Exact,
