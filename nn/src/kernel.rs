@@ -1,12 +1,128 @@
-//! The dense-layer kernel y = W·x + b (W row-major [out × in]) with the widest SIMD this CPU
-//! has, chosen once at run time: AVX-512F, else AVX2 + FMA, else a portable loop the compiler
-//! vectorises for baseline x86-64 (SSE2). The binaries are built for any x86-64; only these
-//! functions are compiled for the wider instruction sets (`#[target_feature]`), and they are
-//! reached only after `is_x86_feature_detected!` said the CPU has them.
+//! The dense-layer kernel y = W·x + b with the widest SIMD this CPU has, chosen once at run
+//! time: AVX-512F, else AVX2 + FMA, else a portable loop the compiler vectorises for baseline
+//! x86-64 (SSE2). The binaries are built for any x86-64; only these functions are compiled for
+//! the wider instruction sets (`#[target_feature]`), and they are reached only after
+//! `is_x86_feature_detected!` said the CPU has them.
 //!
-//! Each kernel takes eight output rows at a time: eight independent FMA chains hide the FMA
-//! latency, and each load of `x` serves eight rows. The kernels differ from one another only in
-//! the order of the additions (so in the last bits of the result).
+//! The weights are packed once ([`Packed`]) in panels of up to 128 rows, each input's column of
+//! a panel contiguous: a kernel keeps a panel's sums in registers (one lane per row), broadcasts
+//! one input at a time and reads the weights as one stream. Nothing is summed across lanes, so
+//! each row's sum runs over the inputs in order, from the bias; the kernels differ from one
+//! another only in FMA against multiply-then-add (so in the last bits of the result).
+
+/// Rows per block: one 512-bit vector of f32 sums.
+const ROWS: usize = 16;
+/// Blocks per panel: eight FMA chains in flight hide the FMA latency.
+const PANEL: usize = 8;
+
+/// One cache line of f32s. Vectors kept in these start on a line: a 64-byte AVX-512 load then
+/// never straddles two lines (from an ordinary 16-byte-aligned `Vec` every one of them did).
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+struct Line([f32; 16]);
+
+/// A vector of f32 on cache-line-aligned storage.
+#[derive(Debug, Clone, Default)]
+pub struct Aligned {
+    lines: Vec<Line>,
+    len: usize,
+}
+
+impl Aligned {
+    /// Sets the length; values past the old length are zero.
+    pub fn resize(&mut self, len: usize) {
+        self.lines.resize(len.div_ceil(16), Line([0.0; 16]));
+        self.len = len;
+    }
+
+    pub fn as_slice(&self) -> &[f32] {
+        // SAFETY: `Line` is repr(C) over [f32; 16], so the lines are `16 × lines.len() ≥ len`
+        // contiguous, initialised f32s.
+        unsafe { std::slice::from_raw_parts(self.lines.as_ptr() as *const f32, self.len) }
+    }
+
+    pub fn as_mut_slice(&mut self) -> &mut [f32] {
+        // SAFETY: as in `as_slice`, borrowed mutably.
+        unsafe { std::slice::from_raw_parts_mut(self.lines.as_mut_ptr() as *mut f32, self.len) }
+    }
+}
+
+/// A dense layer's weights and bias, packed for the kernels: panels of `PANEL` blocks of `ROWS`
+/// rows (the last panel narrower); in a panel, input i's weights of all its rows together. Rows
+/// are padded to whole blocks with zero weights and bias.
+#[derive(Debug, Clone)]
+pub struct Packed {
+    w: Aligned,
+    b: Aligned,
+    n_in: usize,
+    n_out: usize,
+}
+
+impl Packed {
+    /// From row-major weights [n_out × n_in] and n_out biases.
+    pub fn new(w: &[f32], b: &[f32], n_in: usize) -> Packed {
+        let n_out = b.len();
+        assert_eq!(w.len(), n_out * n_in, "dense layer: {} weights for {n_out} × {n_in}", w.len());
+        let blocks = n_out.div_ceil(ROWS);
+        let (mut pw, mut pb) = (Aligned::default(), Aligned::default());
+        pw.resize(blocks * ROWS * n_in);
+        pb.resize(blocks * ROWS);
+        pb.as_mut_slice()[..n_out].copy_from_slice(b);
+        let dst = pw.as_mut_slice();
+        for (o, row) in w.chunks_exact(n_in.max(1)).enumerate().take(n_out) {
+            let p = o / (ROWS * PANEL);
+            let width = Self::width(p, blocks);
+            for (i, &v) in row.iter().enumerate() {
+                dst[p * PANEL * ROWS * n_in + i * width + o % (ROWS * PANEL)] = v;
+            }
+        }
+        Packed { w: pw, b: pb, n_in, n_out }
+    }
+
+    pub fn n_in(&self) -> usize {
+        self.n_in
+    }
+    pub fn n_out(&self) -> usize {
+        self.n_out
+    }
+    /// The weights back as row-major [n_out × n_in].
+    pub fn weights(&self) -> Vec<f32> {
+        let (n, blocks, w) = (self.n_in, self.b.len / ROWS, self.w.as_slice());
+        let mut out = vec![0.0; self.n_out * n];
+        for (o, row) in out.chunks_exact_mut(n.max(1)).enumerate().take(self.n_out) {
+            let p = o / (ROWS * PANEL);
+            for (i, v) in row.iter_mut().enumerate() {
+                *v = w[p * PANEL * ROWS * n + i * Self::width(p, blocks) + o % (ROWS * PANEL)];
+            }
+        }
+        out
+    }
+
+    pub fn bias(&self) -> &[f32] {
+        &self.b.as_slice()[..self.n_out]
+    }
+
+    /// The rows a kernel writes: n_out padded to whole blocks.
+    pub fn padded_out(&self) -> usize {
+        self.b.len
+    }
+
+    /// Rows in panel p.
+    fn width(p: usize, blocks: usize) -> usize {
+        PANEL.min(blocks - p * PANEL) * ROWS
+    }
+
+    /// Each panel: (its weights, its biases, its width).
+    fn panels(&self) -> impl Iterator<Item = (&[f32], &[f32], usize)> {
+        let (w, b, n) = (self.w.as_slice(), self.b.as_slice(), self.n_in);
+        let blocks = b.len() / ROWS;
+        (0..blocks.div_ceil(PANEL)).map(move |p| {
+            let width = Self::width(p, blocks);
+            let at = p * PANEL * ROWS;
+            (&w[at * n..(at + width) * n], &b[at..at + width], width)
+        })
+    }
+}
 
 /// Which instruction set a kernel uses; only constructed for sets the CPU has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -55,126 +171,88 @@ impl Kernel {
         }
     }
 
-    /// y = W·x + b, W row-major with `x.len()` columns and `y.len()` rows.
-    pub fn dense(self, w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
-        assert!(w.len() == x.len() * y.len() && b.len() == y.len(), "dense: {} weights, {} biases for {} × {}", w.len(), b.len(), y.len(), x.len());
-        match self.0 {
-            Isa::Portable => portable(w, b, x, y),
-            // SAFETY: a Kernel with this Isa exists only once `available` detected the features.
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx2Fma => unsafe { x86::dense_avx2(w, b, x, y) },
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => unsafe { x86::dense_avx512(w, b, x, y) },
+    /// y = W·x + b for x of `layer.n_in()` values; y has [`Packed::padded_out`] rows (those past
+    /// n_out come out 0).
+    pub fn dense(self, layer: &Packed, x: &[f32], y: &mut [f32]) {
+        assert!(x.len() == layer.n_in && y.len() == layer.padded_out(), "dense: {} inputs, {} outputs for {} × {}", x.len(), y.len(), layer.n_out, layer.n_in);
+        let mut at = 0;
+        for (w, b, width) in layer.panels() {
+            let y = &mut y[at..at + width];
+            match self.0 {
+                Isa::Portable => panel_portable(w, b, x, y),
+                // SAFETY: a Kernel with this Isa exists only once `available` detected the features.
+                #[cfg(target_arch = "x86_64")]
+                Isa::Avx2Fma => unsafe { panel_avx2(w, b, x, y) },
+                #[cfg(target_arch = "x86_64")]
+                Isa::Avx512 => unsafe { x86::panel_avx512(w, b, x, y) },
+            }
+            at += width;
         }
     }
 }
 
-fn portable(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
-    for (o, (yo, bo)) in y.iter_mut().zip(b).enumerate() {
-        *yo = bo + dot(&w[o * x.len()..(o + 1) * x.len()], x);
+/// One panel: y = b, then y += w_i · x_i for each input in order (w_i the panel's column i).
+#[inline(always)]
+fn panel_portable(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
+    y.copy_from_slice(b);
+    for (col, &xi) in w.chunks_exact(y.len()).zip(x) {
+        for (yr, &wr) in y.iter_mut().zip(col) {
+            *yr += wr * xi;
+        }
     }
 }
 
-/// Eight independent partial sums, so the compiler can keep them in SIMD registers (a single
-/// running sum is a dependency chain it may not reorder).
-fn dot(w: &[f32], x: &[f32]) -> f32 {
-    let mut lanes = [0.0f32; 8];
-    let (wc, xc) = (w.chunks_exact(8), x.chunks_exact(8));
-    let tail: f32 = wc.remainder().iter().zip(xc.remainder()).map(|(a, b)| a * b).sum();
-    for (a, b) in wc.zip(xc) {
-        for k in 0..8 {
-            lanes[k] += a[k] * b[k];
+/// As [`panel_portable`] with FMAs, compiled for AVX2 (the compiler vectorises it across rows).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn panel_avx2(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
+    y.copy_from_slice(b);
+    for (col, &xi) in w.chunks_exact(y.len()).zip(x) {
+        for (yr, &wr) in y.iter_mut().zip(col) {
+            *yr = wr.mul_add(xi, *yr);
         }
     }
-    lanes.iter().sum::<f32>() + tail
 }
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
+    use super::{PANEL, ROWS};
     use std::arch::x86_64::*;
 
-    /// Rows per block: eight FMA chains in flight.
-    const R: usize = 8;
-
     /// # Safety
-    /// The CPU must have AVX-512F; the lengths are checked by the caller.
+    /// The CPU must have AVX-512F; `y.len()` (the panel's width) is a multiple of 16, `b` has
+    /// as many values and `w` that many per input (checked by the caller's construction).
     #[target_feature(enable = "avx512f")]
-    pub unsafe fn dense_avx512(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
-        let n = x.len();
-        let mut o = 0;
-        while o + R <= y.len() {
-            rows_avx512::<R>(w, b, x, &mut y[o..o + R], o, n);
-            o += R;
-        }
-        while o < y.len() {
-            rows_avx512::<1>(w, b, x, &mut y[o..o + 1], o, n);
-            o += 1;
+    pub unsafe fn panel_avx512(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
+        let width = y.len();
+        if width == PANEL * ROWS {
+            blocks::<PANEL>(w, b, x, y, 0, width);
+        } else {
+            for j in 0..width / ROWS {
+                blocks::<1>(w, b, x, y, j * ROWS, width);
+            }
         }
     }
 
+    /// K blocks from row `r0` of a panel `width` rows wide: the sums stay in K registers.
+    #[inline]
     #[target_feature(enable = "avx512f")]
-    unsafe fn rows_avx512<const K: usize>(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32], o: usize, n: usize) {
-        let (xp, wp) = (x.as_ptr(), w.as_ptr().add(o * n));
+    unsafe fn blocks<const K: usize>(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32], r0: usize, width: usize) {
+        debug_assert!(w.len() == width * x.len() && r0 + K * ROWS <= width);
+        let wp = w.as_ptr().add(r0);
         let mut acc = [_mm512_setzero_ps(); K];
-        let full = n / 16 * 16;
-        let mut c = 0;
-        while c < full {
-            let xv = _mm512_loadu_ps(xp.add(c));
-            for (k, a) in acc.iter_mut().enumerate() {
-                *a = _mm512_fmadd_ps(_mm512_loadu_ps(wp.add(k * n + c)), xv, *a);
-            }
-            c += 16;
+        for (k, a) in acc.iter_mut().enumerate() {
+            *a = _mm512_loadu_ps(b.as_ptr().add(r0 + k * ROWS));
         }
-        if c < n {
-            // The last partial vector through a mask: lanes past the row read nothing.
-            let m: __mmask16 = ((1u32 << (n - c)) - 1) as u16;
-            let xv = _mm512_maskz_loadu_ps(m, xp.add(c));
+        for (i, &xi) in x.iter().enumerate() {
+            let xv = _mm512_set1_ps(xi);
+            let col = wp.add(i * width);
             for (k, a) in acc.iter_mut().enumerate() {
-                *a = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(m, wp.add(k * n + c)), xv, *a);
+                *a = _mm512_fmadd_ps(_mm512_loadu_ps(col.add(k * ROWS)), xv, *a);
             }
         }
-        for k in 0..K {
-            y[k] = b[o + k] + _mm512_reduce_add_ps(acc[k]);
-        }
-    }
-
-    /// # Safety
-    /// The CPU must have AVX2 and FMA; the lengths are checked by the caller.
-    #[target_feature(enable = "avx2,fma")]
-    pub unsafe fn dense_avx2(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32]) {
-        let n = x.len();
-        let mut o = 0;
-        while o + R <= y.len() {
-            rows_avx2::<R>(w, b, x, &mut y[o..o + R], o, n);
-            o += R;
-        }
-        while o < y.len() {
-            rows_avx2::<1>(w, b, x, &mut y[o..o + 1], o, n);
-            o += 1;
-        }
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn rows_avx2<const K: usize>(w: &[f32], b: &[f32], x: &[f32], y: &mut [f32], o: usize, n: usize) {
-        let (xp, wp) = (x.as_ptr(), w.as_ptr().add(o * n));
-        let mut acc = [_mm256_setzero_ps(); K];
-        let full = n / 8 * 8;
-        let mut c = 0;
-        while c < full {
-            let xv = _mm256_loadu_ps(xp.add(c));
-            for (k, a) in acc.iter_mut().enumerate() {
-                *a = _mm256_fmadd_ps(_mm256_loadu_ps(wp.add(k * n + c)), xv, *a);
-            }
-            c += 8;
-        }
-        for k in 0..K {
-            // Horizontal sum: 8 → 4 → 2 → 1 lanes.
-            let s = _mm_add_ps(_mm256_castps256_ps128(acc[k]), _mm256_extractf128_ps::<1>(acc[k]));
-            let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
-            let s = _mm_add_ss(s, _mm_movehdup_ps(s));
-            let row = &w[(o + k) * n..(o + k + 1) * n];
-            let tail: f32 = row[full..].iter().zip(&x[full..]).map(|(a, b)| a * b).sum();
-            y[k] = b[o + k] + _mm_cvtss_f32(s) + tail;
+        for (k, a) in acc.iter().enumerate() {
+            _mm512_storeu_ps(y.as_mut_ptr().add(r0 + k * ROWS), *a);
         }
     }
 }
@@ -184,18 +262,21 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    /// Every kernel against the sum written out in f64, over shapes that exercise the full
-    /// blocks and every kind of tail (rows not a multiple of 8, columns not of 8 or 16).
+    /// Every kernel against the sum written out in f64, over shapes that exercise full panels,
+    /// a narrower last panel and rows not a multiple of 16.
     #[test]
     fn every_kernel_matches_the_f64_sum() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        for (n_out, n_in) in [(1, 1), (3, 7), (8, 16), (12, 66), (9, 17), (17, 33), (64, 80), (8, 512)] {
+        for (n_out, n_in) in [(1, 1), (3, 7), (8, 16), (12, 66), (9, 17), (17, 33), (64, 80), (8, 512), (200, 70), (512, 80)] {
             let w: Vec<f32> = (0..n_out * n_in).map(|_| rng.gen_range(-1.0..1.0)).collect();
             let b: Vec<f32> = (0..n_out).map(|_| rng.gen_range(-1.0..1.0)).collect();
             let x: Vec<f32> = (0..n_in).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let packed = Packed::new(&w, &b, n_in);
+            assert!(packed.weights() == w && packed.bias() == b, "{n_out}×{n_in}: packing does not give the weights back");
             for k in Kernel::available() {
-                let mut y = vec![f32::NAN; n_out];
-                k.dense(&w, &b, &x, &mut y);
+                let mut y = vec![f32::NAN; packed.padded_out()];
+                k.dense(&packed, &x, &mut y);
+                assert!(y[n_out..].iter().all(|&v| v == 0.0), "{} {n_out}×{n_in}: padding rows {:?}", k.name(), &y[n_out..]);
                 for o in 0..n_out {
                     let want: f64 = f64::from(b[o]) + (0..n_in).map(|i| f64::from(w[o * n_in + i]) * f64::from(x[i])).sum::<f64>();
                     // f32 rounding of n_in products and sums, each below 1 in size.

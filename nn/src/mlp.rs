@@ -5,77 +5,28 @@
 //! loop over the weights does not, and keeps the processes that only decide free of libtorch.
 //! The layers run the widest SIMD kernel the CPU has ([`Kernel::best`]).
 
-use crate::kernel::Kernel;
-use crate::quant::{IntKernel, QDense};
+use crate::kernel::{Aligned, Kernel, Packed};
+use crate::quant::{Input, IntKernel, QDense};
 use anyhow::{anyhow, Result};
 use std::path::Path;
-
-/// One cache line of f32s. Vectors kept in these start on a line, and so does every row of a
-/// layer whose width is a multiple of 16: a 64-byte AVX-512 load then never straddles two
-/// lines (from an ordinary 16-byte-aligned `Vec` every one of them did).
-#[derive(Debug, Clone, Copy)]
-#[repr(C, align(64))]
-struct Line([f32; 16]);
-
-/// A vector of f32 on cache-line-aligned storage.
-#[derive(Debug, Clone, Default)]
-struct Aligned {
-    lines: Vec<Line>,
-    len: usize,
-}
-
-impl Aligned {
-    fn from_slice(v: &[f32]) -> Self {
-        let mut a = Aligned::default();
-        a.resize(v.len());
-        a.as_mut_slice().copy_from_slice(v);
-        a
-    }
-
-    /// Sets the length; values past the old length are zero.
-    fn resize(&mut self, len: usize) {
-        self.lines.resize(len.div_ceil(16), Line([0.0; 16]));
-        self.len = len;
-    }
-
-    fn as_slice(&self) -> &[f32] {
-        // SAFETY: `Line` is repr(C) over [f32; 16], so the lines are `16 × lines.len() ≥ len`
-        // contiguous, initialised f32s.
-        unsafe { std::slice::from_raw_parts(self.lines.as_ptr() as *const f32, self.len) }
-    }
-
-    fn as_mut_slice(&mut self) -> &mut [f32] {
-        // SAFETY: as in `as_slice`, borrowed mutably.
-        unsafe { std::slice::from_raw_parts_mut(self.lines.as_mut_ptr() as *mut f32, self.len) }
-    }
-}
-
-/// A dense layer, weights row-major [out × in].
-#[derive(Debug, Clone)]
-struct Dense {
-    w: Aligned,
-    b: Vec<f32>,
-    n_in: usize,
-    n_out: usize,
-}
 
 /// A layer's weights: f32, or int8 rows for a layer whose input is a ReLU's output.
 #[derive(Debug, Clone)]
 enum Layer {
-    F32(Dense),
+    F32(Packed),
     Int8(QDense),
 }
 
 impl Layer {
     fn n_in(&self) -> usize {
         match self {
-            Layer::F32(d) => d.n_in,
+            Layer::F32(d) => d.n_in(),
             Layer::Int8(q) => q.n_in(),
         }
     }
     fn n_out(&self) -> usize {
         match self {
-            Layer::F32(d) => d.n_out,
+            Layer::F32(d) => d.n_out(),
             Layer::Int8(q) => q.n_out(),
         }
     }
@@ -87,8 +38,8 @@ pub enum Precision {
     /// f32 throughout: libtorch's forward pass to f32 rounding.
     #[default]
     F32,
-    /// The first layer in f32 (its input may be negative), every later one with int8 weights and
-    /// u8 inputs ([`crate::quant`]): a quarter of the memory, off by the roundings' bound.
+    /// Every layer with int8 weights and int8-coded inputs ([`crate::quant`]): a quarter of the
+    /// memory, off by the roundings' bound.
     Int8,
 }
 
@@ -142,7 +93,7 @@ impl Mlp {
                     return Err(anyhow!("layers do not chain: {prefix}l{} gives {} outputs, {prefix}l{k} takes {n_in} inputs", k - 1, prev.n_out()));
                 }
             }
-            out.push(Layer::F32(Dense { w: Aligned::from_slice(&w.2), b: b.2.clone(), n_in, n_out }));
+            out.push(Layer::F32(Packed::new(&w.2, &b.2, n_in)));
         }
         if out.is_empty() {
             return Err(anyhow!("a network needs at least one layer"));
@@ -184,9 +135,10 @@ impl Mlp {
     /// The same network computing with `precision` (rounding f32 weights to int8 is one way).
     pub fn with_precision(mut self, precision: Precision) -> Self {
         if precision == Precision::Int8 {
-            for l in self.layers.iter_mut().skip(1) {
+            for (k, l) in self.layers.iter_mut().enumerate() {
                 if let Layer::F32(d) = l {
-                    *l = Layer::Int8(QDense::new(d.w.as_slice(), &d.b, d.n_in));
+                    let input = if k == 0 { Input::Signed } else { Input::NonNegative };
+                    *l = Layer::Int8(QDense::new(&d.weights(), d.bias(), d.n_in(), input));
                 }
             }
         }
@@ -213,10 +165,17 @@ impl Mlp {
         assert_eq!(count + input.count(), n_in, "input size");
         let last = self.layers.len() - 1;
         for (k, l) in self.layers.iter_mut().enumerate() {
-            self.h.resize(l.n_out());
             match l {
-                Layer::F32(d) => self.kernel.dense(d.w.as_slice(), &d.b, self.x.as_slice(), self.h.as_mut_slice()),
-                Layer::Int8(q) => q.forward(self.int_kernel, self.x.as_slice(), self.h.as_mut_slice()),
+                Layer::F32(d) => {
+                    // The kernel writes whole blocks of rows; the padding rows are dropped.
+                    self.h.resize(d.padded_out());
+                    self.kernel.dense(d, self.x.as_slice(), self.h.as_mut_slice());
+                    self.h.resize(d.n_out());
+                }
+                Layer::Int8(q) => {
+                    self.h.resize(q.n_out());
+                    q.forward(self.int_kernel, self.x.as_slice(), self.h.as_mut_slice());
+                }
             }
             if k != last {
                 // ReLU that lets NaN through (f32::max would turn it into 0 and hide a broken network).
@@ -304,37 +263,36 @@ mod tests {
     }
 
     /// The int8 network against libtorch's f32 forward pass. A worst-case bound carried through
-    /// two layers would pass a 10 % error, so this checks the roundings' statistics instead: each
-    /// rounding is uniform within half a step (variance step²/12) and independent of the others,
-    /// so layer 2's error at output o has variance σ₂² = Σ_i (w_oi² s_x² + x_i² s_w²)/12; layer 3
-    /// carries Σ_i w_oi² σ₂ᵢ² and adds its own. Every output must lie within 6 σ.
+    /// three layers would pass a 10 % error, so this checks the roundings' statistics instead:
+    /// each rounding is uniform within half a step (variance step²/12) and independent of the
+    /// others, so a layer's own error at output o has variance Σ_i (w_oi² s_x² + x_i² s_w²)/12,
+    /// and it carries Σ_i w_oi² σᵢ² of the layer before. Every output must lie within 6 σ.
     fn int8_within_the_roundings_spread(named: &NamedTensors, xs: &[f32], n_in: usize, want: &[f32]) {
         let get = |n: &str| named.iter().find(|t| t.0 == n).unwrap();
-        let (w1, b1, w2, b2, w3) = (get("l1.weight"), get("l1.bias"), get("l2.weight"), get("l2.bias"), get("l3.weight"));
-        let (h, n_out) = (w1.1[0], w3.1[0]);
-        let dense = |w: &[f32], b: &[f32], x: &[f64]| -> Vec<f64> {
-            b.iter().enumerate().map(|(o, &bo)| f64::from(bo) + x.iter().enumerate().map(|(i, &v)| f64::from(w[o * x.len() + i]) * v).sum::<f64>()).collect()
-        };
-        // Variance of the roundings of one layer's row w on input x (input step max x / 255,
-        // weight step max |w| / 127).
-        let rounding_var = |w: &[f32], x: &[f64]| -> f64 {
-            let sx = x.iter().fold(0.0f64, |m, &v| m.max(v)) / 255.0;
+        let layers: Vec<_> = (1..=3).map(|k| (get(&format!("l{k}.weight")), get(&format!("l{k}.bias")))).collect();
+        // Input step: max x / 255 after a ReLU, max |x| / 127 for the first layer's signed input.
+        let own_var = |w: &[f32], x: &[f64], first: bool| -> f64 {
+            let sx = if first { x.iter().fold(0.0f64, |m, &v| m.max(v.abs())) / 127.0 } else { x.iter().fold(0.0f64, |m, &v| m.max(v)) / 255.0 };
             let sw = w.iter().fold(0.0f64, |m, &v| m.max(f64::from(v).abs())) / 127.0;
             w.iter().zip(x).map(|(&a, &v)| (f64::from(a).powi(2) * sx * sx + v * v * sw * sw) / 12.0).sum()
         };
         let mut m = Mlp::from_tensors("", 3, named).unwrap().with_precision(Precision::Int8);
-        for (row, want) in xs.chunks(n_in).zip(want.chunks(n_out)) {
-            let x: Vec<f64> = row.iter().map(|&v| f64::from(v)).collect();
-            let h1: Vec<f64> = dense(&w1.2, &b1.2, &x).into_iter().map(|v| v.max(0.0)).collect();
-            let h2: Vec<f64> = dense(&w2.2, &b2.2, &h1).into_iter().map(|v| v.max(0.0)).collect();
-            let var2: Vec<f64> = (0..h).map(|o| rounding_var(&w2.2[o * h..(o + 1) * h], &h1)).collect();
+        for (row, want) in xs.chunks(n_in).zip(want.chunks(layers[2].1 .2.len())) {
+            let (mut x, mut var): (Vec<f64>, Vec<f64>) = (row.iter().map(|&v| f64::from(v)).collect(), vec![0.0; n_in]);
+            for (k, (w, b)) in layers.iter().enumerate() {
+                let n = x.len();
+                let rows = w.2.chunks_exact(n);
+                var = rows.clone().map(|r| r.iter().zip(&var).map(|(&a, &v)| f64::from(a).powi(2) * v).sum::<f64>() + own_var(r, &x, k == 0)).collect();
+                x = rows.zip(&b.2).map(|(r, &bo)| f64::from(bo) + r.iter().zip(&x).map(|(&a, &v)| f64::from(a) * v).sum::<f64>()).collect();
+                if k < 2 {
+                    x.iter_mut().for_each(|v| *v = v.max(0.0));
+                }
+            }
             let got = m.forward(row.iter().copied()).to_vec();
-            for o in 0..n_out {
-                let w = &w3.2[o * h..(o + 1) * h];
-                let carried: f64 = w.iter().zip(&var2).map(|(&a, &v)| f64::from(a).powi(2) * v).sum();
-                let sigma = (carried + rounding_var(w, &h2)).sqrt();
-                let err = (f64::from(got[o]) - f64::from(want[o])).abs();
-                assert!(err <= 6.0 * sigma + 1e-5 * (1.0 + f64::from(want[o]).abs()), "int8 {n_in}→{h}→{n_out} output {o}: {} vs libtorch {}, σ {sigma}", got[o], want[o]);
+            for (o, (g, w)) in got.iter().zip(want).enumerate() {
+                let sigma = var[o].sqrt();
+                let err = (f64::from(*g) - f64::from(*w)).abs();
+                assert!(err <= 6.0 * sigma + 1e-5 * (1.0 + f64::from(*w).abs()), "int8 {n_in}→…→{} output {o}: {g} vs libtorch {w}, σ {sigma}", want.len());
             }
         }
     }

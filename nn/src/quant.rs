@@ -157,7 +157,38 @@ mod x86 {
     }
 }
 
-/// A dense layer whose input is non-negative (it follows a ReLU), weights as int8.
+/// What a layer's input can be, and so how it is coded in u8.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Input {
+    /// x ≥ 0 (a ReLU's output): codes round(x / s_x) in 0..=255, s_x = max x / 255.
+    NonNegative,
+    /// Any sign (a normalised observation): codes round(x / s_x) in −127..=127, s_x = max |x| /
+    /// 127, stored plus 128 (`vpdpbusd` takes u8); each row's sum then drops 128 · Σ_i q_i.
+    Signed,
+}
+
+impl Input {
+    /// (lowest code, highest code, shift to u8, codes per max).
+    fn coding(self) -> (f32, f32, f32, f32) {
+        match self {
+            Input::NonNegative => (0.0, 255.0, 0.0, 255.0),
+            Input::Signed => (-127.0, 127.0, 128.0, 127.0),
+        }
+    }
+
+    /// s_x for an input whose largest value is `max` and largest magnitude `max_abs` (1 when it
+    /// is all zero: the codes are then all 0).
+    fn scale(self, max: f32, max_abs: f32) -> f32 {
+        let m = if self == Input::NonNegative { max } else { max_abs };
+        if m > 0.0 {
+            m / self.coding().3
+        } else {
+            1.0
+        }
+    }
+}
+
+/// A dense layer with int8 weights and u8-coded inputs.
 #[derive(Debug, Clone)]
 pub struct QDense {
     /// Packed for the kernels (see [`QDense::at`]): panels of `PANEL` blocks of `ROWS` rows; in
@@ -166,8 +197,11 @@ pub struct QDense {
     q: Vec<i8>,
     /// Per row: max |w| / 127.
     scale: Vec<f32>,
+    /// Per row: what the shift of the codes adds to its sum (0 for non-negative inputs).
+    offset: Vec<i32>,
     b: Vec<f32>,
     n_in: usize,
+    input: Input,
     /// The input as u8 codes (zero past n_in) and the i32 sums, kept to avoid allocating per call.
     xq: Vec<u8>,
     acc: Vec<i32>,
@@ -175,21 +209,25 @@ pub struct QDense {
 
 impl QDense {
     /// Rounds f32 weights (row-major [n_out × n_in]) to int8 rows.
-    pub fn new(w: &[f32], b: &[f32], n_in: usize) -> QDense {
+    pub fn new(w: &[f32], b: &[f32], n_in: usize, input: Input) -> QDense {
         let n_out = b.len();
         assert_eq!(w.len(), n_out * n_in, "QDense: {} weights for {n_out} × {n_in}", w.len());
         let (groups, blocks) = (n_in.div_ceil(GROUP), n_out.div_ceil(ROWS));
         let mut q = vec![0i8; blocks * groups * ROWS * GROUP];
-        let mut scale = vec![0.0f32; n_out];
+        let (mut scale, mut offset) = (vec![0.0f32; n_out], vec![0i32; n_out]);
+        let shift = input.coding().2 as i32;
         for (o, row) in w.chunks_exact(n_in).enumerate() {
             let m = row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
             let s = if m > 0.0 { m / 127.0 } else { 1.0 };
             scale[o] = s;
             for (i, &v) in row.iter().enumerate() {
-                q[Self::at(o, i / GROUP, groups, blocks) + i % GROUP] = (v / s).round().clamp(-127.0, 127.0) as i8;
+                let c = (v / s).round().clamp(-127.0, 127.0) as i8;
+                q[Self::at(o, i / GROUP, groups, blocks) + i % GROUP] = c;
+                offset[o] += shift * i32::from(c);
             }
         }
-        QDense { q, scale, b: b.to_vec(), n_in, xq: vec![0; groups * GROUP], acc: vec![0; blocks * ROWS] }
+        // Padding inputs code 0 whatever the shift, so they add nothing.
+        QDense { q, scale, offset, b: b.to_vec(), n_in, input, xq: vec![0; groups * GROUP], acc: vec![0; blocks * ROWS] }
     }
 
     /// Where row `o`'s weights of input group `g` start, with `groups` groups and `blocks` row
@@ -207,69 +245,64 @@ impl QDense {
         self.b.len()
     }
 
-    /// y = W·x + b for x ≥ 0 (`x.len() == n_in`). A NaN or infinite input makes every output NaN,
-    /// so a broken network shows, as in the f32 layers.
+    /// y = W·x + b (`x.len() == n_in`; a negative input to a non-negative layer counts as 0). A
+    /// NaN or infinite input makes every output NaN, so a broken network shows, as in the f32
+    /// layers.
     pub fn forward(&mut self, kernel: IntKernel, x: &[f32], y: &mut [f32]) {
         assert!(x.len() == self.n_in && y.len() == self.n_out(), "QDense: {} inputs, {} outputs for {} × {}", x.len(), y.len(), self.n_out(), self.n_in);
-        let mut m = [0.0f32; 2];
-        max_and_nan(x, &mut m);
-        if !(m[0].is_finite() && m[1] == 0.0) {
+        let mut m = [0.0f32; 3];
+        extremes_and_nan(x, &mut m);
+        if !(m[1].is_finite() && m[2] == 0.0) {
             y.fill(f32::NAN);
             return;
         }
-        let sx = scale_of(m[0]);
-        quantize_input(x, 1.0 / sx, &mut self.xq[..self.n_in]);
+        let sx = self.input.scale(m[0], m[1]);
+        let (lo, hi, shift, _) = self.input.coding();
+        quantize_input(x, 1.0 / sx, lo, hi, shift, &mut self.xq[..self.n_in]);
         kernel.dots(&self.q, &self.xq, &mut self.acc);
-        epilogue(&self.acc[..y.len()], &self.scale, &self.b, sx, y);
+        epilogue(&self.acc[..y.len()], &self.offset, &self.scale, &self.b, sx, y);
     }
 
     /// A bound on |forward(x) − (W·x + b)| for row `w_row` from the two roundings alone (each
     /// quantised weight within s_w/2 of its value, each input within s_x/2):
     /// Σ_i |w_i| s_x/2 + |x_i| s_w/2 + s_w s_x/4, f32 arithmetic aside.
-    pub fn error_bound(w_row: &[f32], x: &[f32]) -> f64 {
-        let sx = f64::from(scale_of(x.iter().fold(0.0f32, |m, &v| m.max(v))));
+    pub fn error_bound(w_row: &[f32], x: &[f32], input: Input) -> f64 {
+        let sx = f64::from(input.scale(x.iter().fold(0.0f32, |m, &v| m.max(v)), x.iter().fold(0.0f32, |m, &v| m.max(v.abs()))));
         let m = w_row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
         let sw = if m > 0.0 { f64::from(m / 127.0) } else { 1.0 };
         w_row.iter().zip(x).map(|(&w, &v)| f64::from(w).abs() * sx / 2.0 + f64::from(v).abs() * sw / 2.0 + sw * sx / 4.0).sum()
     }
 }
 
-/// s_x = max x / 255 (1 for an all-zero input, whose codes are then all 0).
-fn scale_of(max: f32) -> f32 {
-    if max > 0.0 {
-        max / 255.0
-    } else {
-        1.0
-    }
-}
-
 crate::simd! {
-    /// out = [max(0, max x), 1 if any x is NaN else 0], without a branch per element.
-    fn max_and_nan(x: &[f32], out: &mut [f32; 2]) {
+    /// out = [max(0, max x), max |x|, 1 if any x is NaN else 0], without a branch per element.
+    fn extremes_and_nan(x: &[f32], out: &mut [f32; 3]) {
         // Lane-wise, so that the compiler keeps each in a vector (an f32 max reduction it may not
         // reorder otherwise).
-        let (mut m, mut nan) = ([0.0f32; 16], [false; 16]);
+        let (mut m, mut a, mut nan) = ([0.0f32; 16], [0.0f32; 16], [false; 16]);
         let chunks = x.chunks_exact(16);
         for &v in chunks.remainder() {
             m[0] = if v > m[0] { v } else { m[0] };
+            a[0] = if v.abs() > a[0] { v.abs() } else { a[0] };
             nan[0] |= v.is_nan();
         }
         for c in chunks {
             for k in 0..16 {
                 m[k] = if c[k] > m[k] { c[k] } else { m[k] };
+                a[k] = if c[k].abs() > a[k] { c[k].abs() } else { a[k] };
                 nan[k] |= c[k].is_nan();
             }
         }
-        *out = [m.iter().fold(0.0f32, |a, &v| a.max(v)), f32::from(u8::from(nan.iter().any(|&n| n)))];
+        let max = |v: [f32; 16]| v.iter().fold(0.0f32, |a, &b| a.max(b));
+        *out = [max(m), max(a), f32::from(u8::from(nan.iter().any(|&n| n)))];
     }
 }
 
 crate::simd! {
-    /// u8 codes round(x / s_x), ties to even; x is finite and ≥ 0 (a negative one, which a ReLU
-    /// never gives, clamps to 0).
-    fn quantize_input(x: &[f32], inv: f32, out: &mut [u8]) {
+    /// u8 codes round(x / s_x) (ties to even) clamped to lo..=hi, plus shift; x is finite.
+    fn quantize_input(x: &[f32], inv: f32, lo: f32, hi: f32, shift: f32, out: &mut [u8]) {
         for (o, &v) in out.iter_mut().zip(x) {
-            let c = (v * inv).round_ties_even().clamp(0.0, 255.0);
+            let c = (v * inv).round_ties_even().clamp(lo, hi) + shift;
             // SAFETY: c is a whole number in [0, 255] (the caller rules out NaN).
             *o = unsafe { c.to_int_unchecked::<i32>() } as u8;
         }
@@ -277,10 +310,10 @@ crate::simd! {
 }
 
 crate::simd! {
-    /// y = b + s_w · s_x · acc, per row.
-    fn epilogue(acc: &[i32], scale: &[f32], b: &[f32], sx: f32, y: &mut [f32]) {
-        for (((yo, &a), &s), &bo) in y.iter_mut().zip(acc).zip(scale).zip(b) {
-            *yo = bo + s * sx * a as f32;
+    /// y = b + s_w · s_x · (acc − offset), per row.
+    fn epilogue(acc: &[i32], offset: &[i32], scale: &[f32], b: &[f32], sx: f32, y: &mut [f32]) {
+        for ((((yo, &a), &d), &s), &bo) in y.iter_mut().zip(acc).zip(offset).zip(scale).zip(b) {
+            *yo = bo + s * sx * (a - d) as f32;
         }
     }
 }
@@ -298,22 +331,25 @@ mod tests {
         for (n_out, n_in) in [(1, 1), (3, 7), (8, 64), (9, 65), (17, 130), (200, 70), (512, 512), (8, 512)] {
             let w: Vec<f32> = (0..n_out * n_in).map(|_| rng.gen_range(-0.2..0.2)).collect();
             let b: Vec<f32> = (0..n_out).map(|_| rng.gen_range(-1.0..1.0)).collect();
-            // ReLU outputs: non-negative, a third of them exactly 0.
-            let x: Vec<f32> = (0..n_in).map(|_| rng.gen_range(-1.0f32..2.0).max(0.0)).collect();
-            let mut first: Option<Vec<f32>> = None;
-            for k in IntKernel::available() {
-                let mut l = QDense::new(&w, &b, n_in);
-                let mut y = vec![f32::NAN; n_out];
-                l.forward(k, &x, &mut y);
-                for o in 0..n_out {
-                    let row = &w[o * n_in..(o + 1) * n_in];
-                    let exact = f64::from(b[o]) + row.iter().zip(&x).map(|(&a, &v)| f64::from(a) * f64::from(v)).sum::<f64>();
-                    let bound = QDense::error_bound(row, &x) + 1e-5 * (1.0 + exact.abs());
-                    assert!((f64::from(y[o]) - exact).abs() <= bound, "{} {n_out}×{n_in} row {o}: {} vs {exact}, bound {bound}", k.name(), y[o]);
-                }
-                match &first {
-                    None => first = Some(y),
-                    Some(f) => assert_eq!(f, &y, "{} differs from {}", k.name(), IntKernel::available()[0].name()),
+            // ReLU outputs (non-negative, a third of them exactly 0), and inputs of any sign.
+            let relu: Vec<f32> = (0..n_in).map(|_| rng.gen_range(-1.0f32..2.0).max(0.0)).collect();
+            let any: Vec<f32> = (0..n_in).map(|_| rng.gen_range(-3.0f32..2.0)).collect();
+            for (input, x) in [(Input::NonNegative, relu), (Input::Signed, any)] {
+                let mut first: Option<Vec<f32>> = None;
+                for k in IntKernel::available() {
+                    let mut l = QDense::new(&w, &b, n_in, input);
+                    let mut y = vec![f32::NAN; n_out];
+                    l.forward(k, &x, &mut y);
+                    for o in 0..n_out {
+                        let row = &w[o * n_in..(o + 1) * n_in];
+                        let exact = f64::from(b[o]) + row.iter().zip(&x).map(|(&a, &v)| f64::from(a) * f64::from(v)).sum::<f64>();
+                        let bound = QDense::error_bound(row, &x, input) + 1e-5 * (1.0 + exact.abs());
+                        assert!((f64::from(y[o]) - exact).abs() <= bound, "{} {input:?} {n_out}×{n_in} row {o}: {} vs {exact}, bound {bound}", k.name(), y[o]);
+                    }
+                    match &first {
+                        None => first = Some(y),
+                        Some(f) => assert_eq!(f, &y, "{} {input:?} differs from {}", k.name(), IntKernel::available()[0].name()),
+                    }
                 }
             }
         }
@@ -321,7 +357,7 @@ mod tests {
 
     #[test]
     fn a_nan_input_makes_every_output_nan_and_zeros_give_the_bias() {
-        let mut l = QDense::new(&[0.5, -0.25, 1.0, 2.0], &[0.1, -0.3], 2);
+        let mut l = QDense::new(&[0.5, -0.25, 1.0, 2.0], &[0.1, -0.3], 2, Input::Signed);
         let mut y = [0.0; 2];
         l.forward(IntKernel::best(), &[f32::NAN, 1.0], &mut y);
         assert!(y.iter().all(|v| v.is_nan()), "{y:?}");
