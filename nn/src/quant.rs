@@ -79,15 +79,14 @@ impl IntKernel {
 
 #[inline(always)]
 fn portable(q: &[i8], x: &[u8], acc: &mut [i32]) {
-    let blocks = acc.len() / ROWS;
-    acc.fill(0);
-    for (o, a) in acc.iter_mut().enumerate() {
-        if o / ROWS >= blocks {
-            break;
-        }
-        for (g, xg) in x.chunks_exact(GROUP).enumerate() {
-            let at = QDense::at(o, g, x.len() / GROUP, blocks);
-            *a += q[at..at + GROUP].iter().zip(xg).map(|(&w, &v)| i32::from(w) * i32::from(v)).sum::<i32>();
+    // Panel by panel, in the order the weights are stored (see `QDense::at`).
+    for (qp, ap) in q.chunks(x.len() * ROWS * PANEL).zip(acc.chunks_mut(ROWS * PANEL)) {
+        ap.fill(0);
+        for (qg, xg) in qp.chunks_exact(ap.len() * GROUP).zip(x.chunks_exact(GROUP)) {
+            let xs: [i32; GROUP] = std::array::from_fn(|j| i32::from(xg[j]));
+            for (a, qr) in ap.iter_mut().zip(qg.chunks_exact(GROUP)) {
+                *a += (0..GROUP).map(|j| i32::from(qr[j]) * xs[j]).sum::<i32>();
+            }
         }
     }
 }
