@@ -166,6 +166,11 @@ mod tests {
         std::fs::create_dir_all(&security).unwrap();
         std::fs::write(security.join("security.json"), "{}").unwrap();
         assert_eq!(GuardSpec::default_for(&agent), GuardSpec::Network(security.clone()));
+        // The same policy in int8: named absolute for sa2co-agent, and the same guard beside it.
+        let int8: AgentSpec = format!("int8:{}", policy.display()).parse().unwrap();
+        assert_eq!(int8, AgentSpec::Policy(Spec::Checkpoint(policy.clone(), sa2co_agent::policy::Precision::Int8), format!("int8:{}", policy.display())));
+        assert_eq!(GuardSpec::default_for(&int8), GuardSpec::Network(security.clone()));
+        assert!("int8:/no/such/policy".parse::<AgentSpec>().unwrap_err().contains("trained policy folder"));
         assert_eq!(GuardSpec::default_for(&"rule".parse().unwrap()), GuardSpec::Exact);
         assert_eq!(security.to_str().unwrap().parse::<GuardSpec>().unwrap(), GuardSpec::Network(security));
         assert_eq!("exact".parse::<GuardSpec>().unwrap(), GuardSpec::Exact);
