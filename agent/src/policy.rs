@@ -41,8 +41,8 @@ pub trait Policy {
 /// A policy by name, as `--agent` takes it: `idle`, `rule[:MARGIN_GBP_PER_MWH]`, `random[:SEED]`,
 /// `mpc[:SCENARIO_FILE]` (`sa2co run` gives a bare `mpc` the run's scenario), or the path of a
 /// trained SAC policy folder (`sac.json` + `actor.safetensors`, as
-/// `sa2co train` writes into `<run>/policy/`), run in f32, or `int8:FOLDER` to run its actor's
-/// layers after the first with int8 weights ([`sa2co_nn::quant`]).
+/// `sa2co train` writes into `<run>/policy/`), run in f32, or `int8:FOLDER` to run its actor
+/// with int8 weights ([`sa2co_nn::quant`]).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Spec {
     Idle,

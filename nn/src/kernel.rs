@@ -10,10 +10,23 @@
 //! each row's sum runs over the inputs in order, from the bias; the kernels differ from one
 //! another only in FMA against multiply-then-add (so in the last bits of the result).
 
-/// Rows per block: one 512-bit vector of f32 sums.
-const ROWS: usize = 16;
+/// Rows per block: one 512-bit vector of f32 (or i32) sums.
+pub(crate) const ROWS: usize = 16;
 /// Blocks per panel: eight FMA chains in flight hide the FMA latency.
-const PANEL: usize = 8;
+pub(crate) const PANEL: usize = 8;
+
+/// The layout the f32 and the int8 layers store weights in: panels of `PANEL` blocks of `ROWS`
+/// rows (the last panel narrower), in a panel column c of all its rows together. Where row o's
+/// cell of column c is, with `cols` columns and `blocks` row blocks.
+pub(crate) fn panel_cell(o: usize, c: usize, cols: usize, blocks: usize) -> usize {
+    let p = o / (ROWS * PANEL);
+    p * PANEL * ROWS * cols + c * panel_width(p, blocks) + o % (ROWS * PANEL)
+}
+
+/// Rows in panel p of a layer with `blocks` row blocks.
+pub(crate) fn panel_width(p: usize, blocks: usize) -> usize {
+    PANEL.min(blocks - p * PANEL) * ROWS
+}
 
 /// One cache line of f32s. Vectors kept in these start on a line: a 64-byte AVX-512 load then
 /// never straddles two lines (from an ordinary 16-byte-aligned `Vec` every one of them did).
@@ -47,9 +60,8 @@ impl Aligned {
     }
 }
 
-/// A dense layer's weights and bias, packed for the kernels: panels of `PANEL` blocks of `ROWS`
-/// rows (the last panel narrower); in a panel, input i's weights of all its rows together. Rows
-/// are padded to whole blocks with zero weights and bias.
+/// A dense layer's weights and bias, packed for the kernels ([`panel_cell`], a column per
+/// input). Rows are padded to whole blocks with zero weights and bias.
 #[derive(Debug, Clone)]
 pub struct Packed {
     w: Aligned,
@@ -70,10 +82,8 @@ impl Packed {
         pb.as_mut_slice()[..n_out].copy_from_slice(b);
         let dst = pw.as_mut_slice();
         for (o, row) in w.chunks_exact(n_in.max(1)).enumerate().take(n_out) {
-            let p = o / (ROWS * PANEL);
-            let width = Self::width(p, blocks);
             for (i, &v) in row.iter().enumerate() {
-                dst[p * PANEL * ROWS * n_in + i * width + o % (ROWS * PANEL)] = v;
+                dst[panel_cell(o, i, n_in, blocks)] = v;
             }
         }
         Packed { w: pw, b: pb, n_in, n_out }
@@ -90,9 +100,8 @@ impl Packed {
         let (n, blocks, w) = (self.n_in, self.b.len / ROWS, self.w.as_slice());
         let mut out = vec![0.0; self.n_out * n];
         for (o, row) in out.chunks_exact_mut(n.max(1)).enumerate().take(self.n_out) {
-            let p = o / (ROWS * PANEL);
             for (i, v) in row.iter_mut().enumerate() {
-                *v = w[p * PANEL * ROWS * n + i * Self::width(p, blocks) + o % (ROWS * PANEL)];
+                *v = w[panel_cell(o, i, n, blocks)];
             }
         }
         out
@@ -107,17 +116,12 @@ impl Packed {
         self.b.len
     }
 
-    /// Rows in panel p.
-    fn width(p: usize, blocks: usize) -> usize {
-        PANEL.min(blocks - p * PANEL) * ROWS
-    }
-
     /// Each panel: (its weights, its biases, its width).
     fn panels(&self) -> impl Iterator<Item = (&[f32], &[f32], usize)> {
         let (w, b, n) = (self.w.as_slice(), self.b.as_slice(), self.n_in);
         let blocks = b.len() / ROWS;
         (0..blocks.div_ceil(PANEL)).map(move |p| {
-            let width = Self::width(p, blocks);
+            let width = panel_width(p, blocks);
             let at = p * PANEL * ROWS;
             (&w[at * n..(at + width) * n], &b[at..at + width], width)
         })

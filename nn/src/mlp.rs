@@ -10,7 +10,7 @@ use crate::quant::{Input, IntKernel, QDense};
 use anyhow::{anyhow, Result};
 use std::path::Path;
 
-/// A layer's weights: f32, or int8 rows for a layer whose input is a ReLU's output.
+/// A layer's weights: f32, or int8 ([`Precision::Int8`]).
 #[derive(Debug, Clone)]
 enum Layer {
     F32(Packed),

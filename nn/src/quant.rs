@@ -1,20 +1,18 @@
-//! Dense layers with int8 weights for the layers that follow a ReLU, where the input is never
-//! negative and so fits u8: y = b + s_w[o] · s_x · Σ q_w[o,i] · q_x[i], with one scale per
-//! weight row (s_w = max |w| / 127) and one per input vector (s_x = max x / 255).
+//! Dense layers with int8 weights and int8-coded inputs: y = b + s_w[o] · s_x · Σ q_w[o,i] ·
+//! q_x[i], with one scale per weight row (s_w = max |w| / 127) and one per input vector (see
+//! [`Input`]: 0–255 after a ReLU, −127…127 for an input of either sign).
 //!
 //! Why: the deployed actor's 1.23 MB of f32 weights do not stay in a 1.25 MB L2 beside the rest
 //! of a process, so each decision streams them from L3 (~20 µs on the 512 × 512 layer); as int8
 //! the layer is 0.26 MB. The products are summed in i32, which is exact, so every kernel (VNNI,
 //! AVX2, portable) gives the same bits; only the rounding to int8 differs from f32, by at most
-//! the bound [`QDense::error_bound`] states.
+//! Σ_i |w_i| s_x/2 + |x_i| s_w/2 + s_w s_x/4 per row (the tests check it).
 
-/// Rows per block: one 512-bit vector of i32 sums, one lane per output row.
-const ROWS: usize = 16;
-/// Inputs per group: `vpdpbusd` sums four u8 × i8 products into each i32 lane.
+use crate::kernel::{panel_cell, panel_width, PANEL, ROWS};
+
+/// Inputs per group: `vpdpbusd` sums four u8 × i8 products into each i32 lane of a block's
+/// `ROWS`; a group is one column of the panel layout ([`panel_cell`]).
 const GROUP: usize = 4;
-/// Row blocks per panel: the kernels take a panel's blocks together, and its weights are stored
-/// so that they read them in order.
-const PANEL: usize = 8;
 
 /// Which integer kernel runs the dot products; only constructed for sets the CPU has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,7 +77,7 @@ impl IntKernel {
 
 #[inline(always)]
 fn portable(q: &[i8], x: &[u8], acc: &mut [i32]) {
-    // Panel by panel, in the order the weights are stored (see `QDense::at`).
+    // Panel by panel, in the order the weights are stored.
     for (qp, ap) in q.chunks(x.len() * ROWS * PANEL).zip(acc.chunks_mut(ROWS * PANEL)) {
         ap.fill(0);
         for (qg, xg) in qp.chunks_exact(ap.len() * GROUP).zip(x.chunks_exact(GROUP)) {
@@ -100,7 +98,7 @@ unsafe fn avx2(q: &[i8], x: &[u8], acc: &mut [i32]) {
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
-    use super::{GROUP, PANEL, ROWS};
+    use super::{panel_width, GROUP, PANEL, ROWS};
     use std::arch::x86_64::*;
 
     /// # Safety
@@ -111,48 +109,36 @@ mod x86 {
         let panel = x.len() * ROWS * PANEL;
         for p in 0..blocks.div_ceil(PANEL) {
             let (q, acc) = (&q[p * panel..], &mut acc[p * PANEL * ROWS..]);
-            match blocks - p * PANEL {
-                k if k >= PANEL => pass::<PANEL>(q, x, acc),
+            match panel_width(p, blocks) / ROWS {
+                PANEL => blocks_of::<PANEL>(q, x, acc, 0, PANEL),
                 k => {
                     for j in 0..k {
-                        pass_one(q, x, acc, j, k);
+                        blocks_of::<1>(q, x, acc, j, k);
                     }
                 }
             }
         }
     }
 
-    /// A full panel: eight `vpdpbusd` chains in flight (its latency is five cycles), each
-    /// broadcast of x serving eight, the weights read as one stream.
+    /// K blocks from block j of a panel `k` blocks wide: the sums stay in K registers (eight
+    /// `vpdpbusd` chains hide its five cycles of latency, each broadcast of x serving eight),
+    /// and a full panel's weights are read as one stream.
     #[inline]
     #[target_feature(enable = "avx512f,avx512vnni")]
-    unsafe fn pass<const K: usize>(q: &[i8], x: &[u8], acc: &mut [i32]) {
-        let (qp, xp) = (q.as_ptr(), x.as_ptr());
+    unsafe fn blocks_of<const K: usize>(q: &[i8], x: &[u8], acc: &mut [i32], j: usize, k: usize) {
+        let (qp, xp) = (q.as_ptr().add(j * ROWS * GROUP), x.as_ptr());
         let mut s = [_mm512_setzero_si512(); K];
         for g in 0..x.len() / GROUP {
             // Four inputs in every lane; lane r of the weights holds row r's four.
             let xv = _mm512_set1_epi32((xp.add(g * GROUP) as *const i32).read_unaligned());
-            let qg = qp.add(g * K * ROWS * GROUP);
-            for (k, sk) in s.iter_mut().enumerate() {
-                *sk = _mm512_dpbusd_epi32(*sk, xv, _mm512_loadu_si512(qg.add(k * ROWS * GROUP) as *const _));
+            let qg = qp.add(g * k * ROWS * GROUP);
+            for (b, sb) in s.iter_mut().enumerate() {
+                *sb = _mm512_dpbusd_epi32(*sb, xv, _mm512_loadu_si512(qg.add(b * ROWS * GROUP) as *const _));
             }
         }
-        for (k, sk) in s.iter().enumerate() {
-            _mm512_storeu_si512(acc.as_mut_ptr().add(k * ROWS) as *mut _, *sk);
+        for (b, sb) in s.iter().enumerate() {
+            _mm512_storeu_si512(acc.as_mut_ptr().add((j + b) * ROWS) as *mut _, *sb);
         }
-    }
-
-    /// Block j of a last panel of `k` blocks.
-    #[inline]
-    #[target_feature(enable = "avx512f,avx512vnni")]
-    unsafe fn pass_one(q: &[i8], x: &[u8], acc: &mut [i32], j: usize, k: usize) {
-        let (qp, xp) = (q.as_ptr().add(j * ROWS * GROUP), x.as_ptr());
-        let mut s = _mm512_setzero_si512();
-        for g in 0..x.len() / GROUP {
-            let xv = _mm512_set1_epi32((xp.add(g * GROUP) as *const i32).read_unaligned());
-            s = _mm512_dpbusd_epi32(s, xv, _mm512_loadu_si512(qp.add(g * k * ROWS * GROUP) as *const _));
-        }
-        _mm512_storeu_si512(acc.as_mut_ptr().add(j * ROWS) as *mut _, s);
     }
 }
 
@@ -167,20 +153,19 @@ pub enum Input {
 }
 
 impl Input {
-    /// (lowest code, highest code, shift to u8, codes per max).
-    fn coding(self) -> (f32, f32, f32, f32) {
+    /// (lowest code, highest code, shift to u8); the highest code stands for max |x|.
+    fn coding(self) -> (f32, f32, f32) {
         match self {
-            Input::NonNegative => (0.0, 255.0, 0.0, 255.0),
-            Input::Signed => (-127.0, 127.0, 128.0, 127.0),
+            Input::NonNegative => (0.0, 255.0, 0.0),
+            Input::Signed => (-127.0, 127.0, 128.0),
         }
     }
 
-    /// s_x for an input whose largest value is `max` and largest magnitude `max_abs` (1 when it
-    /// is all zero: the codes are then all 0).
-    fn scale(self, max: f32, max_abs: f32) -> f32 {
-        let m = if self == Input::NonNegative { max } else { max_abs };
-        if m > 0.0 {
-            m / self.coding().3
+    /// s_x for an input whose largest magnitude is `max_abs` (for a ReLU's output, its largest
+    /// value); 1 when it is all zero, whose codes are then all 0.
+    fn scale(self, max_abs: f32) -> f32 {
+        if max_abs > 0.0 {
+            max_abs / self.coding().1
         } else {
             1.0
         }
@@ -190,9 +175,8 @@ impl Input {
 /// A dense layer with int8 weights and u8-coded inputs.
 #[derive(Debug, Clone)]
 pub struct QDense {
-    /// Packed for the kernels (see [`QDense::at`]): panels of `PANEL` blocks of `ROWS` rows; in
-    /// a panel, the inputs in groups of `GROUP`, in each group the panel's rows, each row's
-    /// `GROUP` weights together. Zero past n_in and n_out.
+    /// Packed for the kernels ([`panel_cell`], a column per group of `GROUP` inputs, each row's
+    /// `GROUP` weights together in its cell). Zero past n_in and n_out.
     q: Vec<i8>,
     /// Per row: max |w| / 127.
     scale: Vec<f32>,
@@ -221,20 +205,12 @@ impl QDense {
             scale[o] = s;
             for (i, &v) in row.iter().enumerate() {
                 let c = (v / s).round().clamp(-127.0, 127.0) as i8;
-                q[Self::at(o, i / GROUP, groups, blocks) + i % GROUP] = c;
+                q[panel_cell(o, i / GROUP, groups, blocks) * GROUP + i % GROUP] = c;
                 offset[o] += shift * i32::from(c);
             }
         }
         // Padding inputs code 0 whatever the shift, so they add nothing.
         QDense { q, scale, offset, b: b.to_vec(), n_in, input, xq: vec![0; groups * GROUP], acc: vec![0; blocks * ROWS] }
-    }
-
-    /// Where row `o`'s weights of input group `g` start, with `groups` groups and `blocks` row
-    /// blocks: panel, then group, then the row within the panel.
-    fn at(o: usize, g: usize, groups: usize, blocks: usize) -> usize {
-        let p = o / (ROWS * PANEL);
-        let width = PANEL.min(blocks - p * PANEL) * ROWS;
-        p * PANEL * ROWS * groups * GROUP + (g * width + o % (ROWS * PANEL)) * GROUP
     }
 
     pub fn n_in(&self) -> usize {
@@ -249,51 +225,38 @@ impl QDense {
     /// layers.
     pub fn forward(&mut self, kernel: IntKernel, x: &[f32], y: &mut [f32]) {
         assert!(x.len() == self.n_in && y.len() == self.n_out(), "QDense: {} inputs, {} outputs for {} × {}", x.len(), y.len(), self.n_out(), self.n_in);
-        let mut m = [0.0f32; 3];
-        extremes_and_nan(x, &mut m);
-        if !(m[1].is_finite() && m[2] == 0.0) {
+        let mut m = [0.0f32; 2];
+        max_abs_and_nan(x, &mut m);
+        if !(m[0].is_finite() && m[1] == 0.0) {
             y.fill(f32::NAN);
             return;
         }
-        let sx = self.input.scale(m[0], m[1]);
-        let (lo, hi, shift, _) = self.input.coding();
+        let sx = self.input.scale(m[0]);
+        let (lo, hi, shift) = self.input.coding();
         quantize_input(x, 1.0 / sx, lo, hi, shift, &mut self.xq[..self.n_in]);
         kernel.dots(&self.q, &self.xq, &mut self.acc);
         epilogue(&self.acc[..y.len()], &self.offset, &self.scale, &self.b, sx, y);
     }
-
-    /// A bound on |forward(x) − (W·x + b)| for row `w_row` from the two roundings alone (each
-    /// quantised weight within s_w/2 of its value, each input within s_x/2):
-    /// Σ_i |w_i| s_x/2 + |x_i| s_w/2 + s_w s_x/4, f32 arithmetic aside.
-    pub fn error_bound(w_row: &[f32], x: &[f32], input: Input) -> f64 {
-        let sx = f64::from(input.scale(x.iter().fold(0.0f32, |m, &v| m.max(v)), x.iter().fold(0.0f32, |m, &v| m.max(v.abs()))));
-        let m = w_row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-        let sw = if m > 0.0 { f64::from(m / 127.0) } else { 1.0 };
-        w_row.iter().zip(x).map(|(&w, &v)| f64::from(w).abs() * sx / 2.0 + f64::from(v).abs() * sw / 2.0 + sw * sx / 4.0).sum()
-    }
 }
 
 crate::simd! {
-    /// out = [max(0, max x), max |x|, 1 if any x is NaN else 0], without a branch per element.
-    fn extremes_and_nan(x: &[f32], out: &mut [f32; 3]) {
+    /// out = [max |x|, 1 if any x is NaN else 0], without a branch per element.
+    fn max_abs_and_nan(x: &[f32], out: &mut [f32; 2]) {
         // Lane-wise, so that the compiler keeps each in a vector (an f32 max reduction it may not
         // reorder otherwise).
-        let (mut m, mut a, mut nan) = ([0.0f32; 16], [0.0f32; 16], [false; 16]);
+        let (mut a, mut nan) = ([0.0f32; 16], [false; 16]);
         let chunks = x.chunks_exact(16);
         for &v in chunks.remainder() {
-            m[0] = if v > m[0] { v } else { m[0] };
             a[0] = if v.abs() > a[0] { v.abs() } else { a[0] };
             nan[0] |= v.is_nan();
         }
         for c in chunks {
             for k in 0..16 {
-                m[k] = if c[k] > m[k] { c[k] } else { m[k] };
                 a[k] = if c[k].abs() > a[k] { c[k].abs() } else { a[k] };
                 nan[k] |= c[k].is_nan();
             }
         }
-        let max = |v: [f32; 16]| v.iter().fold(0.0f32, |a, &b| a.max(b));
-        *out = [max(m), max(a), f32::from(u8::from(nan.iter().any(|&n| n)))];
+        *out = [a.iter().fold(0.0f32, |m, &v| m.max(v)), f32::from(u8::from(nan.iter().any(|&n| n)))];
     }
 }
 
@@ -322,6 +285,17 @@ mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
+    /// A bound on |forward(x) − (W·x + b)| for row `w_row` from the two roundings alone (each
+    /// quantised weight within s_w/2 of its value, each input within s_x/2):
+    /// Σ_i |w_i| s_x/2 + |x_i| s_w/2 + s_w s_x/4, f32 arithmetic aside.
+    fn error_bound(w_row: &[f32], x: &[f32], input: Input) -> f64 {
+        let max_abs = x.iter().fold(0.0f64, |m, &v| m.max(f64::from(v).abs()));
+        let sx = max_abs / if input == Input::Signed { 127.0 } else { 255.0 };
+        let m = w_row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let sw = f64::from(m) / 127.0;
+        w_row.iter().zip(x).map(|(&w, &v)| f64::from(w).abs() * sx / 2.0 + f64::from(v).abs() * sw / 2.0 + sw * sx / 4.0).sum()
+    }
+
     /// Every int8 kernel against the exact f64 sum W·x + b, within the roundings' bound, over
     /// shapes with every kind of padding; and every kernel gives the same bits (i32 sums are exact).
     #[test]
@@ -342,7 +316,7 @@ mod tests {
                     for o in 0..n_out {
                         let row = &w[o * n_in..(o + 1) * n_in];
                         let exact = f64::from(b[o]) + row.iter().zip(&x).map(|(&a, &v)| f64::from(a) * f64::from(v)).sum::<f64>();
-                        let bound = QDense::error_bound(row, &x, input) + 1e-5 * (1.0 + exact.abs());
+                        let bound = error_bound(row, &x, input) + 1e-5 * (1.0 + exact.abs());
                         assert!((f64::from(y[o]) - exact).abs() <= bound, "{} {input:?} {n_out}×{n_in} row {o}: {} vs {exact}, bound {bound}", k.name(), y[o]);
                     }
                     match &first {

@@ -132,8 +132,7 @@ pub struct EvalArgs {
     /// What the optimiser minimises when it replaces a proposal: cost (eq. 26) or project (closest to the proposal).
     #[arg(long, default_value = "cost")]
     pub fallback: Fallback,
-    /// The trained actor's weights: f32, or int8 for its layers after the first (as `--agent
-    /// int8:FOLDER` runs it).
+    /// The trained actor's weights: f32, or int8 (as `--agent int8:FOLDER` runs it).
     #[arg(long, default_value = "f32")]
     pub actor: Precision,
     /// Write the report as JSON to FILE (atomically).

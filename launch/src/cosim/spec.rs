@@ -36,13 +36,10 @@ impl FromStr for AgentSpec {
             // Absolute, so that `sa2co swap` run from another folder names the same file.
             return p.canonicalize().map(AgentSpec::Python).map_err(|e| format!("'{s}': {e}"));
         }
-        if let Some(dir) = s.strip_prefix(INT8_PREFIX).filter(|d| Path::new(d).is_dir()) {
-            // Absolute, as a bare folder below.
-            let abs = format!("{INT8_PREFIX}{}", std::path::absolute(dir).map_err(|e| format!("'{s}': {e}"))?.display());
-            return abs.parse::<Spec>().map(|spec| AgentSpec::Policy(spec, abs));
-        }
-        let p = Path::new(s);
-        if p.is_file() {
+        // A policy folder may come as `int8:FOLDER`; the prefix stays on the name sa2co-agent gets.
+        let (prefix, rest) = s.strip_prefix(INT8_PREFIX).map_or(("", s), |r| (INT8_PREFIX, r));
+        let p = Path::new(rest);
+        if prefix.is_empty() && p.is_file() {
             let exec = p.metadata().map(|m| m.permissions().mode() & 0o111 != 0).unwrap_or(false);
             if !exec {
                 return Err(format!("'{s}' is a file but not executable (an agent is a policy name, a trained policy folder or an agent binary)"));
@@ -51,7 +48,7 @@ impl FromStr for AgentSpec {
         }
         if p.is_dir() {
             // Absolute, so that `sa2co swap` run from another folder names the same checkpoint.
-            let abs = std::path::absolute(p).map_err(|e| format!("'{s}': {e}"))?.display().to_string();
+            let abs = format!("{prefix}{}", std::path::absolute(p).map_err(|e| format!("'{s}': {e}"))?.display());
             return abs.parse::<Spec>().map(|spec| AgentSpec::Policy(spec, abs));
         }
         s.parse::<Spec>().map(|spec| AgentSpec::Policy(spec, s.to_string()))
