@@ -101,6 +101,10 @@ mod x86 {
     use super::{panel_width, GROUP, PANEL, ROWS};
     use std::arch::x86_64::*;
 
+    /// How far ahead of its reads the kernel asks for weights, in bytes: the hardware's L2
+    /// prefetcher alone left `vpdpbusd` waiting on loads (5.6 µs against 3.9 µs for 512 × 512).
+    const PREFETCH: usize = 2048;
+
     /// # Safety
     /// The CPU must have AVX-512F and VNNI; the lengths are as [`super::IntKernel::dots`] says.
     #[target_feature(enable = "avx512f,avx512vnni")]
@@ -109,35 +113,55 @@ mod x86 {
         let panel = x.len() * ROWS * PANEL;
         for p in 0..blocks.div_ceil(PANEL) {
             let (q, acc) = (&q[p * panel..], &mut acc[p * PANEL * ROWS..]);
+            // At least eight chains of `vpdpbusd` in flight to hide its five cycles of latency:
+            // a narrow panel splits the inputs among several sets of sums.
             match panel_width(p, blocks) / ROWS {
-                PANEL => blocks_of::<PANEL>(q, x, acc, 0, PANEL),
-                k => {
-                    for j in 0..k {
-                        blocks_of::<1>(q, x, acc, j, k);
-                    }
-                }
+                8 => panel_of::<8, 1>(q, x, acc),
+                7 => panel_of::<7, 2>(q, x, acc),
+                6 => panel_of::<6, 2>(q, x, acc),
+                5 => panel_of::<5, 2>(q, x, acc),
+                4 => panel_of::<4, 2>(q, x, acc),
+                3 => panel_of::<3, 3>(q, x, acc),
+                2 => panel_of::<2, 4>(q, x, acc),
+                _ => panel_of::<1, 8>(q, x, acc),
             }
         }
     }
 
-    /// K blocks from block j of a panel `k` blocks wide: the sums stay in K registers (eight
-    /// `vpdpbusd` chains hide its five cycles of latency, each broadcast of x serving eight),
-    /// and a full panel's weights are read as one stream.
+    /// A panel of K blocks, its weights read as one stream: K · H sums in registers, set h
+    /// taking the groups g ≡ h (mod H), each broadcast of x serving K; added up at the end
+    /// (i32, so exactly).
     #[inline]
     #[target_feature(enable = "avx512f,avx512vnni")]
-    unsafe fn blocks_of<const K: usize>(q: &[i8], x: &[u8], acc: &mut [i32], j: usize, k: usize) {
-        let (qp, xp) = (q.as_ptr().add(j * ROWS * GROUP), x.as_ptr());
-        let mut s = [_mm512_setzero_si512(); K];
-        for g in 0..x.len() / GROUP {
+    unsafe fn panel_of<const K: usize, const H: usize>(q: &[i8], x: &[u8], acc: &mut [i32]) {
+        const { assert!(K <= PANEL && K * H <= 24) };
+        let (qp, xp, groups) = (q.as_ptr(), x.as_ptr(), x.len() / GROUP);
+        let cell = ROWS * GROUP;
+        let mut s = [[_mm512_setzero_si512(); K]; H];
+        let step = |s: &mut [__m512i; K], g: usize| {
             // Four inputs in every lane; lane r of the weights holds row r's four.
             let xv = _mm512_set1_epi32((xp.add(g * GROUP) as *const i32).read_unaligned());
-            let qg = qp.add(g * k * ROWS * GROUP);
+            let qg = qp.add(g * K * cell);
             for (b, sb) in s.iter_mut().enumerate() {
-                *sb = _mm512_dpbusd_epi32(*sb, xv, _mm512_loadu_si512(qg.add(b * ROWS * GROUP) as *const _));
+                *sb = _mm512_dpbusd_epi32(*sb, xv, _mm512_loadu_si512(qg.add(b * cell) as *const _));
+            }
+        };
+        let full = groups - groups % H;
+        for g in (0..full).step_by(H) {
+            // One line ahead per line read (a hint: past the end it fetches nothing harmful).
+            for l in 0..H * K {
+                _mm_prefetch::<_MM_HINT_T0>(qp.wrapping_add((g * K + l) * cell + PREFETCH) as *const i8);
+            }
+            for (h, sh) in s.iter_mut().enumerate() {
+                step(sh, g + h);
             }
         }
-        for (b, sb) in s.iter().enumerate() {
-            _mm512_storeu_si512(acc.as_mut_ptr().add((j + b) * ROWS) as *mut _, *sb);
+        for g in full..groups {
+            step(&mut s[0], g);
+        }
+        for b in 0..K {
+            let sum = s[1..].iter().fold(s[0][b], |t, sh| _mm512_add_epi32(t, sh[b]));
+            _mm512_storeu_si512(acc.as_mut_ptr().add(b * ROWS) as *mut _, sum);
         }
     }
 }
@@ -240,23 +264,22 @@ impl QDense {
 }
 
 crate::simd! {
-    /// out = [max |x|, 1 if any x is NaN else 0], without a branch per element.
+    /// out = [max |x|, 0 if every x is finite else NaN], lane-wise with no branch (x · 0 is NaN
+    /// exactly for a NaN or infinite x), so that the compiler keeps both in vectors.
     fn max_abs_and_nan(x: &[f32], out: &mut [f32; 2]) {
-        // Lane-wise, so that the compiler keeps each in a vector (an f32 max reduction it may not
-        // reorder otherwise).
-        let (mut a, mut nan) = ([0.0f32; 16], [false; 16]);
+        let (mut a, mut z) = ([0.0f32; 16], [0.0f32; 16]);
         let chunks = x.chunks_exact(16);
         for &v in chunks.remainder() {
             a[0] = if v.abs() > a[0] { v.abs() } else { a[0] };
-            nan[0] |= v.is_nan();
+            z[0] += v * 0.0;
         }
         for c in chunks {
             for k in 0..16 {
                 a[k] = if c[k].abs() > a[k] { c[k].abs() } else { a[k] };
-                nan[k] |= c[k].is_nan();
+                z[k] += c[k] * 0.0;
             }
         }
-        *out = [a.iter().fold(0.0f32, |m, &v| m.max(v)), f32::from(u8::from(nan.iter().any(|&n| n)))];
+        *out = [a.iter().fold(0.0f32, |m, &v| m.max(v)), z.iter().sum()];
     }
 }
 
@@ -301,7 +324,9 @@ mod tests {
     #[test]
     fn every_int8_kernel_is_within_the_rounding_bound_and_they_agree() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        for (n_out, n_in) in [(1, 1), (3, 7), (8, 64), (9, 65), (17, 130), (200, 70), (512, 512), (8, 512)] {
+        // Panels of every width from one block to eight, input counts that do and do not fill
+        // the kernel's sets of groups.
+        for (n_out, n_in) in [(1, 1), (3, 7), (8, 64), (9, 65), (17, 130), (40, 9), (64, 66), (90, 13), (112, 23), (200, 70), (512, 512), (8, 512)] {
             let w: Vec<f32> = (0..n_out * n_in).map(|_| rng.gen_range(-0.2..0.2)).collect();
             let b: Vec<f32> = (0..n_out).map(|_| rng.gen_range(-1.0..1.0)).collect();
             // ReLU outputs (non-negative, a third of them exactly 0), and inputs of any sign.
@@ -329,10 +354,12 @@ mod tests {
     }
 
     #[test]
-    fn a_nan_input_makes_every_output_nan_and_zeros_give_the_bias() {
+    fn a_nan_or_infinite_input_makes_every_output_nan_and_zeros_give_the_bias() {
         let mut l = QDense::new(&[0.5, -0.25, 1.0, 2.0], &[0.1, -0.3], 2, Input::Signed);
         let mut y = [0.0; 2];
         l.forward(IntKernel::best(), &[f32::NAN, 1.0], &mut y);
+        assert!(y.iter().all(|v| v.is_nan()), "{y:?}");
+        l.forward(IntKernel::best(), &[1.0, f32::NEG_INFINITY], &mut y);
         assert!(y.iter().all(|v| v.is_nan()), "{y:?}");
         l.forward(IntKernel::best(), &[0.0, 0.0], &mut y);
         assert_eq!(y, [0.1, -0.3]);
