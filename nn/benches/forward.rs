@@ -1,7 +1,7 @@
 //! One forward pass of the two deployed networks on every kernel this CPU has, side by side: the
 //! SAC actor (80 → 512 → 512 → 8, ieee33) and the security network (66 → 128 → 128 → 12).
 //! Random weights of the shipped shapes: the time does not depend on their values. The int8 rows
-//! run the best f32 kernel for the first layer and each int8 kernel for the others.
+//! run every layer on the int8 kernel named.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
