@@ -150,7 +150,7 @@ mod x86 {
         for g in (0..full).step_by(H) {
             // One line ahead per line read (a hint: past the end it fetches nothing harmful).
             for l in 0..H * K {
-                _mm_prefetch::<_MM_HINT_T0>(qp.wrapping_add((g * K + l) * cell + PREFETCH) as *const i8);
+                _mm_prefetch::<_MM_HINT_T0>(qp.wrapping_add((g * K + l) * cell + PREFETCH));
             }
             for (h, sh) in s.iter_mut().enumerate() {
                 step(sh, g + h);
