@@ -60,7 +60,8 @@ pub struct Fault {
     pub at_step: usize,
     pub detected_ns: u64,
     pub replacement_pid: Option<u32>,
-    /// Detection → the replacement announced it was ready.
+    /// Detection → the launcher read the replacement's announcement that it was ready, or the
+    /// step it first served if that was earlier.
     pub ready_ms: Option<f64>,
     /// The first step the replacement served: the agent's first executed proposal; for the
     /// guard any step; for the solver the first step it answered (none when it was not asked).
@@ -243,8 +244,12 @@ impl Supervisor {
                     _ => answered && s.h.meta.sent_ns >= ready,
                 };
                 if served {
+                    let recovery = ms(s.h.meta.sent_ns.saturating_sub(f.detected_ns));
                     f.recovered_at_step = Some(i);
-                    f.recovery_ms = Some(ms(s.h.meta.sent_ns.saturating_sub(f.detected_ns)));
+                    f.recovery_ms = Some(recovery);
+                    // The launcher reads an announcement when it gets to it, on a loaded machine
+                    // after the replacement has already served: it was ready by then at the latest.
+                    f.ready_ms = f.ready_ms.map(|r| r.min(recovery));
                 }
             }
         }
