@@ -251,7 +251,8 @@ impl QDense {
         assert!(x.len() == self.n_in && y.len() == self.n_out(), "QDense: {} inputs, {} outputs for {} × {}", x.len(), y.len(), self.n_out(), self.n_in);
         let mut m = [0.0f32; 2];
         max_abs_and_nan(x, &mut m);
-        if !(m[0].is_finite() && m[1] == 0.0) {
+        // m[1] is NaN when any input is NaN or infinite.
+        if m[1] != 0.0 {
             y.fill(f32::NAN);
             return;
         }
