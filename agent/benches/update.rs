@@ -64,7 +64,7 @@ fn update(c: &mut Criterion) {
     let (mut sac, mut replay) = setup();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let mut batch = Batch::default();
-    let mut cpu = Criterion::default().sample_size(30).with_measurement(ThreadCpu(WallTime));
+    let mut cpu = Criterion::default().sample_size(30).with_measurement(ThreadCpu(WallTime)).configure_from_args();
     // The hand-written update (the CPU's default), then libtorch autograd's (the reference, and
     // what the CPU ran before), one after the other in the same run.
     for (suffix, autograd) in [("", false), ("_autograd", true)] {
