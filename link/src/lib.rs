@@ -217,6 +217,8 @@ pub struct Stats {
     pub refused_reason: Option<String>,
     /// Times the peer was lost after it had connected.
     pub disconnects: u64,
+    /// Times a settled tunnel found its peers changed (lost, or back under a new id).
+    pub peer_changes: u64,
     pub wakeups: u64,
     /// Discovery passes, and the longest: nothing propagates during one.
     pub discoveries: u64,
@@ -509,9 +511,15 @@ pub fn domain_node(prefix: Option<&str>, name: &str) -> Result<Node<Ipc>> {
 
 /// Discovery interval once the run's services are bridged both ways. A discovery pass lists every
 /// local service from the file system (iceoryx2's `Service::list`, milliseconds on a loaded
-/// machine) and nothing propagates meanwhile; the run creates all its services before the tunnel
-/// starts, so after set-up a pass only notices a peer lost (which makes it fast again).
-pub const SETTLED_DISCOVERY: Duration = Duration::from_millis(250);
+/// machine) and nothing propagates meanwhile. The run creates all its services before the tunnel
+/// starts and the tunnel holds them, so once settled only the peers can change, which
+/// [`PEER_CHECK`] watches; this slow pass is a safety net.
+pub const SETTLED_DISCOVERY: Duration = Duration::from_secs(5);
+
+/// How often a settled tunnel compares its peers with those it settled with (Zenoh's own table,
+/// microseconds). A peer lost, or one back under a new id (its tunnel restarted), makes discovery
+/// fast again until the run's services are bridged both ways once more.
+pub const PEER_CHECK: Duration = Duration::from_millis(250);
 
 /// A run's wake event (`sa2co/<run>/wake/<role>`), as opposed to a topic.
 fn is_wake(name: &str) -> bool {
@@ -587,7 +595,20 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     let discover = Duration::from_millis(o.discover_ms.max(1));
     let mut last_discover = Instant::now() - discover;
     let mut last_write = Instant::now();
-    let mut had_peer = false;
+    let mut last_peer_check = Instant::now();
+    let mut peers: Vec<zenoh::session::ZenohId> = Vec::new();
+    // The peers now; counts a disconnect when the last one went.
+    let check_peers = |s: &mut Stats, peers: &mut Vec<zenoh::session::ZenohId>| {
+        let mut now: Vec<_> = session.info().peers_zid().wait().collect();
+        now.sort_unstable();
+        if !peers.is_empty() && now.is_empty() {
+            s.disconnects += 1;
+        }
+        s.peers = now.len();
+        let changed = *peers != now;
+        *peers = now;
+        changed
+    };
     let (mut woken, mut moved, mut received) = (false, 0, 0);
     let mut settled = false;
     let period = |settled: bool| if settled { SETTLED_DISCOVERY } else { discover };
@@ -595,6 +616,13 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     let line_off = o.delay.is_none();
     while !stop.load(Ordering::Relaxed) {
         let now = Instant::now();
+        if settled && now.duration_since(last_peer_check) >= PEER_CHECK {
+            last_peer_check = now;
+            if check_peers(&mut s, &mut peers) {
+                settled = false;
+                s.peer_changes += 1;
+            }
+        }
         if now.duration_since(last_discover) >= period(settled) {
             last_discover = now;
             if let Err(e) = link.discover() {
@@ -603,15 +631,10 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
             }
             s.discoveries += 1;
             s.discover_ms_max = s.discover_ms_max.max(now.elapsed().as_secs_f64() * 1e3);
-            let peers = session.info().peers_zid().wait().count();
-            if had_peer && peers == 0 {
-                s.disconnects += 1;
-            }
-            had_peer = peers > 0;
-            s.peers = peers;
+            check_peers(&mut s, &mut peers);
             s.bridged = counts.0.lock().expect("not poisoned").keys().cloned().collect();
             let theirs = offered.lock().expect("not poisoned").clone();
-            settled = peers > 0 && topics.iter().all(|n| s.bridged.contains(n) && theirs.contains(n));
+            settled = !peers.is_empty() && topics.iter().all(|n| s.bridged.contains(n) && theirs.contains(n));
             if s.setup_ms.is_none() && settled {
                 s.setup_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
                 write_stats(&o.stats, &s);
@@ -647,7 +670,10 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
         let pending = wake.try_wait(|_| {}).unwrap_or(0) + listeners.iter().map(|l| l.try_wait(|_| {}).unwrap_or(0)).sum::<u64>();
         woken = pending > 0;
         if !woken {
-            let left = period(settled).saturating_sub(last_discover.elapsed());
+            let mut left = period(settled).saturating_sub(last_discover.elapsed());
+            if settled {
+                left = left.min(PEER_CHECK.saturating_sub(last_peer_check.elapsed()));
+            }
             woken = wait_fds(&fds, left.max(Duration::from_micros(100)));
             s.wakeups += 1;
         }

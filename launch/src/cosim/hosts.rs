@@ -396,7 +396,10 @@ impl Hosts {
             from_remote_by_service: per(&a.inbound),
             refused_peers: a.refused_peers + b.refused_peers,
             disconnects: a.disconnects + b.disconnects,
+            peer_changes: a.peer_changes + b.peer_changes,
             link_errors: a.errors + b.errors,
+            discoveries: a.discoveries + b.discoveries,
+            discovery_ms_max: a.discover_ms_max.max(b.discover_ms_max),
             moved_without_wake: a.moved_without_wake + b.moved_without_wake,
             link_cost,
         };
@@ -487,7 +490,12 @@ pub struct TunnelReport {
     /// Zenoh handshakes refused for failed authentication, both sides.
     pub refused_peers: u64,
     pub disconnects: u64,
+    /// Both tunnels: settled tunnels that found their peers changed (lost, or back under a new id).
+    pub peer_changes: u64,
     pub link_errors: u64,
+    /// Both tunnels: discovery passes, and the longest (ms), during which nothing propagates.
+    pub discoveries: u64,
+    pub discovery_ms_max: f64,
     /// Both tunnels: frames found only at the 10 ms discovery tick, no wake having announced
     /// them (each such step waited up to a tick; 0 when every wake arrives).
     pub moved_without_wake: u64,
