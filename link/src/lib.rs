@@ -223,8 +223,8 @@ pub struct Stats {
     /// Discovery passes, and the longest: nothing propagates during one.
     pub discoveries: u64,
     pub discover_ms_max: f64,
-    /// Propagations that moved frames although no wake came (found at the discovery tick): a
-    /// missed wake-up costs up to a tick.
+    /// Propagations that moved frames although no wake came (found when the wait timed out,
+    /// at the next discovery or peer check): a missed wake-up costs up to that wait.
     pub moved_without_wake: u64,
     /// Propagation or discovery errors the link reported (it stays usable).
     pub errors: u64,

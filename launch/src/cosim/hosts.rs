@@ -496,8 +496,8 @@ pub struct TunnelReport {
     /// Both tunnels: discovery passes, and the longest (ms), during which nothing propagates.
     pub discoveries: u64,
     pub discovery_ms_max: f64,
-    /// Both tunnels: frames found only at the 10 ms discovery tick, no wake having announced
-    /// them (each such step waited up to a tick; 0 when every wake arrives).
+    /// Both tunnels: frames found only when the tunnel's wait timed out, no wake having
+    /// announced them (each such step waited up to the timeout; 0 when every wake arrives).
     pub moved_without_wake: u64,
     pub link_cost: LinkCost,
 }
