@@ -12,7 +12,8 @@
 //!   ([`refusals`]), from Zenoh's own report of the failure.
 //! - **Latency**: the tunnel spawns no threads; [`drive`] wakes on the carrier's reactive wake
 //!   (a Zenoh sample arrived) and on the run's own wake events (a local process sent something),
-//!   and discovers every [`Options::discover_ms`]. No polling interval sits in the data path. The
+//!   and discovers every [`Options::discover_ms`] until set-up, then checks its peers every
+//!   [`PEER_CHECK`] and discovers every [`SETTLED_DISCOVERY`]. No polling interval sits in the data path. The
 //!   wake events themselves are rung on each host by its tunnel, after it published what the
 //!   peer sent, not bridged (a bridged wake could overtake its sample).
 //! - **What it moved**: per service and direction, messages and bytes ([`Stats`]), from a
@@ -545,7 +546,8 @@ fn wait_fds(fds: &[i32], timeout: Duration) -> bool {
 
 /// Runs the tunnel until `stop` is set: opens the run's services in the local domain, the
 /// Zenoh session, and the link restricted to the allow-list; then wakes on the carrier and
-/// on the run's wake events, propagating each time, and discovers every `discover_ms`.
+/// on the run's wake events, propagating each time, and discovers every `discover_ms` until the
+/// run's services are bridged both ways ([`SETTLED_DISCOVERY`] and [`PEER_CHECK`] after).
 pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     let t0 = Instant::now();
     install_refusal_layer();
