@@ -316,6 +316,9 @@ fn train_all(a: &ReproduceArgs, runs: &Path) -> Result<()> {
 #[derive(Serialize)]
 struct Manifest {
     command: String,
+    /// The commit the binary was built from (uncommitted changes, if any, are not recorded).
+    build_revision: String,
+    /// The work tree `reproduce` ran in ("unknown" outside one).
     git_revision: String,
     git_dirty: bool,
     machine: String,
@@ -496,6 +499,7 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
         sa2co_validation: validation,
         sa2co_best_seed_on_validation: best_on_validation,
         command: std::env::args().collect::<Vec<_>>().join(" "),
+        build_revision: env!("SA2CO_BUILD_REVISION").into(),
         git_revision: git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into()),
         git_dirty: git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty()),
         machine: machine(),

@@ -130,6 +130,11 @@ fn reproduce_writes_table3_from_its_runs_and_reuses_them() {
     let manifest = json(&out.join("manifest.json"));
     assert!(manifest["command"].as_str().unwrap().contains("reproduce"));
     assert_eq!(manifest["episodes"], 2);
+    // The commit the binary was built from, as git itself tells it for this checkout.
+    let head = Command::new("git").args(["rev-parse", "HEAD"]).current_dir(env!("CARGO_MANIFEST_DIR")).output().ok().filter(|o| o.status.success());
+    if let Some(head) = head {
+        assert_eq!(manifest["build_revision"].as_str().unwrap(), String::from_utf8_lossy(&head.stdout).trim());
+    }
     let md = std::fs::read_to_string(out.join("table3.md")).unwrap();
     assert!(md.lines().count() >= 8 && md.contains("| SA2CO | 2 × 2 ep |"), "{md}");
 
