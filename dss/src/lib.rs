@@ -1,0 +1,47 @@
+//! OpenDSS input for three-phase distribution feeders (the subset of the
+//! language the IEEE 13, 34 and 123 node test feeders use) and an unbalanced
+//! power flow on the phase (node) admittance matrix.
+//!
+//! The power flow is OpenDSS's own fixed-point ("normal current injection")
+//! method: the nodal admittance matrix holds every linear element, including
+//! each load's nominal constant-impedance part, and is factorised once; each
+//! iteration injects the source's Norton current plus the difference between
+//! each load's nominal-impedance current and its actual current, and solves.
+//! Reproducing the engine's formulation (not just its equations) is what lets
+//! the results agree with OpenDSS to 1e-4 p.u. with the same element models,
+//! and the single sparse factorisation makes a warm solve a few triangular
+//! solves.
+//!
+//! ```no_run
+//! let mut f = sa2co_dss::Feeder::from_file("data/feeders/opendss/13Bus/IEEE13Nodeckt.dss").unwrap();
+//! let sol = f.solve().unwrap();
+//! println!("{} nodes, losses {} kW", f.node_names().len(), sol.losses.re / 1e3);
+//! ```
+
+pub mod lex;
+pub mod model;
+pub mod network;
+pub mod script;
+pub mod sparse;
+
+pub use network::{Feeder, Solution, SolveOptions};
+pub use script::Circuit;
+
+/// Errors from reading a feeder or solving it.
+#[derive(Debug, thiserror::Error)]
+pub enum DssError {
+    /// Bad input: where it is and what is wrong (element and property named).
+    #[error("{file}:{line}: {msg}")]
+    Input { file: String, line: usize, msg: String },
+    #[error("cannot read {file}: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The circuit is inconsistent as a whole (element named).
+    #[error("{0}")]
+    Model(String),
+    #[error("power flow did not converge in {iterations} iterations (max change {max_change:e} p.u.)")]
+    NotConverged { iterations: usize, max_change: f64 },
+}
