@@ -71,6 +71,21 @@ fn conn(v: &str) -> Result<Conn, String> {
     }
 }
 
+/// A bus reference `name.n1.n2...`, lower-cased; node numbers must be whole numbers.
+pub fn bus(v: &str) -> Result<String, String> {
+    let mut parts = v.split('.');
+    let name = parts.next().unwrap_or("").trim();
+    if name.is_empty() {
+        return Err(format!("bus '{v}' has no name"));
+    }
+    for n in parts {
+        if n.trim().parse::<u32>().map_or(true, |k| k > 1000) {
+            return Err(format!("bus '{v}': node '{n}' is not a node number"));
+        }
+    }
+    Ok(v.to_ascii_lowercase())
+}
+
 fn num(p: &Param) -> Result<f64, String> {
     lex::number(&p.value)
 }
@@ -154,8 +169,8 @@ impl Vsource {
 
     pub fn set(&mut self, prop: &str, p: &Param, base_freq: f64) -> Result<(), String> {
         match prop {
-            "bus1" => self.bus1 = p.value.to_ascii_lowercase(),
-            "bus2" => self.bus2 = Some(p.value.to_ascii_lowercase()),
+            "bus1" => self.bus1 = bus(&p.value)?,
+            "bus2" => self.bus2 = Some(bus(&p.value)?),
             "basekv" => self.basekv = num(p)?,
             "pu" => self.pu = num(p)?,
             "angle" => self.angle = num(p)?,
@@ -519,8 +534,8 @@ impl Line {
 
     pub fn set(&mut self, prop: &str, p: &Param, code: Option<&LineCode>) -> Result<(), String> {
         match prop {
-            "bus1" => self.bus1 = p.value.to_ascii_lowercase(),
-            "bus2" => self.bus2 = p.value.to_ascii_lowercase(),
+            "bus1" => self.bus1 = bus(&p.value)?,
+            "bus2" => self.bus2 = bus(&p.value)?,
             "linecode" => {
                 let key = p.value.to_ascii_lowercase();
                 let lc = code.ok_or_else(|| format!("LineCode.{} is not defined", p.value))?;
@@ -694,7 +709,7 @@ impl Load {
     pub fn set(&mut self, prop: &str, p: &Param) -> Result<(), String> {
         match prop {
             "phases" => self.nphases = positive_int(p)?,
-            "bus1" => self.bus1 = p.value.to_ascii_lowercase(),
+            "bus1" => self.bus1 = bus(&p.value)?,
             "kv" => {
                 let v = num(p)?;
                 if v <= 0.0 {
@@ -890,7 +905,7 @@ impl Transformer {
                 }
                 self.active = w - 1;
             }
-            "bus" => self.windings[a].bus = p.value.to_ascii_lowercase(),
+            "bus" => self.windings[a].bus = bus(&p.value)?,
             "conn" => self.windings[a].conn = conn(&p.value)?,
             "kv" => self.windings[a].kv = num(p)?,
             "kva" => {
@@ -909,7 +924,7 @@ impl Transformer {
             "rneut" => self.windings[a].rneut = num(p)?,
             "xneut" => self.windings[a].xneut = num(p)?,
             "buses" => self.each(p, |w, v| {
-                w.bus = v.to_ascii_lowercase();
+                w.bus = bus(v)?;
                 Ok(())
             })?,
             "conns" => self.each(p, |w, v| {
@@ -1062,8 +1077,8 @@ impl Capacitor {
 
     pub fn set(&mut self, prop: &str, p: &Param) -> Result<(), String> {
         match prop {
-            "bus1" => self.bus1 = p.value.to_ascii_lowercase(),
-            "bus2" => self.bus2 = Some(p.value.to_ascii_lowercase()),
+            "bus1" => self.bus1 = bus(&p.value)?,
+            "bus2" => self.bus2 = Some(bus(&p.value)?),
             "phases" => self.nphases = positive_int(p)?,
             "kvar" => {
                 let v = lex::array(&p.value)?;

@@ -117,7 +117,6 @@ impl LoadModel {
 
 #[derive(Debug, Clone)]
 struct Regulator {
-    name: String,
     transformer: usize,
     elem: usize,
     winding: usize,
@@ -166,7 +165,6 @@ pub struct Feeder {
     node_bus: Vec<usize>,
     n: usize,
     elems: Vec<Elem>,
-    source_elem: usize,
     source_inj: Vec<(usize, C)>,
     loads: Vec<LoadModel>,
     regs: Vec<Regulator>,
@@ -420,10 +418,14 @@ impl Feeder {
 
     /// Builds the network from a parsed circuit.
     pub fn new(mut circuit: Circuit) -> Result<Feeder, DssError> {
-        let merr = |name: &str, e: String| DssError::Model(format!("{name}: {e}"));
         for l in &mut circuit.lines {
             l.finish();
         }
+        let defined_at = circuit.defined_at.clone();
+        let merr = |name: &str, e: String| match defined_at.get(&name.to_ascii_lowercase()) {
+            Some((file, line)) => DssError::Input { file: file.clone(), line: *line, msg: format!("{name} (defined here): {e}") },
+            None => DssError::Model(format!("{name}: {e}")),
+        };
         let mut buses: Vec<Bus> = Vec::new();
         let mut bus_index: HashMap<String, usize> = HashMap::new();
         let mut node_names: Vec<String> = Vec::new();
@@ -703,7 +705,10 @@ impl Feeder {
             let base = (o.terminal - 1) * nc;
             let open: Vec<usize> = match o.conductor {
                 Some(c) if c >= 1 && c <= nc => vec![base + c - 1],
-                Some(c) => return Err(merr(&elems[e].name, format!("Open: conductor {c} > {nc}"))),
+                Some(c) => {
+                    let name = elems[e].name.clone();
+                    return Err(merr(&name, format!("Open: conductor {c} > {nc}")));
+                }
                 None => (base..base + nc).collect(),
             };
             let el = &mut elems[e];
@@ -732,7 +737,6 @@ impl Feeder {
                 return Err(merr(&name, "PTratio and CTprim must be positive".into()));
             }
             regs.push(Regulator {
-                name: r.name.clone(),
                 transformer: t,
                 elem: xf_elem[t],
                 winding: r.winding,
@@ -793,7 +797,6 @@ impl Feeder {
             node_bus,
             n,
             elems,
-            source_elem: 0,
             source_inj,
             loads,
             regs,
@@ -1133,10 +1136,5 @@ impl Feeder {
     /// Element names in the order they were built, with their class.
     pub fn element_names(&self) -> Vec<String> {
         self.elems.iter().map(|e| e.name.clone()).collect()
-    }
-
-    #[doc(hidden)]
-    pub fn source_element(&self) -> usize {
-        self.source_elem + self.elems[self.source_elem].index
     }
 }

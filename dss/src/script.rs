@@ -97,6 +97,8 @@ pub struct Circuit {
     /// `Solve` statements met (the solve itself is the caller's).
     pub solve_statements: usize,
     pub calc_voltage_bases: bool,
+    /// Where each element was defined: `class.name` (lower case) -> (file, line).
+    pub defined_at: HashMap<String, (String, usize)>,
 }
 
 const SET_OPTIONS: &[&str] = &[
@@ -138,6 +140,7 @@ impl Circuit {
             openings: vec![],
             solve_statements: 0,
             calc_voltage_bases: false,
+            defined_at: HashMap::new(),
         }
     }
 
@@ -209,7 +212,8 @@ impl Circuit {
                 None => (line, ""),
             };
             let lc = cmd.to_ascii_lowercase();
-            let ps = |s: &str| lex::params(s).map_err(|e| ctx.err(e));
+            let head: String = line.split_whitespace().take(2).collect::<Vec<_>>().join(" ");
+            let ps = |s: &str| lex::params(s).map_err(|e| ctx.err(format!("{head}: {e}")));
             match lc.as_str() {
                 "~" | "more" | "m" => {
                     let Some((k, i)) = st.active else {
@@ -369,6 +373,8 @@ impl Circuit {
             }
         };
         st.active = Some((kind, idx));
+        let key = format!("{}.{}", kind.class(), if kind == Kind::Vsource { "source" } else { &lname }).to_ascii_lowercase();
+        self.defined_at.insert(key, (ctx.file.to_string(), ctx.line));
         self.apply(kind, idx, &p[1..], ctx)
     }
 
