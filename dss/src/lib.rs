@@ -12,6 +12,20 @@
 //! and the single sparse factorisation makes a warm solve a few triangular
 //! solves.
 //!
+//! Supported subset (anything else is refused with file, line and name):
+//! statements `Clear`, `New`, `Edit`, `Class.Name.prop=value`, `~`/`More`,
+//! `Redirect`, `Compile`, `Set` (DefaultBaseFrequency, VoltageBases,
+//! ControlMode static/off, MaxControlIter, Tolerance, MaxIterations, Mode
+//! snapshot), `Solve` (counted; the solve is the caller's), `CalcVoltageBases`,
+//! `BusCoords`, `Open`; in-line RPN values such as `(8 1000 /)`; `like=`.
+//! Elements: the circuit's Vsource (MVAsc/Isc or R1/X1/R0/X0), LineCode
+//! (matrix or sequence form, `units`, Kron reduction), Line (line code, own
+//! impedances, `switch`), Load (models 1, 2, 4, 5; wye/delta; 1–3 phase;
+//! Vminpu/Vmaxpu/Vlowpu switching to constant Z as OpenDSS does), Transformer
+//! (any number of windings, wye/delta, taps, %R, XHL/XHT/XLT, ppm anti-float,
+//! regulators as 1-phase transformers), RegControl (static control loop with
+//! LDC R/X, band, PT/CT ratios, delay ordering), Capacitor (one step, wye/delta).
+//!
 //! ```no_run
 //! let mut f = sa2co_dss::Feeder::from_file("data/feeders/opendss/13Bus/IEEE13Nodeckt.dss").unwrap();
 //! let sol = f.solve().unwrap();

@@ -50,7 +50,6 @@ enum ZeroLoad {
 #[derive(Debug, Clone)]
 struct Elem {
     kind: Kind,
-    index: usize,
     name: String,
     /// Global node of each conductor; `ground` for node 0.
     nodes: Vec<usize>,
@@ -175,6 +174,7 @@ pub struct Feeder {
     vbase: Vec<f64>,
     v: Vec<C>,
     inj: Vec<C>,
+    prev: Vec<f64>,
     pub options: SolveOptions,
 }
 
@@ -689,7 +689,7 @@ impl Feeder {
                 }
                 _ => unreachable!(),
             };
-            elems.push(Elem { kind: *kind, index: *i, name: name.clone(), nodes, y, zero_load: zl });
+            elems.push(Elem { kind: *kind, name: name.clone(), nodes, y, zero_load: zl });
         }
         for o in &circuit.openings {
             let e = match o.kind {
@@ -806,6 +806,7 @@ impl Feeder {
             vbase: vec![0.0; n],
             v: vec![CZERO; n + 1],
             inj: vec![CZERO; n + 1],
+            prev: Vec::with_capacity(n),
             options,
         };
         f.zero_load()?;
@@ -973,7 +974,9 @@ impl Feeder {
     /// Fixed-point iterations from the present voltages.
     fn iterate(&mut self, opt: &SolveOptions, s: &[C]) -> Result<usize, DssError> {
         let n = self.n;
-        let mut prev: Vec<f64> = self.v[..n].iter().map(|v| v.norm()).collect();
+        let mut prev = std::mem::take(&mut self.prev);
+        prev.clear();
+        prev.extend(self.v[..n].iter().map(|v| v.norm()));
         let mut max_change = f64::INFINITY;
         for it in 1..=opt.max_iterations.max(1) {
             let inj = &mut self.inj;
@@ -1023,9 +1026,11 @@ impl Feeder {
                 break;
             }
             if max_change <= opt.tolerance && it >= opt.min_iterations {
+                self.prev = prev;
                 return Ok(it);
             }
         }
+        self.prev = prev;
         Err(DssError::NotConverged { iterations: opt.max_iterations, max_change })
     }
 
@@ -1117,12 +1122,16 @@ impl Feeder {
 
     fn losses(&self) -> C {
         let mut total = CZERO;
-        for (e, el) in self.elems.iter().enumerate() {
-            if matches!(el.kind, Kind::Line | Kind::Transformer) {
-                let i = self.elem_currents(e);
-                for (k, &node) in el.nodes.iter().enumerate() {
-                    total += self.v[node] * i[k].conj();
+        for el in self.elems.iter().filter(|e| matches!(e.kind, Kind::Line | Kind::Transformer)) {
+            let m = el.nodes.len();
+            for a in 0..m {
+                let va = self.v[el.nodes[a]];
+                if va == CZERO {
+                    continue;
                 }
+                let row = &el.y[a * m..a * m + m];
+                let i: C = row.iter().zip(&el.nodes).map(|(y, &b)| y * self.v[b]).sum();
+                total += va * i.conj();
             }
         }
         total
