@@ -127,3 +127,24 @@ fn ieee34_regulators_reach_opendss_taps() {
 fn ieee123_regulators_reach_opendss_taps() {
     check_control_loop("ieee123", "123Bus/IEEE123Master.dss");
 }
+
+/// The injection interface a dispatch environment will use: generation equal
+/// to a constant-PQ load at its node must give the state with that load off.
+#[test]
+fn injections_cancel_a_constant_power_load() {
+    let dir = format!("{ROOT}13Bus");
+    let text = std::fs::read_to_string(format!("{dir}/IEEE13Nodeckt.dss")).unwrap();
+    let mut with_load = Feeder::new(sa2co_dss::Circuit::from_str(&text, "IEEE13Nodeckt.dss", &dir).unwrap()).unwrap();
+    let off = format!("{text}\nEdit Load.634a kW=0 kvar=0\n");
+    let mut without = Feeder::new(sa2co_dss::Circuit::from_str(&off, "IEEE13Nodeckt.dss", &dir).unwrap()).unwrap();
+    let k = with_load.node_names().iter().position(|n| n == "634.1").unwrap();
+    let mut s = vec![C::new(0.0, 0.0); with_load.node_names().len()];
+    s[k] = C::new(160e3, 110e3);
+    let a = with_load.solve_with(&tight(), &s).unwrap();
+    let b = without.solve_with(&tight(), &[]).unwrap();
+    let plain = with_load.solve_with(&tight(), &[]).unwrap();
+    let base = with_load.node_vbase();
+    let worst = |x: &[C], y: &[C]| x.iter().zip(y).zip(base).map(|((p, q), vb)| (p - q).norm() / vb).fold(0.0, f64::max);
+    assert!(worst(&a.voltages, &b.voltages) < 1e-9, "injection did not cancel the load");
+    assert!(worst(&plain.voltages, &b.voltages) > 1e-3, "the load makes no difference (test would not fail)");
+}
