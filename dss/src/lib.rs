@@ -29,7 +29,7 @@
 //! ```no_run
 //! let mut f = sa2co_dss::Feeder::from_file("data/feeders/opendss/13Bus/IEEE13Nodeckt.dss").unwrap();
 //! let sol = f.solve().unwrap();
-//! println!("{} nodes, losses {} kW", f.node_names().len(), sol.losses.re / 1e3);
+//! println!("{} nodes, {} iterations, losses {} kW", f.node_names().len(), sol.iterations, f.losses().re / 1e3);
 //! ```
 
 pub mod lex;

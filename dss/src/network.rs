@@ -151,8 +151,6 @@ pub struct Solution {
     pub voltages: Vec<C>,
     pub iterations: usize,
     pub control_iterations: usize,
-    /// Total losses of lines and transformers (VA), as OpenDSS's `Circuit.Losses` (shunt capacitors excluded).
-    pub losses: C,
 }
 
 /// A feeder ready to solve: topology, admittances, loads and regulators.
@@ -967,7 +965,6 @@ impl Feeder {
             voltages: self.v[..self.n].to_vec(),
             iterations: total_iter,
             control_iterations: ci,
-            losses: self.losses(),
         })
     }
 
@@ -1120,7 +1117,10 @@ impl Feeder {
         }
     }
 
-    fn losses(&self) -> C {
+    /// Total losses of lines and transformers at the present state (VA), as
+    /// OpenDSS's `Circuit.Losses` (shunt capacitors excluded). Kept out of
+    /// `solve` because it costs more than a warm solve.
+    pub fn losses(&self) -> C {
         let mut total = CZERO;
         for el in self.elems.iter().filter(|e| matches!(e.kind, Kind::Line | Kind::Transformer)) {
             let m = el.nodes.len();

@@ -78,8 +78,8 @@ fn check_fixed_taps(key: &str, master: &str) {
         assert!(dv <= 1e-4, "{key} {name}: |V| {} vs OpenDSS {vmag} ({dv:e} p.u.)", v.norm());
         assert!(da <= 0.01, "{key} {name}: angle {} vs OpenDSS {vang} ({da} deg)", v.arg().to_degrees());
     }
-    let p = sol.losses.re / 1e3;
-    let q = sol.losses.im / 1e3;
+    let losses = f.losses();
+    let (p, q) = (losses.re / 1e3, losses.im / 1e3);
     println!("{key}: worst |V| {worst_v:e} p.u., worst angle {worst_a:e} deg, losses {p} kW / OpenDSS {} kW, {q} kvar / {} kvar", r.losses_kw, r.losses_kvar);
     assert!((p - r.losses_kw).abs() <= 1e-3 * r.losses_kw.abs(), "{key}: losses {p} kW vs OpenDSS {}", r.losses_kw);
     assert!((q - r.losses_kvar).abs() <= 1e-3 * r.losses_kvar.abs(), "{key}: losses {q} kvar vs OpenDSS {}", r.losses_kvar);
