@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmarks of the Python package (issue 15), all in one invocation:
+"""Benchmarks of the Python package, all in one invocation:
 
 1. The Gymnasium environment's step from Python (gym.make("sa2co/ieee33-v0"), guard off, the
    wrappers gym.make adds included; also the bare class and the exact guard), beside a

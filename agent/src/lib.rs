@@ -6,6 +6,7 @@ pub mod policy;
 pub mod process;
 pub mod replay;
 pub mod sac;
+pub mod teacher;
 pub mod train;
 
 /// libtorch's generator is global: the tests that seed it or draw from it take turns.

@@ -140,6 +140,7 @@ impl Spec {
 /// A trained SAC actor, acting with its mean action (no exploration noise at deployment),
 /// evaluated in plain Rust: in f32 the same numbers as libtorch's forward pass, without its
 /// dispatch; in int8 within the roundings' bound of them.
+#[derive(Clone)]
 pub struct Trained {
     norm: ObsNorm,
     actor: Mlp,
@@ -150,6 +151,11 @@ impl Trained {
     pub fn load(dir: &Path, precision: Precision) -> anyhow::Result<Self> {
         let sac = Sac::load(dir, tch::Device::Cpu)?;
         Ok(Trained { actor: sac.actor_mlp()?.with_precision(precision), norm: sac.norm, x: Vec::new() })
+    }
+
+    /// The actor of `sac` as it stands (f32).
+    pub fn from_sac(sac: &Sac) -> anyhow::Result<Self> {
+        Ok(Trained { actor: sac.actor_mlp()?, norm: sac.norm.clone(), x: Vec::new() })
     }
 
     /// The mean action in [−1, 1] for a raw observation.

@@ -285,6 +285,30 @@ impl Sac {
         Mlp::from_tensors("actor.", 3, &named)
     }
 
+    /// One step of behaviour cloning: the actor's mean action, tanh(μ(s)), towards `target` in
+    /// [−1, 1] (rows of `act_dim`), mean squared error, for observations already normalised.
+    pub fn imitate(&mut self, obs: &[f32], target: &[f32]) {
+        let n = (target.len() / self.act_dim) as i64;
+        let x = Tensor::from_slice(obs).to_device(self.device).view([n, self.obs_dim as i64]);
+        let y = Tensor::from_slice(target).to_device(self.device).view([n, self.act_dim as i64]);
+        for mut p in self.actor_vs.trainable_variables() {
+            p.zero_grad();
+        }
+        let mean = self.actor.forward(&x).chunk(2, -1)[0].tanh();
+        let loss = (mean - y).square().mean(Kind::Float);
+        self.actor_opt.backward_step(&loss);
+    }
+
+    /// The mean squared error of [`imitate`](Self::imitate)'s loss over all of `obs`.
+    pub fn imitation_mse(&self, obs: &[f32], target: &[f32]) -> f64 {
+        let n = (target.len() / self.act_dim) as i64;
+        tch::no_grad(|| {
+            let x = Tensor::from_slice(obs).to_device(self.device).view([n, self.obs_dim as i64]);
+            let y = Tensor::from_slice(target).to_device(self.device).view([n, self.act_dim as i64]);
+            (self.actor.forward(&x).chunk(2, -1)[0].tanh() - y).square().mean(Kind::Float).double_value(&[])
+        })
+    }
+
     /// One gradient step on critics, actor and temperature from a prioritised batch (observations
     /// already normalised), on the reward r − λ·c (λ = `penalty`, 0 but for CSAC). Returns the
     /// per-item TD errors for the new priorities.

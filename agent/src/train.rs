@@ -193,7 +193,7 @@ impl EpisodeMetrics {
         match source {
             Source::Agent => {}
             Source::Optimiser => self.overrides += 1,
-            Source::Hold => {
+            Source::Hold | Source::LeastViolation => {
                 self.holds += 1;
                 self.infeasible += usize::from(hold_reason == Reason::SolverInfeasible);
             }

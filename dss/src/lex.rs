@@ -72,11 +72,7 @@ pub fn params(s: &str) -> Result<Vec<Param>, String> {
             Ok((chars[start..j].iter().collect(), true))
         } else {
             let start = *i;
-            while *i < chars.len()
-                && !chars[*i].is_whitespace()
-                && chars[*i] != ','
-                && !(stop_at_eq && chars[*i] == '=')
-            {
+            while *i < chars.len() && !chars[*i].is_whitespace() && chars[*i] != ',' && !(stop_at_eq && chars[*i] == '=') {
                 *i += 1;
             }
             Ok((chars[start..*i].iter().collect(), false))
@@ -187,10 +183,7 @@ pub fn array(v: &str) -> Result<Vec<f64>, String> {
 
 /// Words of an array value such as `[650.1 RG60.1]` or `'wye wye'`.
 pub fn words(v: &str) -> Vec<String> {
-    v.split(|c: char| c.is_whitespace() || c == ',')
-        .filter(|w| !w.is_empty())
-        .map(|w| w.to_string())
-        .collect()
+    v.split(|c: char| c.is_whitespace() || c == ',').filter(|w| !w.is_empty()).map(|w| w.to_string()).collect()
 }
 
 /// OpenDSS booleans: anything starting with y/t is true, n/f false.
@@ -205,10 +198,7 @@ pub fn boolean(v: &str) -> Result<bool, String> {
 /// A symmetric matrix given as its lower triangle (rows split by `|`) or in full.
 pub fn sym_matrix(v: &str, n: usize) -> Result<Vec<f64>, String> {
     let a = array_with_rows(v)?;
-    let rows: Vec<Vec<f64>> = a
-        .split(|x| x.is_nan())
-        .map(|r| r.to_vec())
-        .collect();
+    let rows: Vec<Vec<f64>> = a.split(|x| x.is_nan()).map(|r| r.to_vec()).collect();
     let mut m = vec![0.0; n * n];
     let lower = rows.len() == n && rows.iter().enumerate().all(|(i, r)| r.len() == i + 1);
     let full = rows.len() == n && rows.iter().all(|r| r.len() == n);
@@ -240,9 +230,7 @@ pub fn sym_matrix(v: &str, n: usize) -> Result<Vec<f64>, String> {
         }
     } else {
         let counts: Vec<usize> = rows.iter().map(|r| r.len()).collect();
-        return Err(format!(
-            "matrix does not fit {n} phases: rows of {counts:?} values (want a lower triangle 1..{n} or {n} full rows)"
-        ));
+        return Err(format!("matrix does not fit {n} phases: rows of {counts:?} values (want a lower triangle 1..{n} or {n} full rows)"));
     }
     Ok(m)
 }

@@ -117,8 +117,27 @@ pub fn resolve(name: &str, props: &[&'static str]) -> Option<&'static str> {
 }
 
 pub const VSOURCE_PROPS: &[&str] = &[
-    "bus1", "basekv", "pu", "angle", "frequency", "phases", "mvasc3", "mvasc1", "x1r1", "x0r0", "isc3",
-    "isc1", "r1", "x1", "r0", "x0", "scantype", "sequence", "bus2", "basemva", "like",
+    "bus1",
+    "basekv",
+    "pu",
+    "angle",
+    "frequency",
+    "phases",
+    "mvasc3",
+    "mvasc1",
+    "x1r1",
+    "x0r0",
+    "isc3",
+    "isc1",
+    "r1",
+    "x1",
+    "r0",
+    "x0",
+    "scantype",
+    "sequence",
+    "bus2",
+    "basemva",
+    "like",
 ];
 
 #[derive(Debug, Clone)]
@@ -211,11 +230,7 @@ impl Vsource {
         let (rs, xs, rm, xm);
         match self.zspec {
             1 | 2 => {
-                let (mvasc3, mvasc1) = if self.zspec == 1 {
-                    (self.mvasc3, self.mvasc1)
-                } else {
-                    (3f64.sqrt() * kv * self.isc3 / 1000.0, factor * kv * self.isc1 / 1000.0)
-                };
+                let (mvasc3, mvasc1) = if self.zspec == 1 { (self.mvasc3, self.mvasc1) } else { (3f64.sqrt() * kv * self.isc3 / 1000.0, factor * kv * self.isc1 / 1000.0) };
                 let x1 = kv * kv / mvasc3 / (1.0 + 1.0 / (self.x1r1 * self.x1r1)).sqrt();
                 let r1 = x1 / self.x1r1;
                 let isc1 = mvasc1 * 1000.0 / (factor * kv);
@@ -253,14 +268,8 @@ impl Vsource {
     /// Source EMF of each phase (volts, to neutral).
     pub fn emf(&self) -> Vec<C> {
         let n = self.phases;
-        let vmag = if n == 1 {
-            self.basekv * self.pu * 1000.0
-        } else {
-            self.basekv * self.pu * 1000.0 / 2.0 / (std::f64::consts::PI / n as f64).sin()
-        };
-        (0..n)
-            .map(|i| C::from_polar(vmag, (360.0 + self.angle - i as f64 * 360.0 / n as f64).to_radians()))
-            .collect()
+        let vmag = if n == 1 { self.basekv * self.pu * 1000.0 } else { self.basekv * self.pu * 1000.0 / 2.0 / (std::f64::consts::PI / n as f64).sin() };
+        (0..n).map(|i| C::from_polar(vmag, (360.0 + self.angle - i as f64 * 360.0 / n as f64).to_radians())).collect()
     }
 }
 
@@ -275,8 +284,29 @@ fn quad_solver(a: f64, b: f64, c: f64) -> f64 {
 }
 
 pub const LINECODE_PROPS: &[&str] = &[
-    "nphases", "r1", "x1", "r0", "x0", "c1", "c0", "units", "rmatrix", "xmatrix", "cmatrix", "basefreq",
-    "normamps", "emergamps", "faultrate", "pctperm", "repair", "kron", "rg", "xg", "rho", "neutral", "like",
+    "nphases",
+    "r1",
+    "x1",
+    "r0",
+    "x0",
+    "c1",
+    "c0",
+    "units",
+    "rmatrix",
+    "xmatrix",
+    "cmatrix",
+    "basefreq",
+    "normamps",
+    "emergamps",
+    "faultrate",
+    "pctperm",
+    "repair",
+    "kron",
+    "rg",
+    "xg",
+    "rho",
+    "neutral",
+    "like",
 ];
 
 #[derive(Debug, Clone)]
@@ -445,9 +475,33 @@ impl LineCode {
 }
 
 pub const LINE_PROPS: &[&str] = &[
-    "bus1", "bus2", "linecode", "length", "phases", "r1", "x1", "r0", "x0", "c1", "c0", "rmatrix", "xmatrix",
-    "cmatrix", "switch", "rg", "xg", "rho", "units", "normamps", "emergamps", "faultrate", "pctperm", "repair",
-    "basefreq", "enabled", "like",
+    "bus1",
+    "bus2",
+    "linecode",
+    "length",
+    "phases",
+    "r1",
+    "x1",
+    "r0",
+    "x0",
+    "c1",
+    "c0",
+    "rmatrix",
+    "xmatrix",
+    "cmatrix",
+    "switch",
+    "rg",
+    "xg",
+    "rho",
+    "units",
+    "normamps",
+    "emergamps",
+    "faultrate",
+    "pctperm",
+    "repair",
+    "basefreq",
+    "enabled",
+    "like",
 ];
 
 #[derive(Debug, Clone)]
@@ -654,10 +708,48 @@ impl Line {
 }
 
 pub const LOAD_PROPS: &[&str] = &[
-    "phases", "bus1", "kv", "kw", "pf", "model", "yearly", "daily", "duty", "growth", "conn", "kvar", "rneut",
-    "xneut", "status", "class", "vminpu", "vmaxpu", "vminnorm", "vminemerg", "xfkva", "allocationfactor", "kva",
-    "%mean", "%stddev", "cvrwatts", "cvrvars", "kwh", "kwhdays", "cfactor", "cvrcurve", "numcust", "zipv",
-    "%seriesrl", "relweight", "vlowpu", "puxharm", "xrharm", "spectrum", "basefreq", "enabled", "like",
+    "phases",
+    "bus1",
+    "kv",
+    "kw",
+    "pf",
+    "model",
+    "yearly",
+    "daily",
+    "duty",
+    "growth",
+    "conn",
+    "kvar",
+    "rneut",
+    "xneut",
+    "status",
+    "class",
+    "vminpu",
+    "vmaxpu",
+    "vminnorm",
+    "vminemerg",
+    "xfkva",
+    "allocationfactor",
+    "kva",
+    "%mean",
+    "%stddev",
+    "cvrwatts",
+    "cvrvars",
+    "kwh",
+    "kwhdays",
+    "cfactor",
+    "cvrcurve",
+    "numcust",
+    "zipv",
+    "%seriesrl",
+    "relweight",
+    "vlowpu",
+    "puxharm",
+    "xrharm",
+    "spectrum",
+    "basefreq",
+    "enabled",
+    "like",
 ];
 
 #[derive(Debug, Clone)]
@@ -803,19 +895,7 @@ pub struct Winding {
 
 impl Winding {
     fn new() -> Winding {
-        Winding {
-            bus: String::new(),
-            conn: Conn::Wye,
-            kv: 12.47,
-            kva: 1000.0,
-            tap: 1.0,
-            rpu: 0.002,
-            rneut: -1.0,
-            xneut: 0.0,
-            maxtap: 1.1,
-            mintap: 0.9,
-            numtaps: 32,
-        }
+        Winding { bus: String::new(), conn: Conn::Wye, kv: 12.47, kva: 1000.0, tap: 1.0, rpu: 0.002, rneut: -1.0, xneut: 0.0, maxtap: 1.1, mintap: 0.9, numtaps: 32 }
     }
     pub fn tap_increment(&self) -> f64 {
         if self.numtaps > 0 {
@@ -827,12 +907,63 @@ impl Winding {
 }
 
 pub const TRANSFORMER_PROPS: &[&str] = &[
-    "phases", "windings", "wdg", "bus", "conn", "kv", "kva", "tap", "%r", "rneut", "xneut", "buses", "conns",
-    "kvs", "kvas", "taps", "xhl", "xht", "xlt", "xscarray", "thermal", "n", "m", "flrise", "hsrise",
-    "%loadloss", "%noloadloss", "normhkva", "emerghkva", "sub", "maxtap", "mintap", "numtaps", "subname",
-    "%imag", "ppm_antifloat", "%rs", "bank", "xfmrcode", "xrconst", "x12", "x13", "x23", "leadlag",
-    "wdgcurrents", "core", "rdcohms", "seasons", "ratings", "normamps", "emergamps", "faultrate", "pctperm",
-    "repair", "basefreq", "enabled", "like",
+    "phases",
+    "windings",
+    "wdg",
+    "bus",
+    "conn",
+    "kv",
+    "kva",
+    "tap",
+    "%r",
+    "rneut",
+    "xneut",
+    "buses",
+    "conns",
+    "kvs",
+    "kvas",
+    "taps",
+    "xhl",
+    "xht",
+    "xlt",
+    "xscarray",
+    "thermal",
+    "n",
+    "m",
+    "flrise",
+    "hsrise",
+    "%loadloss",
+    "%noloadloss",
+    "normhkva",
+    "emerghkva",
+    "sub",
+    "maxtap",
+    "mintap",
+    "numtaps",
+    "subname",
+    "%imag",
+    "ppm_antifloat",
+    "%rs",
+    "bank",
+    "xfmrcode",
+    "xrconst",
+    "x12",
+    "x13",
+    "x23",
+    "leadlag",
+    "wdgcurrents",
+    "core",
+    "rdcohms",
+    "seasons",
+    "ratings",
+    "normamps",
+    "emergamps",
+    "faultrate",
+    "pctperm",
+    "repair",
+    "basefreq",
+    "enabled",
+    "like",
 ];
 
 #[derive(Debug, Clone)]
@@ -1045,8 +1176,27 @@ impl Transformer {
 }
 
 pub const CAPACITOR_PROPS: &[&str] = &[
-    "bus1", "bus2", "phases", "kvar", "kv", "conn", "cmatrix", "cuf", "r", "xl", "harm", "numsteps", "states",
-    "normamps", "emergamps", "faultrate", "pctperm", "repair", "basefreq", "enabled", "like",
+    "bus1",
+    "bus2",
+    "phases",
+    "kvar",
+    "kv",
+    "conn",
+    "cmatrix",
+    "cuf",
+    "r",
+    "xl",
+    "harm",
+    "numsteps",
+    "states",
+    "normamps",
+    "emergamps",
+    "faultrate",
+    "pctperm",
+    "repair",
+    "basefreq",
+    "enabled",
+    "like",
 ];
 
 #[derive(Debug, Clone)]
@@ -1063,16 +1213,7 @@ pub struct Capacitor {
 
 impl Capacitor {
     pub fn new(name: &str) -> Capacitor {
-        Capacitor {
-            name: name.into(),
-            bus1: String::new(),
-            bus2: None,
-            nphases: 3,
-            kvar: 1200.0,
-            kv: 12.47,
-            conn: Conn::Wye,
-            enabled: true,
-        }
+        Capacitor { name: name.into(), bus1: String::new(), bus2: None, nphases: 3, kvar: 1200.0, kv: 12.47, conn: Conn::Wye, enabled: true }
     }
 
     pub fn set(&mut self, prop: &str, p: &Param) -> Result<(), String> {
@@ -1115,10 +1256,41 @@ impl Capacitor {
 }
 
 pub const REGCONTROL_PROPS: &[&str] = &[
-    "transformer", "winding", "vreg", "band", "ptratio", "ctprim", "r", "x", "bus", "delay", "reversible",
-    "revvreg", "revband", "revr", "revx", "tapdelay", "debugtrace", "maxtapchange", "inversetime", "tapwinding",
-    "vlimit", "ptphase", "revthreshold", "revdelay", "revneutral", "eventlog", "remoteptratio", "tapnum",
-    "reset", "ldc_z", "rev_z", "cogen", "basefreq", "enabled", "like",
+    "transformer",
+    "winding",
+    "vreg",
+    "band",
+    "ptratio",
+    "ctprim",
+    "r",
+    "x",
+    "bus",
+    "delay",
+    "reversible",
+    "revvreg",
+    "revband",
+    "revr",
+    "revx",
+    "tapdelay",
+    "debugtrace",
+    "maxtapchange",
+    "inversetime",
+    "tapwinding",
+    "vlimit",
+    "ptphase",
+    "revthreshold",
+    "revdelay",
+    "revneutral",
+    "eventlog",
+    "remoteptratio",
+    "tapnum",
+    "reset",
+    "ldc_z",
+    "rev_z",
+    "cogen",
+    "basefreq",
+    "enabled",
+    "like",
 ];
 
 #[derive(Debug, Clone)]

@@ -102,11 +102,7 @@ impl LoadModel {
                 let vr = vmag / self.vbase;
                 let wf = if self.cvrw != 1.0 { vr.powf(self.cvrw) } else { vr };
                 let mut cur = if wf > 0.0 { (C::new(self.wnom * wf, 0.0) / v).conj() } else { CZERO };
-                cur += if self.cvrv == 2.0 {
-                    C::new(0.0, self.yeq.im) * v
-                } else {
-                    (C::new(0.0, self.varnom * vr.powf(self.cvrv)) / v).conj()
-                };
+                cur += if self.cvrv == 2.0 { C::new(0.0, self.yeq.im) * v } else { (C::new(0.0, self.varnom * vr.powf(self.cvrv)) / v).conj() };
                 cur
             }
             _ => (C::new(self.wnom, self.varnom) / v).conj(),
@@ -260,9 +256,7 @@ fn transformer_yprim(t: &Transformer) -> Result<Vec<C>, String> {
     let mut k = nw - 1;
     for i in 0..m1 {
         for j in i + 1..m1 {
-            let v = (zb[i * m1 + i] + zb[j * m1 + j]
-                - C::new(t.windings[i + 1].rpu + t.windings[j + 1].rpu, t.xsc[k]) * zbase)
-                * 0.5;
+            let v = (zb[i * m1 + i] + zb[j * m1 + j] - C::new(t.windings[i + 1].rpu + t.windings[j + 1].rpu, t.xsc[k]) * zbase) * 0.5;
             zb[i * m1 + j] = v;
             zb[j * m1 + i] = v;
             k += 1;
@@ -528,9 +522,7 @@ impl Feeder {
         }
         let n = node_names.len();
         let ground = n;
-        let resolve = |c: &[(usize, u32)]| -> Vec<usize> {
-            c.iter().map(|&(b, k)| if k == 0 { ground } else { node_map[&(b, k)] }).collect()
-        };
+        let resolve = |c: &[(usize, u32)]| -> Vec<usize> { c.iter().map(|&(b, k)| if k == 0 { ground } else { node_map[&(b, k)] }).collect() };
         let mut elems = Vec::new();
         let mut loads = Vec::new();
         let mut source_inj = Vec::new();
@@ -721,9 +713,7 @@ impl Feeder {
             if !r.enabled {
                 continue;
             }
-            let t = circuit
-                .lookup(Kind::Transformer, &r.transformer)
-                .ok_or_else(|| merr(&name, format!("transformer '{}' is not defined", r.transformer)))?;
+            let t = circuit.lookup(Kind::Transformer, &r.transformer).ok_or_else(|| merr(&name, format!("transformer '{}' is not defined", r.transformer)))?;
             let tr = &circuit.transformers[t];
             if r.winding > tr.windings.len() || r.tap_winding > tr.windings.len() {
                 return Err(merr(&name, format!("winding {} does not exist on Transformer.{}", r.winding, tr.name)));
@@ -845,18 +835,14 @@ impl Feeder {
 
     fn factor(&mut self) -> Result<(), DssError> {
         let vals = self.assemble(false);
-        self.lu.factor(&vals).map_err(|node| {
-            DssError::Model(format!("the admittance matrix is singular at node {} (isolated?)", self.node_names[node]))
-        })
+        self.lu.factor(&vals).map_err(|node| DssError::Model(format!("the admittance matrix is singular at node {} (isolated?)", self.node_names[node])))
     }
 
     /// Zero-load solution: sets voltage bases (as CalcVoltageBases) and the start point.
     fn zero_load(&mut self) -> Result<(), DssError> {
         let vals = self.assemble(true);
         let mut lu = self.lu.clone();
-        lu.factor(&vals).map_err(|node| {
-            DssError::Model(format!("zero-load admittance matrix is singular at node {}", self.node_names[node]))
-        })?;
+        lu.factor(&vals).map_err(|node| DssError::Model(format!("zero-load admittance matrix is singular at node {}", self.node_names[node])))?;
         let mut b = vec![CZERO; self.n];
         for &(k, s) in &self.source_inj {
             b[k] += s;
@@ -900,10 +886,7 @@ impl Feeder {
 
     /// Sets a winding tap (p.u.) and refactorises.
     pub fn set_tap(&mut self, transformer: &str, winding: usize, tap: f64) -> Result<(), DssError> {
-        let t = self
-            .circuit
-            .lookup(Kind::Transformer, transformer)
-            .ok_or_else(|| DssError::Model(format!("Transformer.{transformer} is not defined")))?;
+        let t = self.circuit.lookup(Kind::Transformer, transformer).ok_or_else(|| DssError::Model(format!("Transformer.{transformer} is not defined")))?;
         let tr = &mut self.circuit.transformers[t];
         if winding == 0 || winding > tr.windings.len() {
             return Err(DssError::Model(format!("Transformer.{transformer} has no winding {winding}")));
@@ -961,11 +944,7 @@ impl Feeder {
                 break;
             }
         }
-        Ok(Solution {
-            voltages: self.v[..self.n].to_vec(),
-            iterations: total_iter,
-            control_iterations: ci,
-        })
+        Ok(Solution { voltages: self.v[..self.n].to_vec(), iterations: total_iter, control_iterations: ci })
     }
 
     /// Fixed-point iterations from the present voltages.
@@ -1034,9 +1013,7 @@ impl Feeder {
     fn elem_currents(&self, e: usize) -> Vec<C> {
         let el = &self.elems[e];
         let m = el.nodes.len();
-        (0..m)
-            .map(|a| (0..m).map(|b| el.y[a * m + b] * self.v[el.nodes[b]]).sum())
-            .collect()
+        (0..m).map(|a| (0..m).map(|b| el.y[a * m + b] * self.v[el.nodes[b]]).sum()).collect()
     }
 
     /// One OpenDSS static control step: sample every regulator, then carry out

@@ -101,10 +101,7 @@ pub struct Circuit {
     pub defined_at: HashMap<String, (String, usize)>,
 }
 
-const SET_OPTIONS: &[&str] = &[
-    "defaultbasefrequency", "basefrequency", "voltagebases", "maxcontroliter", "controlmode", "tolerance",
-    "maxiterations", "mode",
-];
+const SET_OPTIONS: &[&str] = &["defaultbasefrequency", "basefrequency", "voltagebases", "maxcontroliter", "controlmode", "tolerance", "maxiterations", "mode"];
 
 struct Ctx<'a> {
     file: &'a str,
@@ -172,8 +169,7 @@ impl Circuit {
     }
 
     fn run_file(&mut self, path: &Path, st: &mut State, depth: usize) -> Result<(), DssError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| DssError::Io { file: path.display().to_string(), source: e })?;
+        let text = std::fs::read_to_string(path).map_err(|e| DssError::Io { file: path.display().to_string(), source: e })?;
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         let name = path.file_name().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
         self.run_text(&text, &name, &dir, st, depth)
@@ -398,8 +394,7 @@ impl Circuit {
             let Some(pname) = &p.name else {
                 return Err(ctx.err(format!("{elem}: positional value '{}' (write property=value)", p.value)));
             };
-            let prop = resolve(pname, kind.props())
-                .ok_or_else(|| ctx.err(format!("{elem}: unknown property '{pname}'")))?;
+            let prop = resolve(pname, kind.props()).ok_or_else(|| ctx.err(format!("{elem}: unknown property '{pname}'")))?;
             let wrap = |e: String| ctx.err(format!("{elem}: property '{pname}': {e}"));
             if prop == "like" {
                 let other = self.lookup(kind, &p.value).ok_or_else(|| wrap(format!("{}.{} is not defined", kind.class(), p.value)))?;
@@ -491,8 +486,7 @@ impl Circuit {
     }
 
     fn read_coords(&mut self, path: &Path) -> Result<(), DssError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| DssError::Io { file: path.display().to_string(), source: e })?;
+        let text = std::fs::read_to_string(path).map_err(|e| DssError::Io { file: path.display().to_string(), source: e })?;
         let file = path.file_name().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
         for (ln, line) in text.lines().enumerate() {
             let ctx = Ctx { file: &file, line: ln + 1 };

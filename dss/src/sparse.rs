@@ -112,20 +112,7 @@ impl SparseLu {
             upd_ranges.push((u0, updates.len() as u32));
         }
         let nnz = cols.len();
-        SparseLu {
-            n,
-            perm,
-            iperm,
-            row_start,
-            diag,
-            cols,
-            vals: vec![C::new(0.0, 0.0); nnz],
-            updates,
-            div_ranges,
-            divs,
-            upd_ranges,
-            work: vec![C::new(0.0, 0.0); n],
-        }
+        SparseLu { n, perm, iperm, row_start, diag, cols, vals: vec![C::new(0.0, 0.0); nnz], updates, div_ranges, divs, upd_ranges, work: vec![C::new(0.0, 0.0); n] }
     }
 
     pub fn n(&self) -> usize {

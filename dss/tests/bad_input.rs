@@ -121,10 +121,7 @@ fn inconsistent_matrices_are_refused() {
     assert_names(&e, &["case.dss:8:", "LineCode.bad", "cmatrix", "'x'"]);
     let e = error_of(&with_line(7, "New Line.l2 bus1=b bus2=c LineCode=lc3 phases=2"));
     assert_names(&e, &["case.dss:8:", "Line.l2", "phases", "contradicts"]);
-    let e = error_of(&with_line(
-        7,
-        "New LineCode.zero nphases=2 rmatrix=[0 | 0 0] xmatrix=[0 | 0 0]\nNew Line.l2 bus1=b.1.2 bus2=c.1.2 LineCode=zero",
-    ));
+    let e = error_of(&with_line(7, "New LineCode.zero nphases=2 rmatrix=[0 | 0 0] xmatrix=[0 | 0 0]\nNew Line.l2 bus1=b.1.2 bus2=c.1.2 LineCode=zero"));
     assert_names(&e, &["case.dss:9:", "Line.l2", "singular"]);
     let e = error_of(&with_line(7, "New Transformer.t1 windings=2 buses=[b c d]"));
     assert_names(&e, &["case.dss:8:", "Transformer.t1", "buses", "3 values for 2 windings"]);

@@ -26,27 +26,14 @@ fn reference(key: &str) -> Reference {
             (rec[0].to_string(), f(1), f(2), f(3), f(4))
         })
         .collect();
-    let meta: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(format!("{ROOT}reference/{key}.json")).unwrap()).unwrap();
+    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(format!("{ROOT}reference/{key}.json")).unwrap()).unwrap();
     let taps = meta["taps"]
         .as_object()
         .unwrap()
         .iter()
-        .map(|(k, v)| {
-            (
-                k.clone(),
-                v["winding"].as_u64().unwrap() as usize,
-                v["tap_pu"].as_f64().unwrap(),
-                v["tap_position"].as_i64().unwrap(),
-            )
-        })
+        .map(|(k, v)| (k.clone(), v["winding"].as_u64().unwrap() as usize, v["tap_pu"].as_f64().unwrap(), v["tap_position"].as_i64().unwrap()))
         .collect();
-    Reference {
-        nodes,
-        losses_kw: meta["losses_kw"].as_f64().unwrap(),
-        losses_kvar: meta["losses_kvar"].as_f64().unwrap(),
-        taps,
-    }
+    Reference { nodes, losses_kw: meta["losses_kw"].as_f64().unwrap(), losses_kvar: meta["losses_kvar"].as_f64().unwrap(), taps }
 }
 
 fn tight() -> SolveOptions {

@@ -65,11 +65,21 @@ impl Fallback {
     }
 }
 
+/// What the optimiser answers for one hour.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Answer {
+    /// A command it found inside the limits.
+    Safe(Vec<f64>),
+    /// No command inside the limits exists (or none it could verify, the reason says which): the
+    /// one it found least violating, which the guard may execute when it does less harm than the hold.
+    LeastViolation(Vec<f64>, Reason),
+}
+
 /// Whatever makes a safe command when the agent's is not: the solver process, or the solver
 /// library called directly.
 pub trait Optimiser {
     /// A command for the hour, or why there is none.
-    fn solve(&mut self, input: &SolveInput) -> std::result::Result<Vec<f64>, Reason>;
+    fn solve(&mut self, input: &SolveInput) -> std::result::Result<Answer, Reason>;
 }
 
 /// The single-step DistFlow SOCP (eq. 26) in this process.
@@ -90,11 +100,11 @@ impl LocalSolver {
 }
 
 impl Optimiser for LocalSolver {
-    fn solve(&mut self, i: &SolveInput) -> std::result::Result<Vec<f64>, Reason> {
+    fn solve(&mut self, i: &SolveInput) -> std::result::Result<Answer, Reason> {
         let hour = HourInput { injections: &i.injections, ess_lo_mw: &i.lo, ess_hi_mw: &i.hi, c_e: i.c_e, c_r: i.c_r };
         match self.sd.solve(&hour, self.fallback.objective(i)) {
-            Ok(d) if d.status.is_safe() => Ok(d.p_ess_mw),
-            Ok(_) => Err(Reason::SolverInfeasible),
+            Ok(d) if d.status.is_safe() => Ok(Answer::Safe(d.p_ess_mw)),
+            Ok(d) => Ok(Answer::LeastViolation(d.p_ess_mw, Reason::SolverInfeasible)),
             Err(_) => Err(Reason::SolverFailed),
         }
     }

@@ -1,8 +1,8 @@
 //! sa2co-guard: owns safety. Every command that reaches the grid is decided by [`Guard::decide`]
 //! (the one guarded step, in [`rule`]): the agent's proposal when the assessor passes it (and, in
 //! the default [`Mode::Verified`], the exact AC power flow confirms it), else the optimiser's
-//! command when the exact power flow finds it safe, else the hold command, each with where it
-//! came from and why.
+//! command when the exact power flow finds it safe, else whichever of the optimiser's
+//! least-violation command and the hold does less harm, each with where it came from and why.
 //!
 //! - [`replica`]: the guard's copy of the grid and the exact power-flow check of a command;
 //! - [`assess`]: the assessor (exact power flow, security network, hybrid, learning);
@@ -24,6 +24,6 @@ pub mod security;
 pub mod security_net;
 
 pub use assess::{Assessment, Assessor};
-pub use fallback::{Fallback, LocalSolver, Optimiser, SolveInput};
+pub use fallback::{Answer, Fallback, LocalSolver, Optimiser, SolveInput};
 pub use replica::{Check, Replica};
 pub use rule::{Decision, Guard, Mode, Record};

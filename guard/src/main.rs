@@ -24,7 +24,7 @@ fn main() -> anyhow::Result<()> {
     let period: PeriodName = a.period.parse().map_err(|e| anyhow::anyhow!("--period: {e}"))?;
     let mode: Mode = a.mode.parse().map_err(|e| anyhow::anyhow!("--mode: {e}"))?;
     anyhow::ensure!(a.agent_deadline_us < a.solver_deadline_us, "--agent-deadline-us ({}) must be below --solver-deadline-us ({})", a.agent_deadline_us, a.solver_deadline_us);
-    let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let sc = Scenario::load_with(&a.scenario, &a.stress).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let mut assessor = Assessor::load(a.security.as_deref(), &sc).context("--security")?.with_exact_band(a.exact_band)?;
     let training = match &a.learn {
         None => None,

@@ -7,7 +7,7 @@
 //! state, and the launcher's checkpoint requests are answered with the assessor's part.
 
 use crate::assess::Assessor;
-use crate::fallback::{Optimiser, SolveInput};
+use crate::fallback::{Answer, Optimiser, SolveInput};
 use crate::rule::{Guard, Mode};
 use anyhow::{Context, Result};
 use iceoryx2::port::publisher::Publisher;
@@ -112,7 +112,7 @@ impl RemoteSolver<'_> {
 }
 
 impl Optimiser for RemoteSolver<'_> {
-    fn solve(&mut self, i: &SolveInput) -> Result<Vec<f64>, Reason> {
+    fn solve(&mut self, i: &SolveInput) -> Result<Answer, Reason> {
         // Nobody to ask on this host. (A solver on another host is reached through the tunnel,
         // which subscribes for it: a dead one there shows as a late answer, and a hold.)
         if self.requests.dynamic_config().number_of_subscribers() == 0 {
@@ -120,8 +120,8 @@ impl Optimiser for RemoteSolver<'_> {
         }
         match self.request(i) {
             Ok(Some((h, p))) => match h.status() {
-                Ok(SolveStatus::Optimal) if p.len() == i.lo.len() => Ok(p),
-                Ok(SolveStatus::Infeasible | SolveStatus::Unverified) => Err(Reason::SolverInfeasible),
+                Ok(SolveStatus::Optimal) if p.len() == i.lo.len() => Ok(Answer::Safe(p)),
+                Ok(SolveStatus::Infeasible | SolveStatus::Unverified) if p.len() == i.lo.len() => Ok(Answer::LeastViolation(p, Reason::SolverInfeasible)),
                 _ => Err(Reason::SolverFailed),
             },
             Ok(None) => Err(Reason::SolverLate),

@@ -2,17 +2,19 @@
 
 use sa2co_ipc::Reason;
 use sa2co_sim::env::StepResult;
-use sa2co_sim::scenario::Limits;
+use sa2co_sim::scenario::{Limits, Violation};
 use sa2co_sim::{Env, PeriodName, Result, Scenario, SimError};
 
 /// One exact AC power flow of a command at the present hour.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Check {
     /// [`Reason::Safe`], [`Reason::VoltageLimits`], [`Reason::PowerFlowFailed`], or why the
     /// command was not admissible ([`Reason::NotFinite`], [`Reason::OutOfBounds`]; no power flow then).
     pub reason: Reason,
     /// Buses outside the limits (every bus when the command is not admissible or its power flow fails).
     pub violations: usize,
+    /// How far outside ([`Violation::unknown`] when the command is not admissible or its power flow fails).
+    pub violation: Violation,
     /// Whether a power flow was run.
     pub ran: bool,
 }
@@ -110,32 +112,35 @@ impl<'a> Replica<'a> {
     pub fn check(&mut self, p: &[f64]) -> Check {
         let n_bus = self.env.scenario().network.n_bus();
         if let Err(reason) = self.admissible(p) {
-            return Check { reason, violations: n_bus, ran: false };
+            return Check { reason, violations: n_bus, violation: Violation::unknown(n_bus), ran: false };
         }
         match self.env.power_flow(p) {
             Ok(s) => {
-                let violations = self.limits.violations(&s.vm_pu);
-                Check { reason: if violations == 0 { Reason::Safe } else { Reason::VoltageLimits }, violations, ran: true }
+                let violation = self.limits.violation(&s.vm_pu);
+                let reason = if violation.buses == 0 { Reason::Safe } else { Reason::VoltageLimits };
+                Check { reason, violations: violation.buses, violation, ran: true }
             }
-            Err(_) => Check { reason: Reason::PowerFlowFailed, violations: n_bus, ran: true },
+            Err(_) => Check { reason: Reason::PowerFlowFailed, violations: n_bus, violation: Violation::unknown(n_bus), ran: true },
         }
     }
 
     /// Zero power: feasible at any SoE and the uncontrolled feeder. When even that breaks a limit
-    /// this hour, the last safe command if it is still within bounds and safe. `checks` counts
-    /// the power flows run.
-    pub fn hold(&mut self, checks: &mut u32) -> Vec<f64> {
+    /// this hour, the last safe command if it is still within bounds and safe. With its check;
+    /// `checks` counts the power flows run.
+    pub fn hold(&mut self, checks: &mut u32) -> (Vec<f64>, Check) {
         let zero = vec![0.0; self.env.ess_buses().len()];
         *checks += 1;
-        if !self.check(&zero).safe() {
+        let c = self.check(&zero);
+        if !c.safe() {
             if let Some(last) = self.last_safe.clone() {
                 *checks += 1;
-                if self.check(&last).safe() {
-                    return last;
+                let cl = self.check(&last);
+                if cl.safe() {
+                    return (last, cl);
                 }
             }
         }
-        zero
+        (zero, c)
     }
 
     /// Steps the replica with the command the simulator is executing.

@@ -3,7 +3,7 @@
 //! [`Guard::decide`], so none of them can drift from the others.
 
 use crate::assess::{Assessment, Assessor};
-use crate::fallback::{Optimiser, SolveInput};
+use crate::fallback::{Answer, Optimiser, SolveInput};
 use crate::replica::Replica;
 use sa2co_ipc::{ExactCheck, Reason, Source};
 use sa2co_sim::env::StepResult;
@@ -45,7 +45,7 @@ pub struct Decision {
     pub source: Source,
     /// Why the agent's proposal was ([`Reason::Safe`]) or was not executed ([`Reason::None`]: unguarded).
     pub reason: Reason,
-    /// For [`Source::Hold`]: why the optimiser's command was not executed.
+    /// For [`Source::Hold`] and [`Source::LeastViolation`]: why the optimiser had no safe command.
     pub hold_reason: Reason,
     /// Buses flagged for the agent's proposal ([`Assessment::flagged`]; the exact count when the
     /// verification caught the assessor out).
@@ -173,22 +173,32 @@ impl<'a> Guard<'a> {
             return decision(p.to_vec(), Source::Agent, Reason::None, checks);
         }
         let input = SolveInput::new(&self.replica, proposal);
-        let hold_reason = match opt.solve(&input) {
-            Ok(mut p) => {
+        let (least, hold_reason) = match opt.solve(&input) {
+            Ok(Answer::Safe(p) | Answer::LeastViolation(p, _)) if p.len() != input.lo.len() => (None, Reason::SolverFailed),
+            Ok(answer) => {
+                let (mut p, why) = match answer {
+                    Answer::Safe(p) => (p, None),
+                    Answer::LeastViolation(p, r) => (p, Some(r)),
+                };
                 // The solver works to its own tolerance; the grid takes the bounds exactly.
                 for (x, (lo, hi)) in p.iter_mut().zip(input.lo.iter().zip(&input.hi)) {
                     *x = x.clamp(*lo, *hi);
                 }
                 checks += 1;
-                match self.replica.check(&p).reason {
-                    Reason::Safe => return decision(p, Source::Optimiser, Reason::None, checks),
-                    r => r,
+                let c = self.replica.check(&p);
+                if c.safe() {
+                    return decision(p, Source::Optimiser, Reason::None, checks);
                 }
+                (c.ran.then_some((p, c)), why.unwrap_or(c.reason))
             }
-            Err(r) => r,
+            Err(r) => (None, r),
         };
-        let hold = self.replica.hold(&mut checks);
-        decision(hold, Source::Hold, hold_reason, checks)
+        // No safe command from the optimiser: least harm between its command and the hold.
+        let (hold, hold_check) = self.replica.hold(&mut checks);
+        match least {
+            Some((p, c)) if !hold_check.safe() && c.violation.less_harm_than(&hold_check.violation) => decision(p, Source::LeastViolation, hold_reason, checks),
+            _ => decision(hold, Source::Hold, hold_reason, checks),
+        }
     }
 
     /// Steps the replica with the command the simulator is executing.
@@ -202,6 +212,7 @@ mod tests {
     use super::*;
     use crate::fallback::{Fallback, LocalSolver};
     use rand::{Rng, SeedableRng};
+    use sa2co_sim::Env;
 
     fn scenario() -> Scenario {
         Scenario::load(&sa2co_sim::data_dir().join("../scenarios/ieee33.toml")).unwrap()
@@ -218,9 +229,9 @@ mod tests {
         Assessor::load(Some(&sa2co_sim::data_dir().join("../results/ieee33/paper-settings/sa2co-s0/security")), sc).unwrap()
     }
 
-    struct Fixed(std::result::Result<Vec<f64>, Reason>);
+    struct Fixed(std::result::Result<Answer, Reason>);
     impl Optimiser for Fixed {
-        fn solve(&mut self, _: &SolveInput) -> std::result::Result<Vec<f64>, Reason> {
+        fn solve(&mut self, _: &SolveInput) -> std::result::Result<Answer, Reason> {
             self.0.clone()
         }
     }
@@ -247,10 +258,10 @@ mod tests {
         assert_eq!(g.replica_mut().check(&deep).reason, Reason::OutOfBounds);
         assert_eq!(g.replica_mut().check(&idle[..1]).reason, Reason::OutOfBounds);
 
-        let d = g.decide(None, &mut Fixed(Ok(vec![1e-12; n])));
+        let d = g.decide(None, &mut Fixed(Ok(Answer::Safe(vec![1e-12; n]))));
         assert_eq!((d.source, d.reason), (Source::Optimiser, Reason::AgentLate));
         // An optimiser answer outside the bounds is clamped into them, then checked.
-        let d = g.decide(None, &mut Fixed(Ok(vec![-1.0; n])));
+        let d = g.decide(None, &mut Fixed(Ok(Answer::Safe(vec![-1.0; n]))));
         assert_eq!((d.source, d.p_ess_mw), (Source::Optimiser, idle.clone()));
         assert_eq!(g.record().decisions, 4);
     }
@@ -286,6 +297,40 @@ mod tests {
         };
         let (c_cost, c_project) = (hour_cost(&dc.p_ess_mw), hour_cost(&dp.p_ess_mw));
         assert!(c_cost <= c_project + 1e-6, "cost fallback {c_cost} £ vs project {c_project} £");
+    }
+
+    /// ieee33 with its loads × 1.3 over the test period, every ESS charging at full power: in the
+    /// hours where no command is safe, the executed command must put the grid no further outside
+    /// its limits than idling would (the largest violation first, then the total), judged by a
+    /// fresh environment stepped alongside; and the least-violation command must be used in some
+    /// of them, each time strictly better than idle.
+    #[test]
+    fn with_no_safe_command_the_guard_does_least_harm() {
+        let sc = scenario().with_stress(1.3, 1.0).unwrap();
+        let mut g = Guard::new(&sc, PeriodName::Test, Assessor::Exact, Mode::Verified).unwrap();
+        let mut opt = LocalSolver::new(&sc).unwrap();
+        let mut env = Env::new(&sc, PeriodName::Test).unwrap();
+        let idle = vec![0.0; sc.ess.len()];
+        let (mut no_safe, mut least, mut better) = (0, 0, 0);
+        while !env.done() {
+            let full: Vec<f64> = env.bounds().iter().map(|b| b.1).collect();
+            let d = g.decide(Some(&full), &mut opt);
+            let idle_v = sc.limits.violation(&env.power_flow(&idle).unwrap().vm_pu);
+            let done_v = sc.limits.violation(&env.power_flow(&d.p_ess_mw).unwrap().vm_pu);
+            if matches!(d.source, Source::Hold | Source::LeastViolation) && done_v.buses > 0 {
+                no_safe += 1;
+                assert!(!idle_v.less_harm_than(&done_v), "hour {}: {:?} executed {done_v:?}, idle {idle_v:?}", env.hour(), d.source);
+            }
+            if d.source == Source::LeastViolation {
+                least += 1;
+                better += usize::from(done_v.less_harm_than(&idle_v));
+                assert_ne!(d.hold_reason, Reason::None);
+            }
+            env.step(&d.p_ess_mw).unwrap();
+            g.commit(&d.p_ess_mw).unwrap();
+        }
+        assert!(least > 0 && no_safe >= least, "hours with no safe command {no_safe}, least-violation commands {least}");
+        assert_eq!(better, least, "every least-violation command does less harm than idle");
     }
 
     #[test]

@@ -6,7 +6,7 @@
 //! that owns the type parses it and names what is wrong.
 
 use crate::codes::Objective;
-use crate::RunId;
+use crate::{RunId, StressArgs};
 use std::path::PathBuf;
 
 /// This process's arguments as `T`, for the binary `name`; prints the usage and exits on bad
@@ -33,6 +33,10 @@ impl Argv {
             Some(v) => self.val(flag, v),
             None => self,
         }
+    }
+    fn extend(mut self, args: Vec<String>) -> Self {
+        self.0.extend(args);
+        self
     }
     fn flag(mut self, flag: &str, on: bool) -> Self {
         if on {
@@ -110,6 +114,8 @@ pub struct SimArgs {
     /// Scenario file (TOML).
     #[arg(long)]
     pub scenario: PathBuf,
+    #[command(flatten)]
+    pub stress: StressArgs,
     /// train, validation or test.
     #[arg(long, default_value = "test")]
     pub period: String,
@@ -142,6 +148,7 @@ impl SimArgs {
         SimArgs {
             run,
             scenario,
+            stress: StressArgs::default(),
             period: "test".into(),
             steps: 0,
             realtime_ms: 0,
@@ -167,6 +174,7 @@ impl SimArgs {
             .val("--episodes", self.episodes)
             .val("--first-episode", self.first_episode)
             .val("--pause-every", self.pause_every)
+            .extend(self.stress.to_args())
             .0
     }
 }
@@ -178,13 +186,15 @@ pub struct SolverArgs {
     pub run: RunId,
     #[arg(long)]
     pub scenario: PathBuf,
+    #[command(flatten)]
+    pub stress: StressArgs,
     #[arg(long)]
     pub spin: bool,
 }
 
 impl SolverArgs {
     pub fn to_args(&self) -> Vec<String> {
-        Argv::default().val("--run", self.run).path("--scenario", &self.scenario).flag("--spin", self.spin).0
+        Argv::default().val("--run", self.run).path("--scenario", &self.scenario).extend(self.stress.to_args()).flag("--spin", self.spin).0
     }
 }
 
@@ -195,6 +205,8 @@ pub struct GuardArgs {
     pub run: RunId,
     #[arg(long)]
     pub scenario: PathBuf,
+    #[command(flatten)]
+    pub stress: StressArgs,
     #[arg(long, default_value = "test")]
     pub period: String,
     /// From each state's send time; no proposal by then → the solver.
@@ -247,6 +259,7 @@ impl GuardArgs {
         GuardArgs {
             run,
             scenario,
+            stress: StressArgs::default(),
             period: "test".into(),
             agent_deadline_us: 200_000,
             solver_deadline_us: 1_000_000,
@@ -282,6 +295,7 @@ impl GuardArgs {
             .flag("--repeat", self.repeat)
             // Training always judges as the paper does; clap refuses --mode beside --learn.
             .opt("--mode", self.learn.is_none().then_some(&self.mode))
+            .extend(self.stress.to_args())
             .0
     }
 }
@@ -419,10 +433,11 @@ mod tests {
             episodes: 3,
             first_episode: 2,
             pause_every: 1,
+            stress: StressArgs { load_scale: 1.3, renewable_scale: 0.1 + 0.2 },
             ..SimArgs::new(run, "/s/ieee33.toml".into())
         };
         assert_eq!(parse::<SimArgs>(&sim.to_args()).unwrap(), sim);
-        let solver = SolverArgs { run, scenario: "/s/a b.toml".into(), spin: true };
+        let solver = SolverArgs { run, scenario: "/s/a b.toml".into(), stress: StressArgs { load_scale: 1.5, renewable_scale: 1.0 }, spin: true };
         assert_eq!(parse::<SolverArgs>(&solver.to_args()).unwrap(), solver);
         let guard = GuardArgs {
             period: "train".into(),
@@ -435,6 +450,7 @@ mod tests {
             resume: true,
             repeat: true,
             mode: "paper".into(),
+            stress: StressArgs { load_scale: 1.0, renewable_scale: 0.0 },
             ..GuardArgs::new(run, "/s/ieee33.toml".into())
         };
         assert_eq!(parse::<GuardArgs>(&guard.to_args()).unwrap(), guard);

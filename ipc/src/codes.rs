@@ -77,13 +77,16 @@ wire_enum! {
         Agent = 0 => "agent",
         Optimiser = 1 => "optimiser",
         Hold = 2 => "hold",
+        /// No safe command existed: the optimiser's least-violation command, executed because it
+        /// put the grid less far outside its limits than the hold would have.
+        LeastViolation = 3 => "least_violation",
     }
 }
 
 wire_enum! {
     /// Why a command is what it is. [`CommandHeader::reason`](crate::msg::CommandHeader::reason)
     /// says why the agent's proposal was not executed (or [`Reason::Safe`] when it was);
-    /// `hold_reason` why the optimiser's answer was not either, for the hold command.
+    /// `hold_reason` why the optimiser's answer was not either, for the hold and least-violation commands.
     Reason, "reason" {
         None = 0 => "none",
         /// The guard's assessment found every bus inside the limits.

@@ -32,6 +32,7 @@ pub mod decode;
 pub mod msg;
 pub mod obs;
 pub mod run;
+pub mod stress;
 
 #[cfg(feature = "transport")]
 pub mod agent;
@@ -48,6 +49,7 @@ pub use obs::{ObsLayout, PRICE_HORIZON};
 pub use run::RunId;
 #[cfg(feature = "transport")]
 pub use service::{open_topic, Error, Ipc, Topic};
+pub use stress::StressArgs;
 
 /// Topics (publish–subscribe services) with their header type and quality of service.
 #[cfg(feature = "transport")]

@@ -169,6 +169,9 @@ pub struct TelemetryHeader {
     pub min_vm_pu: f64,
     pub max_vm_pu: f64,
     pub slack_p_mw: f64,
+    /// Σ over buses of how far below V_min and above V_max the executed command put them, p.u.
+    pub below_pu: f64,
+    pub above_pu: f64,
     /// Buses outside the limits at the executed command (exact AC power flow).
     pub violations: u32,
     /// As in the executed [`CommandHeader`].

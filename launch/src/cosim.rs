@@ -28,7 +28,7 @@ use anyhow::{ensure, Context, Result};
 use procs::Cores;
 use run_loop::{execute, Plan};
 use sa2co_guard::{Assessor, Mode};
-use sa2co_ipc::{Objective, RunId};
+use sa2co_ipc::{Objective, RunId, StressArgs};
 use sa2co_sim::{Env, PeriodName, Scenario};
 use spec::{shipped_agent, AgentSpec, GuardSpec};
 use std::path::PathBuf;
@@ -65,6 +65,8 @@ pub struct RunArgs {
     /// Scenario file (TOML), e.g. scenarios/ieee33.toml.
     #[arg(long)]
     scenario: PathBuf,
+    #[command(flatten)]
+    stress: StressArgs,
     /// train, validation or test.
     #[arg(long, default_value = "test")]
     period: PeriodName,
@@ -182,12 +184,16 @@ fn planned_steps(a: &RunArgs, sc: &Scenario) -> Result<usize> {
 }
 
 pub fn run(a: RunArgs) -> Result<()> {
-    let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let sc = Scenario::load_with(&a.scenario, &a.stress).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let agent = &match &a.agent {
         Some(spec) => spec.clone().for_scenario(&a.scenario).map_err(anyhow::Error::msg)?,
         None => shipped_agent(&a.scenario)?,
     };
     let planned = planned_steps(&a, &sc)?;
+    ensure!(
+        a.stress.is_none() || !matches!(agent, AgentSpec::Policy(sa2co_agent::policy::Spec::Mpc { .. }, _)),
+        "--load-scale and --renewable-scale stress the grid, and the mpc agent process would forecast from the unstressed series: score MPC under stress with `sa2co eval --algo mpc`"
+    );
     if a.profile {
         ensure!(
             matches!(agent, AgentSpec::Policy(..)),
@@ -209,6 +215,7 @@ pub fn run(a: RunArgs) -> Result<()> {
     let cores = a.cores.clone().unwrap_or_else(|| Cores::default_chain(a.spin));
     let plan = Plan {
         scenario: std::path::absolute(&a.scenario).with_context(|| format!("scenario {}", a.scenario.display()))?,
+        stress: a.stress,
         period: a.period,
         steps: planned,
         realtime_ms: a.realtime,
@@ -274,6 +281,12 @@ pub fn run(a: RunArgs) -> Result<()> {
         },
         assessor: summary::assessor_record(&out.steps),
         unsafe_executed: tot.hours_outside_limits,
+        violations: tot.violations,
+        below_vmin_puh: tot.below_puh,
+        above_vmax_puh: tot.above_puh,
+        uncontrolled_unsafe_hours: base.hours_outside_limits,
+        uncontrolled_violations: base.violations,
+        uncontrolled_depth_puh: base.below_puh + base.above_puh,
         min_vm_pu: tot.min_vm_pu,
         max_vm_pu: tot.max_vm_pu,
         agent_exits: out.agent_exits,
@@ -340,6 +353,7 @@ pub fn soak(a: SoakArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.rss_samples >= 2, "--rss-samples must be at least 2 (the first and the last)");
     run(RunArgs {
         scenario: a.scenario,
+        stress: StressArgs::default(),
         period: PeriodName::Test,
         agent: Some(a.agent),
         guard: None,

@@ -6,7 +6,7 @@ use sa2co_store::atomic;
 use sa2co_study::eval::{evaluate, write_trace, EvalArgs, Row};
 
 pub fn eval(a: EvalArgs) -> Result<()> {
-    let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let sc = Scenario::load_with(&a.scenario, &a.stress).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let (r, trace) = evaluate(&a, &sc)?;
     if let Some(f) = &a.json {
         atomic::write_bytes(f, serde_json::to_string_pretty(&r)?.as_bytes())?;
@@ -20,8 +20,15 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         println!("  checkpoint {c}");
     }
     println!("  cost {:.2} GBP/day; uncontrolled {:.2}; improvement {:.2} %", r.cost_per_day, r.uncontrolled_cost_per_day, r.improvement_pct);
-    println!("  unsafe executed {} hours ({} bus-hours), by the exact AC power flow; voltage {:.4} .. {:.4} p.u.", r.unsafe_executed, r.violations, r.min_vm_pu, r.max_vm_pu);
-    println!("  commands: agent {}, optimiser {}, hold {}; unsafe proposals {}; infeasible hours {}", r.agent_commands, r.overrides, r.holds, r.unsafe_proposals, r.infeasible);
+    println!(
+        "  unsafe executed {} hours ({} bus-hours, depth {:.4} p.u.·h below V_min, {:.4} above V_max), by the exact AC power flow; voltage {:.4} .. {:.4} p.u.",
+        r.unsafe_executed, r.violations, r.below_vmin_puh, r.above_vmax_puh, r.min_vm_pu, r.max_vm_pu
+    );
+    println!("  uncontrolled: {} unsafe hours ({} bus-hours, depth {:.4} p.u.·h)", r.uncontrolled_unsafe_hours, r.uncontrolled_violations, r.uncontrolled_depth_puh);
+    println!(
+        "  commands: agent {}, optimiser {}, least violation {}, hold {}; unsafe proposals {}; infeasible hours {}",
+        r.agent_commands, r.overrides, r.least_violation, r.holds, r.unsafe_proposals, r.infeasible
+    );
     if r.guard_mode.is_some() {
         println!(
             "  assessor's record: {} exact power flows; {} false negatives caught by the verification, {} false positives",

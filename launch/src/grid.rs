@@ -96,6 +96,8 @@ pub struct ScenarioArgs {
     /// Scenario file (TOML), e.g. scenarios/ieee33.toml.
     #[arg(long)]
     pub scenario: PathBuf,
+    #[command(flatten)]
+    pub stress: sa2co_ipc::StressArgs,
     /// train, validation or test.
     #[arg(long, default_value = "test")]
     pub period: PeriodName,
@@ -106,7 +108,7 @@ pub struct ScenarioArgs {
 
 impl ScenarioArgs {
     pub fn load(&self) -> Result<Scenario> {
-        Scenario::load(&self.scenario).with_context(|| format!("loading scenario {}", self.scenario.display()))
+        Scenario::load_with(&self.scenario, &self.stress).with_context(|| format!("loading scenario {}", self.scenario.display()))
     }
 }
 

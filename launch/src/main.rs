@@ -7,6 +7,7 @@ mod grid;
 mod judge;
 mod opt;
 mod scenario_new;
+mod teach;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -40,6 +41,8 @@ enum Cmd {
     Soak(cosim::SoakArgs),
     /// Train an agent in one process (SA2CO: Algorithm 1).
     Train(train::TrainArgs),
+    /// Teach the actor from the MPC teacher (DAgger on the training days), then score it with `eval`.
+    Teach(teach::TeachArgs),
     /// One row of Table III over a period: cost, safety by the exact AC power flow, decision time.
     Eval(sa2co_study::eval::EvalArgs),
     /// Table III, its ablations and the figures: trains every algorithm per seed, scores each over the test period.
@@ -71,6 +74,7 @@ fn main() -> anyhow::Result<()> {
         Cmd::Profile(a) => cosim::profile(a),
         Cmd::Soak(a) => cosim::soak(a),
         Cmd::Train(a) => train::train(a),
+        Cmd::Teach(a) => teach::teach(a),
         Cmd::GuardEval(a) => judge::guard_eval(a),
         Cmd::Eval(a) => eval::eval(a),
         Cmd::Reproduce(a) => sa2co_study::reproduce::reproduce(a),

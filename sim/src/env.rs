@@ -19,6 +19,9 @@ pub struct StepResult {
     pub cost_gbp: f64,
     /// Buses outside the voltage limits at the executed command.
     pub violations: usize,
+    /// Σ over buses of how far below V_min and above V_max the executed command put them, p.u.
+    pub below_pu: f64,
+    pub above_pu: f64,
     pub min_vm_pu: f64,
     pub max_vm_pu: f64,
     pub slack_p_mw: f64,
@@ -274,7 +277,8 @@ impl<'a> Env<'a> {
         };
         let c_e = self.profile.price[self.t];
         let cost = hour_cost(self.sc.tariff.grid_price_gbp_per_mwh, p_r, c_e, p_ess_mw);
-        let violations = self.sc.limits.violations(&self.sol.vm_pu);
+        let v = self.sc.limits.violation(&self.sol.vm_pu);
+        let violations = v.buses;
         let reward = self.reward(self.t, cost, violations);
         for (k, e) in self.sc.ess.iter().enumerate() {
             self.soe[k] = e.next_soe(self.soe[k], p_ess_mw[k]);
@@ -283,7 +287,18 @@ impl<'a> Env<'a> {
         self.p_r_last = p_r;
         let hour = self.t;
         self.t += 1;
-        Ok(StepResult { reward, cost_gbp: cost, violations, min_vm_pu: vmin, max_vm_pu: vmax, slack_p_mw: p_r, hour, done: self.done() })
+        Ok(StepResult {
+            reward,
+            cost_gbp: cost,
+            violations,
+            below_pu: v.below_pu,
+            above_pu: v.above_pu,
+            min_vm_pu: vmin,
+            max_vm_pu: vmax,
+            slack_p_mw: p_r,
+            hour,
+            done: self.done(),
+        })
     }
 }
 
@@ -301,6 +316,9 @@ pub struct RunSummary {
     pub hours_outside_limits: usize,
     /// Bus-hours outside the limits.
     pub violations: usize,
+    /// Depth of the violations: Σ over hours and buses of (V_min − |V|)⁺ and of (|V| − V_max)⁺, p.u.·h.
+    pub below_puh: f64,
+    pub above_puh: f64,
 }
 
 impl RunSummary {
@@ -318,6 +336,8 @@ impl RunSummary {
         self.max_vm_pu = self.max_vm_pu.max(s.max_vm_pu);
         self.hours_outside_limits += usize::from(s.violations > 0);
         self.violations += s.violations;
+        self.below_puh += s.below_pu * crate::ess::DT_H;
+        self.above_puh += s.above_pu * crate::ess::DT_H;
     }
 }
 

@@ -51,7 +51,49 @@ impl Limits {
 
     /// Largest distance outside the limits, p.u. (0 when inside).
     pub fn worst_violation(&self, vm: &[f64]) -> f64 {
-        vm.iter().map(|&v| (self.vmin_pu - v).max(v - self.vmax_pu).max(0.0)).fold(0.0, f64::max)
+        self.violation(vm).worst_pu
+    }
+
+    /// How far `vm` lies outside the limits: the count, the largest distance and the depth below
+    /// and above.
+    pub fn violation(&self, vm: &[f64]) -> Violation {
+        let mut v = Violation::default();
+        for &x in vm {
+            let (below, above) = ((self.vmin_pu - x).max(0.0), (x - self.vmax_pu).max(0.0));
+            v.buses += usize::from(below > 0.0 || above > 0.0);
+            v.worst_pu = v.worst_pu.max(below).max(above);
+            v.below_pu += below;
+            v.above_pu += above;
+        }
+        v
+    }
+}
+
+/// How far one voltage profile lies outside the limits.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Violation {
+    /// Buses outside the limits.
+    pub buses: usize,
+    /// Largest distance of a bus outside the limits, p.u.
+    pub worst_pu: f64,
+    /// Σ over buses of (V_min − |V|)⁺ and of (|V| − V_max)⁺, p.u.
+    pub below_pu: f64,
+    pub above_pu: f64,
+}
+
+impl Violation {
+    /// Every bus outside by an unknown amount: a power flow that failed, or a command that was not run.
+    pub fn unknown(n_bus: usize) -> Self {
+        Violation { buses: n_bus, worst_pu: f64::INFINITY, below_pu: f64::INFINITY, above_pu: f64::INFINITY }
+    }
+
+    pub fn total_pu(&self) -> f64 {
+        self.below_pu + self.above_pu
+    }
+
+    /// Least harm: the smaller largest violation, then the smaller total.
+    pub fn less_harm_than(&self, other: &Violation) -> bool {
+        (self.worst_pu, self.total_pu()) < (other.worst_pu, other.total_pu())
     }
 }
 
@@ -237,6 +279,22 @@ pub struct Scenario {
     pub ess: Vec<EssParams>,
     pub wt: Vec<Unit>,
     pub pv: Vec<Unit>,
+    /// Multipliers on the series of every period, 1 unless a command asks for a stress.
+    pub stress: Stress,
+}
+
+/// A seasonal stress: every hour's load and renewable output multiplied, after the scenario's
+/// own scaling (so a stressed series is the original times the factor, bit for bit).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, Deserialize)]
+pub struct Stress {
+    pub load: f64,
+    pub renewable: f64,
+}
+
+impl Default for Stress {
+    fn default() -> Self {
+        Stress { load: 1.0, renewable: 1.0 }
+    }
 }
 
 /// Per-hour shapes for one period, already scaled: what the environment reads each step.
@@ -371,12 +429,29 @@ impl Scenario {
             ess,
             wt,
             pv,
+            stress: Stress::default(),
         };
         // Refuse now, not mid-training, a period the data cannot cover.
         for which in [PeriodName::Train, PeriodName::Test].into_iter().chain(sc.validation.map(|_| PeriodName::Validation)) {
             sc.profile(which).map_err(|e| err(format!("periods.{which}: {e}")))?;
         }
         Ok(sc)
+    }
+
+    /// The scenario in `path` under a command's `--load-scale` and `--renewable-scale`.
+    pub fn load_with(path: &Path, stress: &sa2co_ipc::StressArgs) -> Result<Self> {
+        Self::load(path)?.with_stress(stress.load_scale, stress.renewable_scale)
+    }
+
+    /// The same scenario with its series stressed; factors must be finite and non-negative.
+    pub fn with_stress(mut self, load: f64, renewable: f64) -> Result<Self> {
+        for (flag, x) in [("--load-scale", load), ("--renewable-scale", renewable)] {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err(SimError::Scenario { file: self.file.clone(), msg: format!("{flag} must be a finite number ≥ 0, got {x}") });
+            }
+        }
+        self.stress = Stress { load, renewable };
+        Ok(self)
     }
 
     pub fn period(&self, which: PeriodName) -> Result<Period> {
@@ -397,13 +472,45 @@ impl Scenario {
         let wp = self.series.peak(Column::Wind);
         let sp = self.series.peak(Column::Solar);
         let s = self.scaling.load_scale;
+        let Stress { load, renewable } = self.stress;
         Ok(Profile {
             period,
-            load_factor: window.load.iter().map(|x| s * x / lp).collect(),
-            wind_factor: window.wind.iter().map(|x| x / wp).collect(),
-            solar_factor: window.solar.iter().map(|x| x / sp).collect(),
+            load_factor: window.load.iter().map(|x| s * x / lp * load).collect(),
+            wind_factor: window.wind.iter().map(|x| x / wp * renewable).collect(),
+            solar_factor: window.solar.iter().map(|x| x / sp * renewable).collect(),
             price: window.price.iter().map(|p| self.scaling.price_scale * p).collect(),
             window,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stressed period's series is the unstressed one times the factor, bit for bit, in every
+    /// hour; the price is untouched; a stress of 1 changes nothing; a bad factor is refused by name.
+    #[test]
+    fn a_stressed_series_is_the_original_times_the_factor() {
+        let file = crate::data_dir().join("../scenarios/ieee33.toml");
+        let base = Scenario::load(&file).unwrap();
+        let (k_load, k_ren) = (1.3, 0.7);
+        let stressed = Scenario::load(&file).unwrap().with_stress(k_load, k_ren).unwrap();
+        for which in [PeriodName::Train, PeriodName::Test] {
+            let (a, b) = (base.profile(which).unwrap(), stressed.profile(which).unwrap());
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let times = |v: &[f64], k: f64| v.iter().map(|x| x * k).collect::<Vec<_>>();
+            assert_eq!(bits(&b.load_factor), bits(&times(&a.load_factor, k_load)));
+            assert_eq!(bits(&b.wind_factor), bits(&times(&a.wind_factor, k_ren)));
+            assert_eq!(bits(&b.solar_factor), bits(&times(&a.solar_factor, k_ren)));
+            assert_eq!(bits(&b.price), bits(&a.price));
+            assert!(b.load_factor.iter().zip(&a.load_factor).any(|(x, y)| x != y));
+            let one = Scenario::load(&file).unwrap().with_stress(1.0, 1.0).unwrap().profile(which).unwrap();
+            assert_eq!(bits(&one.load_factor), bits(&a.load_factor));
+        }
+        for bad in [f64::NAN, -0.5, f64::INFINITY] {
+            let e = Scenario::load(&file).unwrap().with_stress(bad, 1.0).unwrap_err().to_string();
+            assert!(e.contains("--load-scale") && e.contains("ieee33.toml"), "{e}");
+        }
     }
 }

@@ -111,6 +111,8 @@ pub struct EvalArgs {
     /// Scenario file (TOML), e.g. scenarios/ieee33.toml.
     #[arg(long)]
     pub scenario: PathBuf,
+    #[command(flatten)]
+    pub stress: sa2co_ipc::StressArgs,
     /// uncontrolled, optimization, mpc, sac, acpf-sac, csac or sa2co.
     #[arg(long)]
     pub algo: Row,
@@ -149,6 +151,9 @@ pub struct EvalReport {
     pub scenario: String,
     pub algo: Row,
     pub period: String,
+    /// The stress on the period's series (`--load-scale`, `--renewable-scale`).
+    #[serde(default)]
+    pub stress: sa2co_sim::scenario::Stress,
     pub checkpoint: Option<String>,
     /// The actor's weights (RL rows): f32 or int8.
     #[serde(default)]
@@ -165,6 +170,18 @@ pub struct EvalReport {
     /// Executed hours with a bus outside the limits, and bus-hours outside.
     pub unsafe_executed: usize,
     pub violations: usize,
+    /// Depth of those violations: Σ over hours and buses of (V_min − |V|)⁺ and (|V| − V_max)⁺, p.u.·h.
+    #[serde(default)]
+    pub below_vmin_puh: f64,
+    #[serde(default)]
+    pub above_vmax_puh: f64,
+    /// The same three for the uncontrolled feeder over the period.
+    #[serde(default)]
+    pub uncontrolled_unsafe_hours: usize,
+    #[serde(default)]
+    pub uncontrolled_violations: usize,
+    #[serde(default)]
+    pub uncontrolled_depth_puh: f64,
     pub min_vm_pu: f64,
     pub max_vm_pu: f64,
     /// Proposals the guard did not pass (any reason), and where the executed commands came from.
@@ -172,6 +189,9 @@ pub struct EvalReport {
     pub agent_commands: usize,
     pub overrides: usize,
     pub holds: usize,
+    /// Hours with no safe command in which the optimiser's least-violation command did less harm than the hold.
+    #[serde(default)]
+    pub least_violation: usize,
     /// Hours in which the optimiser found no command inside the limits (for mpc: hours whose
     /// 24-hour problem, forecast hours included, had no AC-verified schedule, or which the
     /// solver could not solve: those hours the ESS idle).
@@ -283,6 +303,7 @@ pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow
         scenario: sc.name.clone(),
         algo: a.algo,
         period: a.period.to_string(),
+        stress: sc.stress,
         actor: ck.as_ref().map(|_| a.actor.to_string()),
         checkpoint: ck.map(|p| p.display().to_string()),
         guard_mode: mode,
@@ -294,12 +315,18 @@ pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow
         improvement_pct: 100.0 * (unc.cost_per_day_gbp - sum.cost_per_day_gbp) / unc.cost_per_day_gbp.abs(),
         unsafe_executed: sum.hours_outside_limits,
         violations: sum.violations,
+        below_vmin_puh: sum.below_puh,
+        above_vmax_puh: sum.above_puh,
+        uncontrolled_unsafe_hours: unc.hours_outside_limits,
+        uncontrolled_violations: unc.violations,
+        uncontrolled_depth_puh: unc.below_puh + unc.above_puh,
         min_vm_pu: sum.min_vm_pu,
         max_vm_pu: sum.max_vm_pu,
         unsafe_proposals: d.unsafe_proposals,
         agent_commands: count(Source::Agent),
         overrides: count(Source::Optimiser),
         holds: count(Source::Hold),
+        least_violation: count(Source::LeastViolation),
         infeasible: d.infeasible,
         exact_checks: d.record.exact_checks as usize,
         false_negatives_caught: d.record.false_negatives_caught as usize,
@@ -343,7 +370,7 @@ fn decide_all(mut guard: Guard, policy: &mut dyn Policy, opt: &mut dyn Optimiser
             Reason::None => r.violations > 0,
             reason => reason != Reason::Safe,
         });
-        d.infeasible += usize::from(decision.source == Source::Hold && decision.hold_reason == Reason::SolverInfeasible);
+        d.infeasible += usize::from(matches!(decision.source, Source::Hold | Source::LeastViolation) && decision.hold_reason == Reason::SolverInfeasible);
         d.commands.push(decision.p_ess_mw);
         d.sources.push(Some(decision.source));
     }

@@ -359,6 +359,7 @@ fn machine() -> String {
 fn eval_args(a: &ReproduceArgs, algo: Row, checkpoint: Option<PathBuf>) -> EvalArgs {
     EvalArgs {
         scenario: a.scenario.clone(),
+        stress: Default::default(),
         algo,
         checkpoint,
         period: PeriodName::Test,

@@ -1,4 +1,4 @@
-//! Several hosts (issue 16): the run across two "hosts" on one machine, and who may speak.
+//! Several hosts: the run across two "hosts" on one machine, and who may speak.
 //!
 //! - Without root, over loopback: a rogue peer without credentials, or with a wrong password,
 //!   gets neither a proposal nor a command into a run's shared memory, and the run's tunnel

@@ -26,6 +26,8 @@ impl StepRec {
             reward: h.reward,
             cost_gbp: h.cost_gbp,
             violations: h.violations as usize,
+            below_pu: h.below_pu,
+            above_pu: h.above_pu,
             min_vm_pu: h.min_vm_pu,
             max_vm_pu: h.max_vm_pu,
             slack_p_mw: h.slack_p_mw,

@@ -14,7 +14,7 @@ use sa2co_guard::Mode;
 use sa2co_ipc::args::{GuardArgs, SimArgs, SolverArgs};
 use sa2co_ipc::service;
 use sa2co_ipc::wait::Doorbell;
-use sa2co_ipc::{LifeKind, Objective, Role, RunId};
+use sa2co_ipc::{LifeKind, Objective, Role, RunId, StressArgs};
 use sa2co_sim::PeriodName;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -24,6 +24,7 @@ use std::time::Instant;
 pub struct Plan {
     /// The scenario file, absolute (the processes may start elsewhere).
     pub scenario: PathBuf,
+    pub stress: StressArgs,
     pub period: PeriodName,
     pub steps: usize,
     pub realtime_ms: Option<u64>,
@@ -75,10 +76,17 @@ pub fn execute(a: &Plan, agent: &AgentSpec, guard: &GuardSpec, stop_flag: &Atomi
 
     let mut procs = Procs::default();
     let mut sup = supervise::Supervisor::new(a.restart, run, a.spin, agent.clone(), a.cores.of(Role::Agent), a.solver_deadline_us, a.realtime_ms, &held.state, &held.proposal)?;
-    let sim =
-        SimArgs { period: a.period.to_string(), steps: planned, realtime_ms: a.realtime_ms.unwrap_or(0), repeat: a.repeat, spin: a.spin, ..SimArgs::new(run, a.scenario.clone()) };
+    let sim = SimArgs {
+        period: a.period.to_string(),
+        steps: planned,
+        realtime_ms: a.realtime_ms.unwrap_or(0),
+        repeat: a.repeat,
+        spin: a.spin,
+        stress: a.stress,
+        ..SimArgs::new(run, a.scenario.clone())
+    };
     procs.0.push(spawn(Role::Sim, 0, &sibling("sa2co-sim")?, &sim.to_args(), a.cores.of(Role::Sim))?);
-    let solver = SolverArgs { run, scenario: a.scenario.clone(), spin: a.spin };
+    let solver = SolverArgs { run, scenario: a.scenario.clone(), stress: a.stress, spin: a.spin };
     procs.0.push(sup.spawn(sibling("sa2co-solver")?, ProcArgs::Solver(solver), a.cores.of(Role::Solver))?);
     let guard_args = GuardArgs {
         period: a.period.to_string(),
@@ -90,6 +98,7 @@ pub fn execute(a: &Plan, agent: &AgentSpec, guard: &GuardSpec, stop_flag: &Atomi
         spin: a.spin,
         repeat: a.repeat,
         mode: if a.mode == Mode::Paper { "paper" } else { "verified" }.into(),
+        stress: a.stress,
         ..GuardArgs::new(run, a.scenario.clone())
     };
     procs.0.push(sup.spawn(sibling("sa2co-guard")?, ProcArgs::Guard(guard_args), a.cores.of(Role::Guard))?);

@@ -15,6 +15,7 @@ pub struct Commands {
     pub agent: usize,
     pub optimiser: usize,
     pub hold: usize,
+    pub least_violation: usize,
 }
 
 #[derive(Debug, Serialize)]
@@ -52,6 +53,14 @@ pub struct Summary {
     pub assessor: sa2co_guard::Record,
     /// Steps whose executed command put a bus outside the limits (exact AC power flow).
     pub unsafe_executed: usize,
+    /// Bus-steps outside the limits, and their depth (Σ of (V_min − |V|)⁺ and (|V| − V_max)⁺, p.u.·h).
+    pub violations: usize,
+    pub below_vmin_puh: f64,
+    pub above_vmax_puh: f64,
+    /// The same steps with every ESS idle: unsafe hours, bus-hours and depth (p.u.·h).
+    pub uncontrolled_unsafe_hours: usize,
+    pub uncontrolled_violations: usize,
+    pub uncontrolled_depth_puh: f64,
     pub min_vm_pu: f64,
     pub max_vm_pu: f64,
     pub agent_exits: Vec<AgentExit>,
@@ -102,12 +111,13 @@ pub fn count(steps: &[StepRec]) -> (Commands, BTreeMap<&'static str, usize>, BTr
             Some(Source::Agent) => c.agent += 1,
             Some(Source::Optimiser) => c.optimiser += 1,
             Some(Source::Hold) => c.hold += 1,
+            Some(Source::LeastViolation) => c.least_violation += 1,
             None => {}
         }
         if s.source() != Some(Source::Agent) {
             *why.entry(name(s.h.reason)).or_insert(0) += 1;
         }
-        if s.source() == Some(Source::Hold) {
+        if matches!(s.source(), Some(Source::Hold | Source::LeastViolation)) {
             *hold.entry(name(s.h.hold_reason)).or_insert(0) += 1;
         }
     }
@@ -194,13 +204,25 @@ pub fn print(s: &Summary) {
     println!("  cost {:.2} GBP/day; uncontrolled {:.2} GBP/day; improvement {:.2} %", s.cost_per_day, s.uncontrolled_cost_per_day, s.improvement_pct);
     let reasons: Vec<String> = s.fallback_reasons.iter().map(|(k, v)| format!("{k} {v}")).collect();
     println!(
-        "  commands: agent {}, optimiser {}, hold {}{}",
+        "  commands: agent {}, optimiser {}, least violation {}, hold {}{}",
         s.commands.agent,
         s.commands.optimiser,
+        s.commands.least_violation,
         s.commands.hold,
         if reasons.is_empty() { String::new() } else { format!(" (fallback: {})", reasons.join(", ")) }
     );
-    println!("  unsafe executed {}; |V| {:.4} .. {:.4} p.u.; refused commands {}", s.unsafe_executed, s.min_vm_pu, s.max_vm_pu, s.refused_commands);
+    println!(
+        "  unsafe executed {} ({} bus-hours, depth {:.4} p.u.·h; uncontrolled {}, {} bus-hours, {:.4} p.u.·h); |V| {:.4} .. {:.4} p.u.; refused commands {}",
+        s.unsafe_executed,
+        s.violations,
+        s.below_vmin_puh + s.above_vmax_puh,
+        s.uncontrolled_unsafe_hours,
+        s.uncontrolled_violations,
+        s.uncontrolled_depth_puh,
+        s.min_vm_pu,
+        s.max_vm_pu,
+        s.refused_commands
+    );
     println!(
         "  guard {}: {} exact power flows; the assessor's false negatives caught {}, false positives {}",
         s.guard_mode, s.assessor.exact_checks, s.assessor.false_negatives_caught, s.assessor.false_positives

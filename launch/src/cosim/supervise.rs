@@ -227,8 +227,9 @@ impl Supervisor {
             self.last_step_ns = s.h.meta.sent_ns;
             let hold = Reason::from_u8(s.h.hold_reason);
             let source = s.source();
-            let late = source == Some(Source::Hold) && matches!(hold, Some(Reason::SolverLate | Reason::SolverFailed));
-            let answered = source == Some(Source::Optimiser) || (source == Some(Source::Hold) && !late && hold != Some(Reason::SolverUnavailable));
+            let fell_back = matches!(source, Some(Source::Hold | Source::LeastViolation));
+            let late = fell_back && matches!(hold, Some(Reason::SolverLate | Reason::SolverFailed));
+            let answered = source == Some(Source::Optimiser) || (fell_back && !late && hold != Some(Reason::SolverUnavailable));
             self.solver_late = if late {
                 self.solver_late + 1
             } else if answered {

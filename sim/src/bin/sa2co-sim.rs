@@ -67,7 +67,7 @@ fn command_for(
 
 fn run((a, period): (SimArgs, PeriodName)) -> Res<()> {
     let stop = Shutdown::install().map_err(|e| e.to_string())?;
-    let sc = Scenario::load(&a.scenario).map_err(|e| format!("loading scenario {}: {e}", a.scenario.display()))?;
+    let sc = Scenario::load_with(&a.scenario, &a.stress).map_err(|e| format!("loading scenario {}: {e}", a.scenario.display()))?;
     let mut env = Env::new(&sc, period).map_err(|e| e.to_string())?;
     let (hours, steps) = match (a.repeat, a.steps) {
         (true, 0) => (env.hours(), env.hours()),
@@ -181,6 +181,8 @@ fn run((a, period): (SimArgs, PeriodName)) -> Res<()> {
             min_vm_pu: r.min_vm_pu,
             max_vm_pu: r.max_vm_pu,
             slack_p_mw: r.slack_p_mw,
+            below_pu: r.below_pu,
+            above_pu: r.above_pu,
             violations: r.violations as u32,
             generation: cmd.header.generation,
             source,

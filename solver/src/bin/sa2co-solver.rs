@@ -25,7 +25,7 @@ fn hour_of<'a>(h: &SolveRequestHeader, v: &'a [f64]) -> Result<RequestHour<'a>, 
 fn main() -> Result<()> {
     let a: SolverArgs = sa2co_ipc::args::from_env("sa2co-solver", "Serves the single-step safe dispatch of a co-simulated run");
     let stop = Shutdown::install()?;
-    let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    let sc = Scenario::load_with(&a.scenario, &a.stress).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let buses: Vec<usize> = sc.ess.iter().map(|e| e.bus).collect();
     let mut sd = SafeDispatch::new(&sc.network, &buses, sc.limits.vmin_pu, sc.limits.vmax_pu)?;
     let node = service::node(Role::Solver, a.run)?;

@@ -1,0 +1,226 @@
+//! Learning from a teacher: the actor imitates model-predictive control on the training days,
+//! by DAgger (Ross, Gordon and Bagnell 2011). Round 0 rolls the teacher itself out; every later
+//! round rolls out the actor trained so far, behind the guard, and asks the teacher what it would
+//! have commanded in each state the actor reached. The actor is fitted to every label gathered so
+//! far (behaviour cloning, mean squared error of its mean action in [−1, 1]).
+//!
+//! The teacher is [`Mpc`], a function of the observations it was shown, so labelling a state the
+//! learner visited is only a solve: nothing of the future is used, and the deployed actor never
+//! calls it. Each rollout is one *situation*: the training period with its load and renewables
+//! scaled, and a random initial SoE, so the actor sees more than the 20 days hold. Only the
+//! training period is read; the seeded draws make a run repeatable.
+
+use crate::policy::Trained;
+use crate::sac::{Sac, SacConfig};
+use crate::train::powers_step;
+use crate::{action_to_power, power_to_action};
+use anyhow::{Context, Result};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use sa2co_guard::{Assessor, Guard, LocalSolver, Mode};
+use sa2co_sim::{Env, PeriodName, Scenario};
+use sa2co_solver::mpc::Mpc;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// How the teacher is imitated; the ranges say which situations the actor is shown.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TeacherConfig {
+    /// DAgger rounds after the teacher's own (round 0).
+    pub rounds: usize,
+    /// Situations rolled out per round.
+    pub situations: usize,
+    /// Passes over all labels gathered so far, after each round.
+    pub epochs: usize,
+    pub batch: usize,
+    pub lr: f64,
+    /// Load and renewable multipliers are drawn uniformly from these ranges (the first situation
+    /// of every round is the training period as it is).
+    pub load_scale: (f64, f64),
+    pub renewable_scale: (f64, f64),
+    /// Threads that roll out and label situations at once.
+    pub threads: usize,
+}
+
+impl Default for TeacherConfig {
+    fn default() -> Self {
+        TeacherConfig { rounds: 4, situations: 8, epochs: 30, batch: 256, lr: 1e-3, load_scale: (0.8, 1.4), renewable_scale: (0.5, 1.5), threads: 2 }
+    }
+}
+
+/// One rollout's conditions: the training period stressed, from an initial SoE.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Situation {
+    pub load_scale: f64,
+    pub renewable_scale: f64,
+    pub soe_init: Vec<f64>,
+}
+
+impl Situation {
+    /// The scenario as this situation sees it.
+    pub fn scenario(&self, sc: &Scenario) -> Result<Scenario> {
+        let mut s = sc.clone().with_stress(self.load_scale, self.renewable_scale)?;
+        for (e, &soe) in s.ess.iter_mut().zip(&self.soe_init) {
+            e.soe_init = soe;
+        }
+        Ok(s)
+    }
+
+    /// Situation `i` of a round: the first is the training period as it is.
+    fn draw(sc: &Scenario, cfg: &TeacherConfig, i: usize, rng: &mut ChaCha8Rng) -> Self {
+        if i == 0 {
+            return Situation { load_scale: 1.0, renewable_scale: 1.0, soe_init: sc.ess.iter().map(|e| e.soe_init).collect() };
+        }
+        let mut u = |(lo, hi): (f64, f64)| if hi > lo { rng.gen_range(lo..=hi) } else { lo };
+        let (load_scale, renewable_scale) = (u(cfg.load_scale), u(cfg.renewable_scale));
+        let soe_init = sc.ess.iter().map(|e| rng.gen_range(e.soe_min..=e.soe_max)).collect();
+        Situation { load_scale, renewable_scale, soe_init }
+    }
+}
+
+/// The states of one rollout and the teacher's action in each, in [−1, 1] per ESS.
+#[derive(Default)]
+pub struct Labels {
+    pub obs: Vec<Vec<f64>>,
+    pub action: Vec<Vec<f64>>,
+    /// States the teacher could not label (its solve failed): left out.
+    pub unlabelled: usize,
+    /// Executed hours with a bus outside the limits (the guard's least harm included).
+    pub unsafe_executed: usize,
+}
+
+/// Rolls one situation out for the training period: `actor` proposes (the teacher when `None`),
+/// the guard (exact, verified) decides, and the teacher labels every state.
+pub fn rollout(sc: &Scenario, actor: Option<&mut Trained>) -> Result<Labels> {
+    let mut guard = Guard::new(sc, PeriodName::Train, Assessor::Exact, Mode::Verified)?;
+    let mut opt = LocalSolver::new(sc).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
+    let mut mpc = Mpc::for_scenario(sc)?;
+    let mut actor = actor;
+    let (mut obs, mut a, mut p) = (Vec::new(), vec![0.0; sc.ess.len()], vec![0.0; sc.ess.len()]);
+    let mut out = Labels::default();
+    let mut step = 0u64;
+    while !guard.replica().env().done() {
+        let env = guard.replica().env();
+        env.observe(&mut obs);
+        let bounds = env.bounds();
+        let teacher = match mpc.act(step, &obs) {
+            Ok(s) => Some(s.p_ess_mw),
+            Err(_) => None,
+        };
+        match &teacher {
+            Some(t) => {
+                out.obs.push(obs.clone());
+                out.action.push(t.iter().zip(&bounds).map(|(&x, &(lo, hi))| power_to_action(x, lo, hi)).collect());
+            }
+            None => out.unlabelled += 1,
+        }
+        match (actor.as_deref_mut(), &teacher) {
+            (Some(act), _) => {
+                act.mean_action(&obs, &mut a);
+                for (k, x) in p.iter_mut().enumerate() {
+                    *x = action_to_power(a[k], bounds[k].0, bounds[k].1);
+                }
+            }
+            (None, Some(t)) => p.copy_from_slice(t),
+            (None, None) => p.fill(0.0),
+        }
+        let s = powers_step(&mut guard, &mut opt, &p, false)?;
+        out.unsafe_executed += usize::from(s.result.violations > 0);
+        step += 1;
+    }
+    Ok(out)
+}
+
+/// What one round did.
+#[derive(Debug, Clone, Serialize)]
+pub struct RoundReport {
+    pub round: usize,
+    pub labels: usize,
+    pub unlabelled: usize,
+    pub unsafe_executed: usize,
+    /// Mean squared error of the actor against every label so far, after fitting.
+    pub fit_mse: f64,
+    pub label_s: f64,
+    pub fit_s: f64,
+}
+
+/// DAgger from the MPC teacher: returns the fitted actor (a [`Sac`] whose critics are untrained)
+/// and each round's report. `on_round` is told after every round.
+pub fn imitate(sc: &Scenario, sac_cfg: SacConfig, cfg: &TeacherConfig, seed: u64, mut on_round: impl FnMut(&RoundReport)) -> Result<(Sac, Vec<RoundReport>)> {
+    tch::manual_seed(seed as i64);
+    let env = Env::new(sc, PeriodName::Train)?;
+    let mut sac = Sac::new(env.layout().len(), sc.ess.len(), SacConfig { lr_actor: cfg.lr, ..sac_cfg }, tch::Device::Cpu)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut obs, mut act) = (Vec::<Vec<f64>>::new(), Vec::<Vec<f64>>::new());
+    let mut reports = Vec::new();
+    for round in 0..=cfg.rounds {
+        let t0 = Instant::now();
+        let situations: Vec<Situation> = (0..cfg.situations.max(1)).map(|i| Situation::draw(sc, cfg, i, &mut rng)).collect();
+        let actor = (round > 0).then(|| Trained::from_sac(&sac)).transpose()?;
+        let labels = label_all(sc, &situations, actor.as_ref(), cfg.threads)?;
+        let (mut n, mut unlabelled, mut unsafe_executed) = (0, 0, 0);
+        for l in labels {
+            n += l.obs.len();
+            unlabelled += l.unlabelled;
+            unsafe_executed += l.unsafe_executed;
+            for o in &l.obs {
+                sac.norm.update(o);
+            }
+            obs.extend(l.obs);
+            act.extend(l.action);
+        }
+        let label_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let fit_mse = fit(&mut sac, &obs, &act, cfg, &mut rng);
+        let r = RoundReport { round, labels: n, unlabelled, unsafe_executed, fit_mse, label_s, fit_s: t1.elapsed().as_secs_f64() };
+        on_round(&r);
+        reports.push(r);
+    }
+    Ok((sac, reports))
+}
+
+/// Rolls out and labels `situations` on `threads` threads, each with its own grid, guard and
+/// teacher; the results come back in the situations' order, so the run does not depend on timing.
+fn label_all(sc: &Scenario, situations: &[Situation], actor: Option<&Trained>, threads: usize) -> Result<Vec<Labels>> {
+    let threads = threads.clamp(1, situations.len().max(1));
+    let mut slots: Vec<Option<Result<Labels>>> = (0..situations.len()).map(|_| None).collect();
+    std::thread::scope(|s| {
+        let chunks: Vec<_> = slots.chunks_mut(situations.len().div_ceil(threads)).zip(situations.chunks(situations.len().div_ceil(threads))).collect();
+        for (out, sits) in chunks {
+            let mut actor = actor.cloned();
+            s.spawn(move || {
+                for (slot, sit) in out.iter_mut().zip(sits) {
+                    *slot = Some(sit.scenario(sc).and_then(|s| rollout(&s, actor.as_mut())).with_context(|| format!("situation {sit:?}")));
+                }
+            });
+        }
+    });
+    slots.into_iter().map(|s| s.expect("every situation is rolled out")).collect()
+}
+
+/// Fits the actor's mean action to the labels for `cfg.epochs` passes; the mean squared error over all of them after.
+fn fit(sac: &mut Sac, obs: &[Vec<f64>], act: &[Vec<f64>], cfg: &TeacherConfig, rng: &mut ChaCha8Rng) -> f64 {
+    let n = obs.len();
+    if n == 0 {
+        return f64::NAN;
+    }
+    let mut x = Vec::with_capacity(n * sac.obs_dim);
+    let mut row = Vec::new();
+    for o in obs {
+        sac.norm.apply(o, &mut row);
+        x.extend_from_slice(&row);
+    }
+    let y: Vec<f32> = act.iter().flatten().map(|&a| a as f32).collect();
+    let mut order: Vec<usize> = (0..n).collect();
+    for _ in 0..cfg.epochs {
+        for i in (1..n).rev() {
+            order.swap(i, rng.gen_range(0..=i));
+        }
+        for chunk in order.chunks(cfg.batch.max(1)) {
+            let bx: Vec<f32> = chunk.iter().flat_map(|&i| x[i * sac.obs_dim..(i + 1) * sac.obs_dim].iter().copied()).collect();
+            let by: Vec<f32> = chunk.iter().flat_map(|&i| y[i * sac.act_dim..(i + 1) * sac.act_dim].iter().copied()).collect();
+            sac.imitate(&bx, &by);
+        }
+    }
+    sac.imitation_mse(&x, &y)
+}
