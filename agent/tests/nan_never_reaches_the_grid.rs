@@ -3,8 +3,8 @@
 
 use sa2co_agent::policy::{Observation, Spec};
 use sa2co_agent::sac::{Sac, SacConfig};
+use sa2co_core::{Reason, Source};
 use sa2co_guard::{Assessor, Guard, LocalSolver, Mode};
-use sa2co_ipc::{Reason, Source};
 use sa2co_sim::{PeriodName, Scenario};
 
 #[test]

@@ -6,7 +6,7 @@ use crate::learning::{Learning, LearningProgress};
 use crate::replica::Replica;
 use crate::security_net::SecurityNet;
 use anyhow::{Context, Result};
-use sa2co_ipc::Reason;
+use sa2co_core::{AssessorConfig, Reason};
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::Scenario;
 use sa2co_store::{atomic, Checkpoint, RunFolder};
@@ -46,6 +46,12 @@ impl Assessor {
     pub fn load(security: Option<&Path>, sc: &Scenario) -> anyhow::Result<Self> {
         let Some(dir) = security else { return Ok(Assessor::Exact) };
         Self::network(SecurityNet::load(dir)?, sc, None).map_err(|e| anyhow::anyhow!("the security network in {}: {e}", dir.display()))
+    }
+
+    /// The assessor a configuration names, its network loaded and checked against this scenario.
+    pub fn from_config(c: &AssessorConfig, sc: &Scenario) -> anyhow::Result<Self> {
+        let net = Self::load(c.dir(), sc)?;
+        net.with_exact_band(c.band_pu())
     }
 
     /// The hybrid guard: with a network, proposals predicted within `band` p.u. of a limit go to

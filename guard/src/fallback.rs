@@ -2,7 +2,8 @@
 //! solver library in this process) and the objective it minimises.
 
 use crate::replica::Replica;
-use sa2co_ipc::Reason;
+pub use sa2co_core::Fallback;
+use sa2co_core::Reason;
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::Scenario;
 use sa2co_solver::{HourInput, Objective, SafeDispatch};
@@ -32,36 +33,12 @@ impl SolveInput {
     }
 }
 
-/// What the optimiser minimises when it replaces an unsafe proposal (eq. 26 is `Cost`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Fallback {
-    /// Eq. 26: the cheapest safe command of the hour.
-    #[default]
-    Cost,
-    /// The safe command closest to the agent's proposal (least squares in MW); the cost
-    /// objective when there is no usable proposal (late, or not finite).
-    Project,
-}
-
-impl std::str::FromStr for Fallback {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        match s {
-            "cost" => Ok(Fallback::Cost),
-            "project" => Ok(Fallback::Project),
-            _ => Err(format!("unknown fallback objective '{s}' (cost, project)")),
-        }
-    }
-}
-
-impl Fallback {
-    /// The solver's objective for this input: `Project` needs a usable proposal.
-    pub fn objective<'p>(self, i: &'p SolveInput) -> Objective<'p> {
-        match (self, &i.proposal) {
-            (Fallback::Project, Some(proposal)) => Objective::Project { proposal },
-            _ => Objective::Cost,
-        }
+/// The solver's objective for this input under `fallback`: `Project` needs a usable proposal
+/// (without one, late or not finite, the cheapest safe command: eq. 26).
+pub fn objective(fallback: Fallback, i: &SolveInput) -> Objective<'_> {
+    match (fallback, &i.proposal) {
+        (Fallback::Project, Some(proposal)) => Objective::Project { proposal },
+        _ => Objective::Cost,
     }
 }
 
@@ -102,7 +79,7 @@ impl LocalSolver {
 impl Optimiser for LocalSolver {
     fn solve(&mut self, i: &SolveInput) -> std::result::Result<Answer, Reason> {
         let hour = HourInput { injections: &i.injections, ess_lo_mw: &i.lo, ess_hi_mw: &i.hi, c_e: i.c_e, c_r: i.c_r };
-        match self.sd.solve(&hour, self.fallback.objective(i)) {
+        match self.sd.solve(&hour, objective(self.fallback, i)) {
             Ok(d) if d.status.is_safe() => Ok(Answer::Safe(d.p_ess_mw)),
             Ok(d) => Ok(Answer::LeastViolation(d.p_ess_mw, Reason::SolverInfeasible)),
             Err(_) => Err(Reason::SolverFailed),

@@ -7,7 +7,7 @@ use crate::security_net::SecurityNet;
 use anyhow::Result;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use sa2co_ipc::Reason;
+use sa2co_core::Reason;
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::Scenario;
 use sa2co_store::Checkpoint;

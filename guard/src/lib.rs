@@ -27,3 +27,4 @@ pub use assess::{Assessment, Assessor};
 pub use fallback::{Answer, Fallback, LocalSolver, Optimiser, SolveInput};
 pub use replica::{Check, Replica};
 pub use rule::{Decision, Guard, Mode, Record};
+pub use sa2co_core::{AssessorConfig, GuardConfig};

@@ -22,10 +22,15 @@ struct TrainPart {
 fn main() -> anyhow::Result<()> {
     let a: Args = sa2co_ipc::args::from_env("sa2co-guard", "Assesses every proposal of a co-simulated run, with the exact AC power flow or a frozen security network");
     let period: PeriodName = a.period.parse().map_err(|e| anyhow::anyhow!("--period: {e}"))?;
-    let mode: Mode = a.mode.parse().map_err(|e| anyhow::anyhow!("--mode: {e}"))?;
     anyhow::ensure!(a.agent_deadline_us < a.solver_deadline_us, "--agent-deadline-us ({}) must be below --solver-deadline-us ({})", a.agent_deadline_us, a.solver_deadline_us);
     let sc = Scenario::load_with(&a.scenario, &a.stress).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
-    let mut assessor = Assessor::load(a.security.as_deref(), &sc).context("--security")?.with_exact_band(a.exact_band)?;
+    // The process's own configuration, exactly as the flags say; a training run's is its algorithm's.
+    let mut config = a.guard.config(None).map_err(anyhow::Error::msg)?;
+    anyhow::ensure!(
+        a.learn.is_none() || a.guard == sa2co_core::guard::GuardFlags::default(),
+        "--learn: a training run's guard is its algorithm's (config.json); --guard, --exact-band, --guard-mode and --fallback go with a run"
+    );
+    let mut assessor = Assessor::from_config(&config.assessor, &sc).context("--guard")?;
     let training = match &a.learn {
         None => None,
         Some(dir) => {
@@ -33,6 +38,8 @@ fn main() -> anyhow::Result<()> {
             let path = run.config();
             let cfg: TrainPart = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)
                 .with_context(|| format!("parsing {}", path.display()))?;
+            // Training judges as the paper does: the assessor alone (SA2CO's learning network, or exact).
+            config.mode = Mode::Paper;
             if cfg.algo == "sa2co" {
                 assessor = Assessor::Learning(Box::new(Learning::new(&sc, cfg.security, run.security().dir(), cfg.seed)?));
             }
@@ -51,8 +58,7 @@ fn main() -> anyhow::Result<()> {
         spin: a.spin,
         resume: a.resume,
         repeat: a.repeat,
-        mode: if training.is_some() { Mode::Paper } else { mode },
-        fallback: a.fallback,
+        config,
     };
     serve(args, &sc, assessor, training)?;
     Ok(())

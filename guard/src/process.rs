@@ -8,19 +8,20 @@
 
 use crate::assess::Assessor;
 use crate::fallback::{Answer, Optimiser, SolveInput};
-use crate::rule::{Guard, Mode};
+use crate::rule::Guard;
 use anyhow::{Context, Result};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use sa2co_core::GuardConfig;
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, open_topic, Error, Ipc, Role, RunId, TopicFactory};
 use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown, MAX_BLOCK};
-use sa2co_ipc::{now_ns, topic, LifeKind, Meta, Objective, Reason, SolveStatus, Source, Trace, PROTOCOL_VERSION};
+use sa2co_ipc::{now_ns, topic, Fallback, LifeKind, Meta, Reason, SolveStatus, Source, Trace, PROTOCOL_VERSION};
 use sa2co_sim::{PeriodName, Scenario};
 use std::time::Duration;
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct GuardArgs {
     pub run: RunId,
     pub period: PeriodName,
@@ -34,9 +35,19 @@ pub struct GuardArgs {
     pub resume: bool,
     /// The simulator loops over the period (`sa2co-sim --repeat`): so does the replica.
     pub repeat: bool,
-    pub mode: Mode,
-    /// What the solver process minimises when it replaces a proposal.
-    pub fallback: Objective,
+    /// What the process runs: its mode and fallback objective are reported in its ready message.
+    pub config: GuardConfig,
+}
+
+/// The guard's ready message carries the mode and fallback codes it runs and its assessor's kind
+/// (0 exact, 1 network, 2 hybrid): `[mode, 4·kind + fallback]`.
+pub fn ready_config(c: &GuardConfig) -> [f64; 2] {
+    let kind = match c.assessor.kind() {
+        "exact" => 0,
+        "network" => 1,
+        _ => 2,
+    };
+    [f64::from(c.mode.code()), f64::from(4 * kind + c.fallback.code())]
 }
 
 /// What the guard process does besides guarding while a policy trains.
@@ -65,7 +76,7 @@ struct RemoteSolver<'a> {
     step: u64,
     deadline_ns: u64,
     trace: Trace,
-    fallback: Objective,
+    fallback: Fallback,
 }
 
 impl RemoteSolver<'_> {
@@ -74,8 +85,8 @@ impl RemoteSolver<'_> {
         let n_bus = i.injections.p_mw.len();
         // Project needs a usable proposal; without one (late, not finite) the cost objective, as in-process.
         let (objective, proposal) = match (self.fallback, &i.proposal) {
-            (Objective::Project, Some(p)) => (Objective::Project, p.as_slice()),
-            _ => (Objective::Cost, &[][..]),
+            (Fallback::Project, Some(p)) => (Fallback::Project, p.as_slice()),
+            _ => (Fallback::Cost, &[][..]),
         };
         let header = SolveRequestHeader {
             meta: Meta::new(self.run.0, self.step),
@@ -217,7 +228,7 @@ fn proposal_for(
 /// Serves until SIGTERM/SIGINT. Returns the number of commands sent.
 pub fn serve(a: GuardArgs, sc: &Scenario, assessor: Assessor, training: Option<Training>) -> Result<u64> {
     let stop = Shutdown::install()?;
-    let mut guard = Guard::new(sc, a.period, assessor, a.mode)?;
+    let mut guard = Guard::new(sc, a.period, assessor, a.config.mode)?;
     let n_ess = sc.ess.len();
     let node = service::node(Role::Guard, a.run)?;
     let states = open_topic::<topic::State>(&node, a.run)?;
@@ -241,12 +252,14 @@ pub fn serve(a: GuardArgs, sc: &Scenario, assessor: Assessor, training: Option<T
         step: 0,
         deadline_ns: 0,
         trace: Trace::default(),
-        fallback: a.fallback,
+        fallback: a.config.fallback,
     };
     let life = service::open_lifecycle(&node, a.run)?;
     let life_pub = life.publisher_builder().create().map_err(service::context("creating the lifecycle publisher"))?;
     let life_sub = life.subscriber_builder().create().map_err(service::context("subscribing to the lifecycle"))?;
-    let ready = Lifecycle::new(a.run.0, 0, LifeKind::Ready, Role::Guard, 0);
+    // What this process runs, for the launcher to check against what it asked for.
+    let mut ready = Lifecycle::new(a.run.0, 0, LifeKind::Ready, Role::Guard, 0);
+    ready.value = ready_config(&a.config);
     life_pub.send_copy(ready).map_err(service::context("announcing readiness"))?;
 
     let (agent_ns, solver_ns) = (a.agent_deadline.as_nanos() as u64, a.solver_deadline.as_nanos() as u64);

@@ -1,6 +1,6 @@
 //! The guard's copy of the grid, and the exact AC power-flow check of a command on it.
 
-use sa2co_ipc::Reason;
+use sa2co_core::Reason;
 use sa2co_sim::env::StepResult;
 use sa2co_sim::scenario::{Limits, Violation};
 use sa2co_sim::{Env, PeriodName, Result, Scenario, SimError};

@@ -5,38 +5,13 @@
 use crate::assess::{Assessment, Assessor};
 use crate::fallback::{Answer, Optimiser, SolveInput};
 use crate::replica::Replica;
-use sa2co_ipc::{ExactCheck, Reason, Source};
+use sa2co_core::GuardConfig;
+use sa2co_core::{ExactCheck, Reason, Source};
 use sa2co_sim::env::StepResult;
 use sa2co_sim::{PeriodName, Result, Scenario};
 use serde::{Deserialize, Serialize};
 
-/// How much the guard trusts its assessor.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Mode {
-    /// The default: the assessor decides, and the exact AC power flow checks every command
-    /// before it is sent; a command it finds unsafe is replaced (optimiser, then hold). Safe for
-    /// any agent, not only the one the security network was trained beside.
-    #[default]
-    Verified,
-    /// The paper's SA2CO: the assessor alone decides whether the proposal goes through. For
-    /// ablations and training as the paper trains; the network's false negatives are executed.
-    Paper,
-    /// The paper's unguarded baselines (SAC, CSAC): the proposal is executed as it is.
-    Unguarded,
-}
-
-impl std::str::FromStr for Mode {
-    type Err = String;
-    fn from_str(s: &str) -> std::result::Result<Self, String> {
-        match s {
-            "verified" => Ok(Mode::Verified),
-            "paper" => Ok(Mode::Paper),
-            // Unguarded is for the unguarded baselines' training and scoring, never a guard's mode.
-            _ => Err(format!("unknown guard mode '{s}' (verified, paper)")),
-        }
-    }
-}
+pub use sa2co_core::Mode;
 
 /// The command for one step and its provenance.
 #[derive(Debug, Clone, PartialEq)]
@@ -99,6 +74,11 @@ pub struct Guard<'a> {
 impl<'a> Guard<'a> {
     pub fn new(sc: &'a Scenario, period: PeriodName, assessor: Assessor, mode: Mode) -> Result<Self> {
         Ok(Guard { replica: Replica::new(sc, period)?, assessor, mode, record: Record::default() })
+    }
+
+    /// The guard a configuration names (its network loaded and checked against `sc`).
+    pub fn configured(sc: &'a Scenario, period: PeriodName, cfg: &GuardConfig) -> anyhow::Result<Self> {
+        Ok(Guard::new(sc, period, Assessor::from_config(&cfg.assessor, sc)?, cfg.mode)?)
     }
 
     pub fn replica(&self) -> &Replica<'a> {

@@ -270,6 +270,6 @@ fn newest_state(sub: &Subscriber<Ipc, [f64], StateHeader>, run: RunId, after: Op
         }
     }
     let Some((header, received_ns, values)) = newest else { return Ok(None) };
-    let layout = ObsLayout::of_state(&header, values.len()).map_err(Error)?;
+    let layout = crate::decode::state_layout(&header, values.len()).map_err(Error)?;
     Ok(Some(StateView { step: header.meta.step, hour: header.hour, steps: header.steps, layout, received_ns, header, values }))
 }

@@ -5,8 +5,8 @@
 //! Types that belong to other crates (the period, the policy) travel as their text; the binary
 //! that owns the type parses it and names what is wrong.
 
-use crate::codes::Objective;
 use crate::{RunId, StressArgs};
+use sa2co_core::guard::GuardFlags;
 use std::path::PathBuf;
 
 /// This process's arguments as `T`, for the binary `name`; prints the usage and exits on bad
@@ -215,25 +215,15 @@ pub struct GuardArgs {
     /// From each state's send time; no solver answer by then → hold.
     #[arg(long, default_value_t = 1_000_000)]
     pub solver_deadline_us: u64,
-    /// What the solver minimises when it replaces a proposal: cost (eq. 26) or project (the safe
-    /// command closest to the proposal).
-    #[arg(long, default_value = "cost")]
-    pub fallback: Objective,
-    /// Judge proposals with the frozen security-assessment network in DIR (security.json,
-    /// security.safetensors, as `sa2co train` writes into <out>/security/) instead of the exact
-    /// AC power flow; the optimiser's commands are still checked exactly.
-    #[arg(long, value_name = "DIR")]
-    pub security: Option<PathBuf>,
-    /// With --security: proposals the network predicts within PU of a limit are judged by the
-    /// exact AC power flow instead (the hybrid guard).
-    #[arg(long, value_name = "PU", requires = "security")]
-    pub exact_band: Option<f64>,
+    /// The guard's configuration: assessor, mode and fallback objective, as every command spells it.
+    #[command(flatten)]
+    pub guard: GuardFlags,
     #[arg(long)]
     pub spin: bool,
     /// Training (`sa2co train --cosim`): the run folder, whose config.json says the algorithm,
     /// seed and security-network settings. SA2CO's proposals are judged by the exact power flow
     /// while the network learns from it, then by the network once it freezes into DIR/security.
-    #[arg(long, value_name = "DIR", conflicts_with = "security")]
+    #[arg(long, value_name = "DIR")]
     pub learn: Option<PathBuf>,
     /// Training: episodes already done (a resumed run).
     #[arg(long, default_value_t = 0)]
@@ -248,10 +238,6 @@ pub struct GuardArgs {
     /// The simulator loops over the period (`sa2co-sim --repeat`).
     #[arg(long)]
     pub repeat: bool,
-    /// verified (the exact power flow checks every command before it is sent) or paper (the
-    /// assessor alone, as in the paper). Training (--learn) trains as the paper does: paper.
-    #[arg(long, default_value = "verified", conflicts_with = "learn")]
-    pub mode: String,
 }
 
 impl GuardArgs {
@@ -263,16 +249,13 @@ impl GuardArgs {
             period: "test".into(),
             agent_deadline_us: 200_000,
             solver_deadline_us: 1_000_000,
-            fallback: Objective::Cost,
-            security: None,
-            exact_band: None,
+            guard: GuardFlags::default(),
             spin: false,
             learn: None,
             first_episode: 0,
             resume_from: None,
             resume: false,
             repeat: false,
-            mode: "verified".into(),
         }
     }
 
@@ -284,17 +267,13 @@ impl GuardArgs {
             .val("--period", &self.period)
             .val("--agent-deadline-us", self.agent_deadline_us)
             .val("--solver-deadline-us", self.solver_deadline_us)
-            .val("--fallback", self.fallback.name())
-            .opt("--security", p(&self.security))
-            .opt("--exact-band", self.exact_band)
+            .extend(self.guard.to_args())
             .flag("--spin", self.spin)
             .opt("--learn", p(&self.learn))
             .val("--first-episode", self.first_episode)
             .opt("--resume-from", p(&self.resume_from))
             .flag("--resume", self.resume)
             .flag("--repeat", self.repeat)
-            // Training always judges as the paper does; clap refuses --mode beside --learn.
-            .opt("--mode", self.learn.is_none().then_some(&self.mode))
             .extend(self.stress.to_args())
             .0
     }
@@ -443,19 +422,15 @@ mod tests {
             period: "train".into(),
             agent_deadline_us: 11,
             solver_deadline_us: 22,
-            fallback: Objective::Project,
-            security: Some("/m/security".into()),
-            exact_band: Some(0.01),
+            guard: GuardFlags { assessor: "/m/security".into(), exact_band: Some(0.01), guard_mode: sa2co_core::Mode::Paper, fallback: sa2co_core::Fallback::Project },
             spin: true,
             resume: true,
             repeat: true,
-            mode: "paper".into(),
             stress: StressArgs { load_scale: 1.0, renewable_scale: 0.0 },
             ..GuardArgs::new(run, "/s/ieee33.toml".into())
         };
         assert_eq!(parse::<GuardArgs>(&guard.to_args()).unwrap(), guard);
-        let learning =
-            GuardArgs { security: None, exact_band: None, learn: Some("/r/out".into()), first_episode: 5, resume_from: Some("/r/ck".into()), mode: "verified".into(), ..guard };
+        let learning = GuardArgs { guard: GuardFlags::default(), learn: Some("/r/out".into()), first_episode: 5, resume_from: Some("/r/ck".into()), ..guard };
         assert_eq!(parse::<GuardArgs>(&learning.to_args()).unwrap(), learning);
         let tunnel = TunnelArgs {
             listen: vec!["tcp/10.77.0.2:7447".into()],
@@ -484,6 +459,6 @@ mod tests {
         assert_eq!(parse::<SimArgs>(&minimal("x.toml")).unwrap(), SimArgs::new(run, "x.toml".into()));
         assert_eq!(parse::<GuardArgs>(&minimal("x.toml")).unwrap(), GuardArgs::new(run, "x.toml".into()));
         let e = parse::<GuardArgs>(&[minimal("x.toml"), vec!["--fallback".into(), "nearest".into()]].concat()).unwrap_err().to_string();
-        assert!(e.contains("unknown objective 'nearest'"), "{e}");
+        assert!(e.contains("unknown fallback objective 'nearest'"), "{e}");
     }
 }

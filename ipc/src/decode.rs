@@ -3,8 +3,22 @@
 //! naming what does not add up, never a panic in the receiver. The fuzz target
 //! `fuzz/fuzz_targets/messages.rs` feeds these arbitrary headers and slices.
 
-use crate::codes::Objective;
+use crate::codes::Fallback;
 use crate::msg::{SolveRequestHeader, StateHeader, TransitionHeader};
+use crate::obs::{ObsLayout, PRICE_HORIZON};
+
+/// The layout a state message declares, checked against what it carries (obs + 2 bounds
+/// per ESS) and against this build's price horizon.
+pub fn state_layout(h: &StateHeader, len: usize) -> Result<ObsLayout, String> {
+    let layout = ObsLayout { n_bus: h.n_bus as usize, n_ess: h.n_ess as usize, n_wt: h.n_wt as usize, n_pv: h.n_pv as usize };
+    if h.price_horizon as usize != PRICE_HORIZON || h.n_obs as usize != layout.len() || Some(len) != layout.len().checked_add(2 * layout.n_ess) {
+        return Err(format!(
+            "state of step {}: declares {} observations with {} buses, {} ESS, {} WT, {} PV and a {}-h price horizon, carries {} values; this build expects a {PRICE_HORIZON}-h horizon and obs + 2 bounds per ESS",
+            h.meta.step, h.n_obs, h.n_bus, h.n_ess, h.n_wt, h.n_pv, h.price_horizon, len
+        ));
+    }
+    Ok(layout)
+}
 
 /// The observation of a state message: its first `n_obs` values, followed by `P_min` and
 /// `P_max` of each of its `n_ess` storage units.
@@ -37,14 +51,14 @@ pub struct SolveHour<'a> {
     pub q_mvar: &'a [f64],
     pub lo: &'a [f64],
     pub hi: &'a [f64],
-    /// With [`Objective::Project`]: the proposal to project.
+    /// With [`Fallback::Project`]: the proposal to project.
     pub proposal: Option<&'a [f64]>,
 }
 
 /// Splits a solver request's slice by its header, naming what does not add up.
 pub fn solve_request<'a>(h: &SolveRequestHeader, v: &'a [f64]) -> Result<SolveHour<'a>, String> {
     let (nb, ne) = (h.n_bus as usize, h.n_ess as usize);
-    let project = h.objective().map_err(|e| e.to_string())? == Objective::Project;
+    let project = h.objective().map_err(|e| e.to_string())? == Fallback::Project;
     let want = 2 * nb + (2 + usize::from(project)) * ne;
     if v.len() != want {
         return Err(format!("{} values for {nb} buses and {ne} ESS, expected {want}", v.len()));
@@ -58,6 +72,17 @@ pub fn solve_request<'a>(h: &SolveRequestHeader, v: &'a [f64]) -> Result<SolveHo
 
 #[cfg(test)]
 mod tests {
+    /// A 33-bus feeder with 4 ESS, 2 WT and 2 PV declares 78 observations and carries 86 values.
+    #[test]
+    fn a_state_declares_its_layout() {
+        let l = ObsLayout { n_bus: 33, n_ess: 4, n_wt: 2, n_pv: 2 };
+        let h = StateHeader { n_obs: 78, n_bus: 33, n_ess: 4, n_wt: 2, n_pv: 2, price_horizon: 24, ..Default::default() };
+        assert_eq!(state_layout(&h, 86), Ok(l));
+        assert!(state_layout(&h, 85).unwrap_err().contains("carries 85 values"));
+        assert!(state_layout(&StateHeader { price_horizon: 12, ..h }, 86).unwrap_err().contains("12-h price horizon"));
+        assert!(state_layout(&StateHeader { n_ess: u32::MAX, ..h }, 86).is_err());
+    }
+
     use super::*;
 
     #[test]
@@ -80,11 +105,11 @@ mod tests {
 
     #[test]
     fn a_solver_request_is_split_or_named() {
-        let h = SolveRequestHeader { n_bus: 2, n_ess: 1, objective: Objective::Project.code(), ..Default::default() };
+        let h = SolveRequestHeader { n_bus: 2, n_ess: 1, objective: Fallback::Project.code(), ..Default::default() };
         let v = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
         let s = solve_request(&h, &v).unwrap();
         assert_eq!((s.p_mw, s.q_mvar, s.lo, s.hi, s.proposal), (&v[..2], &v[2..4], &v[4..5], &v[5..6], Some(&v[6..])));
-        assert!(solve_request(&SolveRequestHeader { objective: Objective::Cost.code(), ..h }, &v).unwrap_err().contains("expected 6"));
+        assert!(solve_request(&SolveRequestHeader { objective: Fallback::Cost.code(), ..h }, &v).unwrap_err().contains("expected 6"));
         assert!(solve_request(&SolveRequestHeader { objective: 9, ..h }, &v).unwrap_err().contains("unknown objective 9"));
     }
 }

@@ -27,12 +27,11 @@
 //! hands over each new state and sends the proposals; [`args::AgentArgs`] is the command line
 //! `sa2co run --agent BINARY` and `sa2co swap` give it. See `examples/agent.rs`.
 
-pub mod codes;
 pub mod decode;
 pub mod msg;
-pub mod obs;
 pub mod run;
-pub mod stress;
+/// The shared vocabulary ([`sa2co_core`]), under the paths the wire has always used.
+pub use sa2co_core::{codes, obs, stress};
 
 #[cfg(feature = "transport")]
 pub mod agent;
@@ -43,7 +42,7 @@ pub mod service;
 #[cfg(feature = "transport")]
 pub mod wait;
 
-pub use codes::{ExactCheck, LifeKind, Objective, Reason, Role, SolveStatus, Source, UnknownCode};
+pub use codes::{ExactCheck, Fallback, LifeKind, Reason, Role, SolveStatus, Source, UnknownCode};
 pub use msg::{Meta, Trace, PROTOCOL_VERSION};
 pub use obs::{ObsLayout, PRICE_HORIZON};
 pub use run::RunId;

@@ -9,7 +9,7 @@
 //! The type names carry the protocol version (`sa2co.v3.*`), so an old and a new build cannot
 //! open each other's services; [`Meta::protocol`] repeats it for outside implementations.
 
-use crate::codes::{LifeKind, Objective, Role, SolveStatus, UnknownCode};
+use crate::codes::{Fallback, LifeKind, Role, SolveStatus, UnknownCode};
 #[cfg(feature = "transport")]
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -193,7 +193,7 @@ pub struct TelemetryHeader {
 }
 
 /// Guard → solver: one hour's optimisation. Slice: `[P_inj (n_bus) | Q_inj (n_bus) | P_min (n_ess) |
-/// P_max (n_ess) | proposal (n_ess, only with [`Objective::Project`])]`: net base injections
+/// P_max (n_ess) | proposal (n_ess, only with [`Fallback::Project`])]`: net base injections
 /// (generation − load) by internal bus index, ESS excluded, MW and Mvar.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -203,7 +203,7 @@ pub struct SolveRequestHeader {
     /// Price at the ESS buses and grid price, £/MWh.
     pub c_e: f64,
     pub c_r: f64,
-    /// [`Objective`].
+    /// [`Fallback`].
     pub objective: u32,
     pub n_bus: u32,
     pub n_ess: u32,
@@ -257,7 +257,7 @@ impl Lifecycle {
 }
 
 impl SolveRequestHeader {
-    pub fn objective(&self) -> Result<Objective, UnknownCode> {
+    pub fn objective(&self) -> Result<Fallback, UnknownCode> {
         self.objective.try_into()
     }
 }

@@ -27,10 +27,12 @@ mod swap;
 use anyhow::{ensure, Context, Result};
 use procs::Cores;
 use run_loop::{execute, Plan};
-use sa2co_guard::{Assessor, Mode};
-use sa2co_ipc::{Objective, RunId, StressArgs};
+use sa2co_core::guard::GuardFlags;
+use sa2co_core::AssessorConfig;
+use sa2co_guard::Assessor;
+use sa2co_ipc::{RunId, StressArgs};
 use sa2co_sim::{Env, PeriodName, Scenario};
-use spec::{shipped_agent, AgentSpec, GuardSpec};
+use spec::{policy_network, shipped_agent, AgentSpec};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -76,27 +78,15 @@ pub struct RunArgs {
     /// shipped for the scenario (`models/<scenario file stem>-sa2co/policy`), else `rule`.
     #[arg(long)]
     agent: Option<AgentSpec>,
-    /// What judges the agent's proposals: `exact` (AC power flow) or a frozen security-network
-    /// folder. Default: the `security/` folder beside a trained policy folder when there is one, else exact.
-    #[arg(long, value_name = "exact|DIR")]
-    guard: Option<GuardSpec>,
-    /// With a network guard: proposals it predicts within PU of a limit are judged by the exact
-    /// AC power flow instead (the hybrid guard; `sa2co reproduce`'s ablation uses 0.01).
-    #[arg(long, value_name = "PU")]
-    exact_band: Option<f64>,
-    /// verified: the exact AC power flow checks every command before it is sent, whatever
-    /// judged the proposal (safe for any agent); paper: the assessor alone, as in the paper.
-    #[arg(long, default_value = "verified")]
-    guard_mode: Mode,
+    /// The guard: `--guard exact|network|DIR` (`network`: the frozen security network beside a
+    /// trained policy folder, or the shipped model's), `--exact-band`, `--guard-mode`, `--fallback`.
+    #[command(flatten)]
+    guard: GuardFlags,
     /// Pin processes to cores, e.g. sim=0,agent=0,guard=0,solver=1, or `unpinned`. Default: sim,
     /// agent and guard on the launcher's core, the solver on another (the placement measured
     /// fastest for the sequential chain); with --spin, unpinned.
     #[arg(long)]
     cores: Option<Cores>,
-    /// What the solver minimises when it replaces the agent's proposal: `cost` (eq. 26) or
-    /// `project` (the safe command closest to the proposal), as `sa2co eval --fallback`.
-    #[arg(long, default_value = "cost")]
-    fallback: Objective,
     /// Real time: one step every PERIOD_MS milliseconds (default: lockstep, as fast as possible).
     #[arg(long, value_name = "PERIOD_MS")]
     realtime: Option<u64>,
@@ -201,13 +191,14 @@ pub fn run(a: RunArgs) -> Result<()> {
         );
         ensure!(!a.repeat, "--profile runs the period once in one process too; it does not go with --repeat");
     }
-    let guard = a.guard.clone().unwrap_or_else(|| GuardSpec::default_for(agent));
-    // Loaded here too, so that a network for another grid is refused before anything starts.
-    let assessor = Assessor::load(guard.dir(), &sc).context("--guard")?.with_exact_band(a.exact_band).context("--exact-band")?;
-    if let Some(dir) = guard.dir() {
-        let hybrid = a.exact_band.map(|b| format!(", and by the exact power flow within {b} p.u. of a limit")).unwrap_or_default();
-        eprintln!("sa2co: proposals are judged by the security network in {}{hybrid}", dir.display());
+    let mut guard = a.guard.config(policy_network(agent).as_deref()).map_err(anyhow::Error::msg)?;
+    // Absolute: the processes may start elsewhere.
+    if let AssessorConfig::Network { dir } | AssessorConfig::Hybrid { dir, .. } = &mut guard.assessor {
+        *dir = std::path::absolute(&*dir).with_context(|| format!("--guard {}", dir.display()))?;
     }
+    // Loaded here too, so that a network for another grid is refused before anything starts.
+    let assessor = Assessor::from_config(&guard.assessor, &sc).context("--guard")?;
+    eprintln!("sa2co: guard {}", guard.describe());
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)).context("installing the Ctrl-C handler")?;
@@ -225,9 +216,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         cores: cores.clone(),
         agent_deadline_us,
         solver_deadline_us,
-        exact_band: a.exact_band,
-        fallback: a.fallback,
-        mode: a.guard_mode,
+        guard: guard.clone(),
         rss_samples: a.soak.map_or(2, |s| s.1),
         hosts: match (a.netns_demo, &a.remote, &a.password_file) {
             (Some(remote), _, _) => Some(hosts::Plan { remote, place: hosts::Where::Netns { netem: a.netem }, link_delay: a.link_delay }),
@@ -240,7 +229,7 @@ pub fn run(a: RunArgs) -> Result<()> {
             }
         },
     };
-    let out = execute(&plan, agent, &guard, &stop)?;
+    let out = execute(&plan, agent, &stop)?;
 
     let tot = summary::totals(&out.steps);
     let base = baseline::uncontrolled(&sc, a.period, out.steps.len())?;
@@ -250,7 +239,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         s.settle(&out.steps);
     }
     let in_process_us = match (agent, a.profile) {
-        (AgentSpec::Policy(spec, _), true) => Some(baseline::in_process(&sc, a.period, out.steps.len(), spec, assessor, a.guard_mode)?),
+        (AgentSpec::Policy(spec, _), true) => Some(baseline::in_process(&sc, a.period, out.steps.len(), spec, assessor, guard.mode)?),
         _ => None,
     };
     let s = Summary {
@@ -258,7 +247,8 @@ pub fn run(a: RunArgs) -> Result<()> {
         scenario: sc.name.clone(),
         period: a.period.to_string(),
         agent: agent.name(),
-        guard: guard.name(),
+        guard_mode: guard.mode.name(),
+        guard,
         mode: if a.realtime.is_some() { "realtime" } else { "lockstep" },
         realtime_ms: a.realtime,
         spin: a.spin,
@@ -275,10 +265,6 @@ pub fn run(a: RunArgs) -> Result<()> {
         fallback_reasons,
         hold_reasons,
         refused_commands: out.steps.iter().map(|r| u64::from(r.h.refused)).sum(),
-        guard_mode: match a.guard_mode {
-            Mode::Paper => "paper",
-            _ => "verified",
-        },
         assessor: summary::assessor_record(&out.steps),
         unsafe_executed: tot.hours_outside_limits,
         violations: tot.violations,
@@ -356,11 +342,8 @@ pub fn soak(a: SoakArgs) -> anyhow::Result<()> {
         stress: StressArgs::default(),
         period: PeriodName::Test,
         agent: Some(a.agent),
-        guard: None,
-        exact_band: None,
-        guard_mode: Mode::Verified,
+        guard: GuardFlags::default(),
         cores: None,
-        fallback: Objective::Cost,
         realtime: None,
         days: None,
         steps: Some(a.steps),

@@ -14,7 +14,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     if let Some(f) = &a.trace {
         write_trace(f, &sc, &trace)?;
     }
-    let mode = r.guard_mode.map(|m| format!(", guard {m:?}").to_lowercase()).unwrap_or_default();
+    let mode = r.guard.as_ref().map(|g| format!(", guard {}", g.describe())).unwrap_or_default();
     println!("{} / {} period, {} ({} hours){mode}", r.scenario, r.period, r.algo, r.hours);
     if let Some(c) = &r.checkpoint {
         println!("  checkpoint {c}");
@@ -29,7 +29,7 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         "  commands: agent {}, optimiser {}, least violation {}, hold {}; unsafe proposals {}; infeasible hours {}",
         r.agent_commands, r.overrides, r.least_violation, r.holds, r.unsafe_proposals, r.infeasible
     );
-    if r.guard_mode.is_some() {
+    if r.guard.as_ref().is_some_and(|g| g.mode != sa2co_core::Mode::Unguarded) {
         println!(
             "  assessor's record: {} exact power flows; {} false negatives caught by the verification, {} false positives",
             r.exact_checks, r.false_negatives_caught, r.false_positives

@@ -97,7 +97,7 @@ pub struct ScenarioArgs {
     #[arg(long)]
     pub scenario: PathBuf,
     #[command(flatten)]
-    pub stress: sa2co_ipc::StressArgs,
+    pub stress: sa2co_core::StressArgs,
     /// train, validation or test.
     #[arg(long, default_value = "test")]
     pub period: PeriodName,

@@ -10,7 +10,7 @@ pub fn hour_cost(c_r: f64, p_r_mw: f64, c_e: f64, p_ess_mw: &[f64]) -> f64 {
     (c_r * p_r_mw + c_e * p_ess_mw.iter().sum::<f64>()) * crate::ess::DT_H
 }
 
-pub use sa2co_ipc::ObsLayout;
+pub use sa2co_core::ObsLayout;
 
 /// What one step returns. Voltages of every bus are in [`Env::voltages`].
 #[derive(Debug, Clone, PartialEq)]

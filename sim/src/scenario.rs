@@ -12,7 +12,7 @@ use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
 /// Hours of price look-ahead in the observation (eq. 12: the present price and 23 more); a wire constant.
-pub use sa2co_ipc::PRICE_HORIZON;
+pub use sa2co_core::PRICE_HORIZON;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -439,7 +439,7 @@ impl Scenario {
     }
 
     /// The scenario in `path` under a command's `--load-scale` and `--renewable-scale`.
-    pub fn load_with(path: &Path, stress: &sa2co_ipc::StressArgs) -> Result<Self> {
+    pub fn load_with(path: &Path, stress: &sa2co_core::StressArgs) -> Result<Self> {
         Self::load(path)?.with_stress(stress.load_scale, stress.renewable_scale)
     }
 

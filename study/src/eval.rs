@@ -9,13 +9,14 @@
 use anyhow::{bail, ensure, Context, Result};
 use sa2co_agent::policy::{MpcPolicy, Observation, Policy, Precision, Trained};
 use sa2co_agent::train::Algo;
-use sa2co_guard::{Assessor, Fallback, Guard, LocalSolver, Mode, Optimiser};
-use sa2co_ipc::{Reason, Source};
+use sa2co_core::guard::GuardFlags;
+use sa2co_core::{Reason, Source};
+use sa2co_guard::{Guard, GuardConfig, LocalSolver, Optimiser};
 use sa2co_sim::env::{rollout, RunSummary};
 use sa2co_sim::{Env, PeriodName, Scenario};
 use sa2co_solver::mpc::Mpc;
 use sa2co_solver::period::perfect_foresight;
-use sa2co_store::{atomic, shipped_model, RunFolder, SecurityFolder};
+use sa2co_store::{atomic, shipped_model, RunFolder};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
@@ -55,53 +56,6 @@ impl std::fmt::Display for Row {
     }
 }
 
-/// What judges SA2CO's proposals at deployment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum GuardMode {
-    /// The default: the frozen security network screens, and the exact AC power flow verifies
-    /// every command before it is sent.
-    #[default]
-    Verified,
-    /// The frozen security network alone (the paper's SA2CO): its false negatives are executed.
-    Paper,
-    /// The network, the exact power flow for proposals it predicts near a limit, and the verification.
-    Hybrid,
-    /// The exact AC power flow for every proposal (what ACPF-SAC trains with).
-    Exact,
-}
-
-impl FromStr for GuardMode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "verified" => Ok(GuardMode::Verified),
-            "paper" => Ok(GuardMode::Paper),
-            "hybrid" => Ok(GuardMode::Hybrid),
-            "exact" => Ok(GuardMode::Exact),
-            _ => Err(format!("unknown guard mode '{s}' (verified, paper, hybrid, exact)")),
-        }
-    }
-}
-
-impl GuardMode {
-    /// The guard this mode runs with the security network frozen in `security` (`None`: none).
-    pub fn guard<'a>(self, sc: &'a Scenario, period: PeriodName, security: Option<&Path>, exact_band: f64) -> Result<Guard<'a>> {
-        let network = || -> Result<Assessor> {
-            let sec = security.context("this guard mode needs a frozen security network; --guard-mode exact judges without one")?;
-            ensure!(SecurityFolder::new(sec).exists(), "{}: no frozen security network (it did not freeze in training); --guard-mode exact judges without one", sec.display());
-            Assessor::load(Some(sec), sc)
-        };
-        let (assessor, mode) = match self {
-            GuardMode::Verified => (network()?, Mode::Verified),
-            GuardMode::Paper => (network()?, Mode::Paper),
-            GuardMode::Hybrid => (network()?.with_exact_band(Some(exact_band))?, Mode::Verified),
-            GuardMode::Exact => (Assessor::Exact, Mode::Verified),
-        };
-        Ok(Guard::new(sc, period, assessor, mode)?)
-    }
-}
-
 /// Hybrid guard: the exact power flow judges proposals whose predicted voltages come within this
 /// much of a limit: a fifth of the ±0.05 p.u. band, about 2.5 times the network's test-period RMSE.
 pub const DEFAULT_EXACT_BAND_PU: f64 = 0.01;
@@ -112,7 +66,7 @@ pub struct EvalArgs {
     #[arg(long)]
     pub scenario: PathBuf,
     #[command(flatten)]
-    pub stress: sa2co_ipc::StressArgs,
+    pub stress: sa2co_core::StressArgs,
     /// uncontrolled, optimization, mpc, sac, acpf-sac, csac or sa2co.
     #[arg(long)]
     pub algo: Row,
@@ -123,17 +77,11 @@ pub struct EvalArgs {
     /// train, validation or test.
     #[arg(long, default_value = "test")]
     pub period: PeriodName,
-    /// SA2CO's guard: verified (the network screens, the exact power flow checks every command
-    /// sent), paper (the network alone, as in the paper), hybrid (verified, and the exact power
-    /// flow judges proposals predicted near a limit) or exact.
-    #[arg(long, default_value = "verified")]
-    pub guard_mode: GuardMode,
-    /// Hybrid guard: predicted voltages this close to a limit (p.u.) are checked exactly.
-    #[arg(long, default_value_t = DEFAULT_EXACT_BAND_PU)]
-    pub exact_band: f64,
-    /// What the optimiser minimises when it replaces a proposal: cost (eq. 26) or project (closest to the proposal).
-    #[arg(long, default_value = "cost")]
-    pub fallback: Fallback,
+    /// The guard of a policy row (a learner or mpc): `--guard exact|network|DIR` (`network`: the
+    /// security network of the run folder), `--exact-band`, `--guard-mode`, `--fallback`.
+    /// Table III's rows name theirs (`sa2co reproduce`).
+    #[command(flatten)]
+    pub guard: GuardFlags,
     /// The trained actor's weights: f32, or int8 (as `--agent int8:FOLDER` runs it).
     #[arg(long, default_value = "f32")]
     pub actor: Precision,
@@ -158,10 +106,8 @@ pub struct EvalReport {
     /// The actor's weights (RL rows): f32 or int8.
     #[serde(default)]
     pub actor: Option<String>,
-    /// SA2CO and ACPF-SAC only.
-    pub guard_mode: Option<GuardMode>,
-    pub exact_band_pu: Option<f64>,
-    pub fallback: Option<Fallback>,
+    /// What the guard ran (none for uncontrolled and optimization, which no guard stands behind).
+    pub guard: Option<GuardConfig>,
     pub hours: usize,
     /// By the replay's exact AC power flow and eq. 1.
     pub cost_per_day: f64,
@@ -261,33 +207,30 @@ pub fn checkpoint_dir(a: &EvalArgs) -> Result<Option<PathBuf>> {
 }
 
 pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow>)> {
-    ensure!(a.exact_band.is_finite() && a.exact_band >= 0.0, "--exact-band must be a non-negative number of p.u., got {}", a.exact_band);
     let ck = checkpoint_dir(a)?;
     let t0 = Instant::now();
-    let guarded = matches!(a.algo, Row::Rl(Algo::Sa2co | Algo::AcpfSac));
-    let mode = match a.algo {
-        Row::Rl(Algo::Sa2co) => Some(a.guard_mode),
-        Row::Rl(Algo::AcpfSac) => Some(GuardMode::Exact),
-        _ => None,
+    let guard = match a.algo {
+        Row::Uncontrolled | Row::Optimization => {
+            ensure!(a.guard == GuardFlags::default(), "--algo {}: no guard stands behind it; --guard, --exact-band, --guard-mode and --fallback go with a policy", a.algo);
+            None
+        }
+        _ => Some(a.guard.config(ck.as_ref().map(|d| RunFolder::new(d).security().dir().to_owned()).as_deref()).map_err(anyhow::Error::msg)?),
     };
     let d = match (a.algo, &ck) {
         (Row::Uncontrolled, _) => idle(sc, a.period)?,
         (Row::Optimization, _) => optimization(sc, a.period)?,
         (Row::Mpc, _) => {
+            let g = guard.as_ref().expect("a policy row has a guard");
             let mut mpc = MpcPolicy::new(Mpc::for_scenario(sc)?);
-            let mut opt = LocalSolver::new(sc).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
-            let d = decide_all(Guard::new(sc, a.period, Assessor::Exact, Mode::Unguarded)?, &mut mpc, &mut opt)?;
+            let mut opt = LocalSolver::with_fallback(sc, g.fallback).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
+            let d = decide_all(Guard::configured(sc, a.period, g)?, &mut mpc, &mut opt)?;
             Decided { infeasible: mpc.not_optimal + mpc.failed, ..d }
         }
         (Row::Rl(_), Some(dir)) => {
-            let run = RunFolder::new(dir);
-            let policy = Trained::load(run.policy().dir(), a.actor)?;
-            let guard = match mode {
-                None => Guard::new(sc, a.period, Assessor::Exact, Mode::Unguarded)?,
-                Some(m) => m.guard(sc, a.period, Some(run.security().dir()), a.exact_band)?,
-            };
-            let mut opt = LocalSolver::with_fallback(sc, a.fallback).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
-            decide_all(guard, &mut { policy }, &mut opt)?
+            let g = guard.as_ref().expect("a policy row has a guard");
+            let policy = Trained::load(RunFolder::new(dir).policy().dir(), a.actor)?;
+            let mut opt = LocalSolver::with_fallback(sc, g.fallback).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
+            decide_all(Guard::configured(sc, a.period, g)?, &mut { policy }, &mut opt)?
         }
         (Row::Rl(_), None) => unreachable!("checkpoint_dir gives every RL row a folder"),
     };
@@ -306,9 +249,7 @@ pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow
         stress: sc.stress,
         actor: ck.as_ref().map(|_| a.actor.to_string()),
         checkpoint: ck.map(|p| p.display().to_string()),
-        guard_mode: mode,
-        exact_band_pu: (mode == Some(GuardMode::Hybrid)).then_some(a.exact_band),
-        fallback: guarded.then_some(a.fallback),
+        guard,
         hours: sum.steps,
         cost_per_day: sum.cost_per_day_gbp,
         uncontrolled_cost_per_day: unc.cost_per_day_gbp,

@@ -7,13 +7,14 @@
 //! by `sa2co eval` over the test period. Everything written says which command, revision and
 //! machine made it.
 
-use crate::eval::{evaluate, write_trace, EvalArgs, EvalReport, GuardMode, Row, TraceRow, DEFAULT_EXACT_BAND_PU};
+use crate::eval::{evaluate, write_trace, EvalArgs, EvalReport, Row, TraceRow, DEFAULT_EXACT_BAND_PU};
 use crate::figures;
 use crate::learner::LearnerArgs;
 use anyhow::{bail, Context, Result};
 use sa2co_agent::policy::Precision;
 use sa2co_agent::train::{read_metrics, Algo, EpisodeMetrics, TrainConfig};
-use sa2co_guard::Fallback;
+use sa2co_core::guard::GuardFlags;
+use sa2co_core::{Fallback, Mode};
 use sa2co_sim::{PeriodName, Scenario};
 use sa2co_store::{atomic, RunFolder};
 use serde::Serialize;
@@ -142,7 +143,7 @@ fn row(algorithm: &str, reports: &[&EvalReport], trained: &[&TrainedRun]) -> Tab
         unsafe_executed_test: st(&|r| Some(r.unsafe_executed as f64)),
         overrides_test: st(&|r| Some(r.overrides as f64)),
         infeasible_test: st(&|r| Some(r.infeasible as f64)),
-        exact_checks_test: st(&|r| r.guard_mode.is_some().then_some(r.exact_checks as f64)),
+        exact_checks_test: st(&|r| r.guard.as_ref().is_some_and(|g| g.mode != Mode::Unguarded).then_some(r.exact_checks as f64)),
         min_vm_pu: reports.iter().map(|r| r.min_vm_pu).fold(f64::INFINITY, f64::min),
         max_vm_pu: reports.iter().map(|r| r.max_vm_pu).fold(f64::NEG_INFINITY, f64::max),
     }
@@ -356,7 +357,23 @@ fn machine() -> String {
     format!("{}, {:.0} GiB", cpu.unwrap_or_else(|| "unknown CPU".into()), mem.unwrap_or(0.0) / 1048576.0)
 }
 
+/// Table III's guard for each row, named: the paper's SA2CO judges by its network alone, ACPF-SAC
+/// by the exact power flow, SAC, CSAC and MPC execute their own commands.
+fn table3_guard(algo: Row) -> GuardFlags {
+    let mode = match algo {
+        Row::Rl(Algo::Sa2co) => Mode::Paper,
+        Row::Rl(Algo::AcpfSac) => Mode::Verified,
+        _ => Mode::Unguarded,
+    };
+    let assessor = if algo == Row::Rl(Algo::Sa2co) { "network" } else { "exact" };
+    GuardFlags { assessor: assessor.into(), guard_mode: mode, ..GuardFlags::default() }
+}
+
 fn eval_args(a: &ReproduceArgs, algo: Row, checkpoint: Option<PathBuf>) -> EvalArgs {
+    let guard = match algo {
+        Row::Uncontrolled | Row::Optimization => GuardFlags::default(),
+        _ => table3_guard(algo),
+    };
     EvalArgs {
         scenario: a.scenario.clone(),
         stress: Default::default(),
@@ -364,9 +381,7 @@ fn eval_args(a: &ReproduceArgs, algo: Row, checkpoint: Option<PathBuf>) -> EvalA
         checkpoint,
         period: PeriodName::Test,
         // Table III is the paper's algorithm; the verified guard is an ablation row beside it.
-        guard_mode: GuardMode::Paper,
-        exact_band: DEFAULT_EXACT_BAND_PU,
-        fallback: Fallback::Cost,
+        guard,
         actor: Precision::F32,
         json: None,
         trace: None,
@@ -410,10 +425,12 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
         let (row, base) = (Row::Rl(t.algo).to_string(), eval_args(&a, Row::Rl(t.algo), Some(t.dir.clone())));
         score(row.clone(), Some(t.seed), "", base.clone(), t.seed == 0)?;
         if t.algo == Algo::Sa2co {
-            score(row.clone(), Some(t.seed), "verified", EvalArgs { guard_mode: GuardMode::Verified, ..base.clone() }, false)?;
-            score(row.clone(), Some(t.seed), "hybrid", EvalArgs { guard_mode: GuardMode::Hybrid, ..base.clone() }, false)?;
-            score(row.clone(), Some(t.seed), "exact", EvalArgs { guard_mode: GuardMode::Exact, ..base.clone() }, false)?;
-            score(row.clone(), Some(t.seed), "project", EvalArgs { fallback: Fallback::Project, ..base }, false)?;
+            let with = |g: GuardFlags| EvalArgs { guard: g, ..base.clone() };
+            let verified = GuardFlags { guard_mode: Mode::Verified, ..base.guard.clone() };
+            score(row.clone(), Some(t.seed), "verified", with(verified.clone()), false)?;
+            score(row.clone(), Some(t.seed), "hybrid", with(GuardFlags { exact_band: Some(DEFAULT_EXACT_BAND_PU), ..verified }), false)?;
+            score(row.clone(), Some(t.seed), "exact", with(GuardFlags::default()), false)?;
+            score(row.clone(), Some(t.seed), "project", with(GuardFlags { fallback: Fallback::Project, ..base.guard.clone() }), false)?;
         }
     }
     // The seed to ship is chosen here, on held-out days, never on the test period.

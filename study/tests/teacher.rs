@@ -3,8 +3,10 @@
 use sa2co_agent::action_to_power;
 use sa2co_agent::policy::Precision;
 use sa2co_agent::teacher::rollout;
+use sa2co_core::guard::GuardFlags;
+use sa2co_core::Mode;
 use sa2co_sim::{Env, PeriodName, Scenario};
-use sa2co_study::eval::{evaluate, EvalArgs, GuardMode, Row, DEFAULT_EXACT_BAND_PU};
+use sa2co_study::eval::{evaluate, EvalArgs, Row};
 
 /// Over the training period of ieee33, the teacher's label in each state of its own rollout is,
 /// mapped back to MW, the command MPC's row executes in that hour, for every hour up to the first
@@ -20,9 +22,7 @@ fn the_teachers_labels_are_mpcs_commands() {
         algo: Row::Mpc,
         checkpoint: None,
         period: PeriodName::Train,
-        guard_mode: GuardMode::Verified,
-        exact_band: DEFAULT_EXACT_BAND_PU,
-        fallback: Default::default(),
+        guard: GuardFlags { guard_mode: Mode::Unguarded, ..GuardFlags::default() },
         actor: Precision::F32,
         json: None,
         trace: None,

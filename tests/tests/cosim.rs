@@ -115,10 +115,11 @@ fn a_checkpoint_runs_with_the_security_network_beside_it() {
     load.sort_by(f64::total_cmp);
     write_load_threshold_network(&security, load[STEPS / 2]);
 
-    let f = run(&["--days", "3", "--agent", policy.to_str().unwrap()]);
+    let f = run(&["--days", "3", "--agent", policy.to_str().unwrap(), "--guard", "network"]);
     assert_complete(&f);
     let s = &f.summary;
-    assert_eq!(s["guard"], security.to_str().unwrap(), "the network beside the policy is the default guard");
+    assert_eq!(s["guard"]["assessor"]["dir"], security.to_str().unwrap(), "--guard network is the network beside the policy");
+    assert_eq!((&s["guard"]["assessor"]["kind"], &s["guard"]["mode"]), (&serde_json::json!("network"), &serde_json::json!("verified")));
     assert_same(&f.trace, &in_process(policy.to_str().unwrap(), STEPS, Some(&security)));
     // (An untrained actor saturates; a few of its proposals are refused as out of bounds before
     // the network sees them.)
@@ -126,8 +127,9 @@ fn a_checkpoint_runs_with_the_security_network_beside_it() {
     assert!(agent > 0 && s["fallback_reasons"]["voltage_limits"].as_u64().unwrap() > 0, "the network passed some proposals and flagged others: {s}");
     assert!(s["fallback_reasons"].get("agent_late").is_none(), "{s}");
 
-    let exact = run(&["--days", "3", "--agent", policy.to_str().unwrap(), "--guard", "exact"]);
-    assert_eq!(exact.summary["guard"], "exact");
+    // No guard flags: the exact power flow, verified, whatever came with the policy.
+    let exact = run(&["--days", "3", "--agent", policy.to_str().unwrap()]);
+    assert_eq!(exact.summary["guard"], serde_json::json!({"assessor": {"kind": "exact"}, "mode": "verified", "fallback": "cost"}));
     assert_same(&exact.trace, &in_process(policy.to_str().unwrap(), STEPS, None));
 }
 

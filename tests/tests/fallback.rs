@@ -10,7 +10,7 @@ fn eval(fallback: &str) -> Vec<Row> {
     let dir = tempfile::tempdir().expect("a temporary directory");
     let trace = dir.path().join("trace.csv");
     let out = Command::new(bin("sa2co"))
-        .args(["eval", "--algo", "sa2co", "--fallback", fallback, "--scenario"])
+        .args(["eval", "--algo", "sa2co", "--guard", "network", "--fallback", fallback, "--scenario"])
         .arg(scenario_path())
         .arg("--trace")
         .arg(&trace)
@@ -35,8 +35,8 @@ fn the_processes_project_as_eval_does() {
     let parted = project.iter().zip(&cost).position(|(p, c)| powers(p, "p_mw_") != powers(c, "p_mw_"));
     assert!(parted.is_some_and(|i| project[i]["source"] == "optimiser"), "cost and project fallbacks give the same trajectory");
 
-    // The shipped model and its frozen security network, as eval's default; the whole test period.
-    let f = run(&["--fallback", "project"]);
+    // The shipped model and its frozen security network; the whole test period.
+    let f = run(&["--guard", "network", "--fallback", "project"]);
     assert_eq!(f.trace.len(), project.len(), "{}", f.stderr);
     let optimiser = f.trace.iter().filter(|r| r["source"] == "optimiser").count();
     assert!(optimiser > 0, "no step fell back: the objective was not exercised");

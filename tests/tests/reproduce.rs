@@ -157,12 +157,20 @@ fn reproduce_writes_table3_from_its_runs_and_reuses_them() {
 fn shipped_sa2co_executes_nothing_unsafe_over_the_test_period() {
     let tmp = tempfile::tempdir().unwrap();
     let (j, t) = (tmp.path().join("r.json"), tmp.path().join("t.csv"));
-    let o = Command::new(bin("sa2co")).args(["eval", "--algo", "sa2co", "--scenario"]).arg(scenario()).arg("--json").arg(&j).arg("--trace").arg(&t).output().unwrap();
+    let o = Command::new(bin("sa2co"))
+        .args(["eval", "--algo", "sa2co", "--guard", "network", "--scenario"])
+        .arg(scenario())
+        .arg("--json")
+        .arg(&j)
+        .arg("--trace")
+        .arg(&t)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r = json(&j);
     assert_eq!(r["hours"], 3360);
     assert_eq!(r["unsafe_executed"], 0, "{r}");
-    assert_eq!(r["guard_mode"], "verified");
+    assert_eq!((&r["guard"]["mode"], &r["guard"]["assessor"]["kind"]), (&serde_json::json!("verified"), &serde_json::json!("network")));
     check_trace(&t, &r, &Scenario::load(&scenario()).unwrap());
 }
 
@@ -177,7 +185,9 @@ fn eval_refuses_what_it_cannot_score() {
     assert!(run(&["--algo", "csac", "--checkpoint", "/nonexistent/run"]).contains("/nonexistent/run"));
     assert!(run(&["--algo", "uncontrolled", "--checkpoint", "/tmp"]).contains("nothing trained"));
     assert!(run(&["--algo", "ppo"]).contains("unknown algorithm 'ppo'"));
-    assert!(run(&["--algo", "sa2co", "--guard-mode", "maybe"]).contains("unknown guard mode"));
+    assert!(run(&["--algo", "sa2co", "--guard-mode", "maybe"]).contains("invalid value 'maybe' for '--guard-mode"));
+    assert!(run(&["--algo", "uncontrolled", "--guard-mode", "paper"]).contains("no guard stands behind it"));
+    assert!(run(&["--algo", "sa2co", "--exact-band", "0.01"]).contains("--exact-band needs a security network"));
     let o = Command::new(bin("sa2co")).args(["train", "--algo", "optimization", "--scenario"]).arg(scenario()).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("nothing to train"));
 }
@@ -188,10 +198,10 @@ fn eval_refuses_what_it_cannot_score() {
 fn hybrid_guard_through_the_processes_equals_eval() {
     let tmp = tempfile::tempdir().unwrap();
     let (run_json, eval_json) = (tmp.path().join("run.json"), tmp.path().join("eval.json"));
-    let o = Command::new(bin("sa2co")).args(["run", "--exact-band", "0.01", "--scenario"]).arg(scenario()).arg("--json").arg(&run_json).output().unwrap();
+    let o = Command::new(bin("sa2co")).args(["run", "--guard", "network", "--exact-band", "0.01", "--scenario"]).arg(scenario()).arg("--json").arg(&run_json).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = Command::new(bin("sa2co"))
-        .args(["eval", "--algo", "sa2co", "--guard-mode", "hybrid", "--exact-band", "0.01", "--scenario"])
+        .args(["eval", "--algo", "sa2co", "--guard", "network", "--exact-band", "0.01", "--scenario"])
         .arg(scenario())
         .arg("--json")
         .arg(&eval_json)

@@ -6,17 +6,18 @@ use super::procs::{self, describe, sibling, spawn, Cores, Procs};
 use super::record::{AgentExit, StepRec, SwapRecord};
 use super::services::{launcher_node, start, wait_ready, Held, POLL, READY_TIMEOUT};
 use super::soak;
-use super::spec::{AgentSpec, GuardSpec};
+use super::spec::AgentSpec;
 use super::supervise::{self, ProcArgs};
 use super::swap::{respond, PendingSwap};
 use anyhow::{bail, ensure, Result};
-use sa2co_guard::Mode;
+use sa2co_core::guard::GuardFlags;
+use sa2co_core::GuardConfig;
 use sa2co_ipc::args::{GuardArgs, SimArgs, SolverArgs};
 use sa2co_ipc::service;
 use sa2co_ipc::wait::Doorbell;
-use sa2co_ipc::{LifeKind, Objective, Role, RunId, StressArgs};
+use sa2co_ipc::{LifeKind, Role, RunId, StressArgs};
 use sa2co_sim::PeriodName;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -35,9 +36,8 @@ pub struct Plan {
     pub cores: Cores,
     pub agent_deadline_us: u64,
     pub solver_deadline_us: u64,
-    pub exact_band: Option<f64>,
-    pub fallback: Objective,
-    pub mode: Mode,
+    /// What the guard process runs.
+    pub guard: GuardConfig,
     /// Resident-set samples over the run.
     pub rss_samples: usize,
     /// Several hosts (`--netns-demo`): the roles placed on the second host.
@@ -59,7 +59,7 @@ pub struct Outcome {
 }
 
 /// Starts the processes, runs the period, stops them; returns what the simulator reported.
-pub fn execute(a: &Plan, agent: &AgentSpec, guard: &GuardSpec, stop_flag: &AtomicBool) -> Result<Outcome> {
+pub fn execute(a: &Plan, agent: &AgentSpec, stop_flag: &AtomicBool) -> Result<Outcome> {
     let planned = a.steps;
     let run = RunId::fresh();
     let node = launcher_node(run)?;
@@ -92,12 +92,9 @@ pub fn execute(a: &Plan, agent: &AgentSpec, guard: &GuardSpec, stop_flag: &Atomi
         period: a.period.to_string(),
         agent_deadline_us: a.agent_deadline_us,
         solver_deadline_us: a.solver_deadline_us,
-        fallback: a.fallback,
-        security: guard.dir().map(Path::to_path_buf),
-        exact_band: a.exact_band,
+        guard: GuardFlags::from_config(&a.guard),
         spin: a.spin,
         repeat: a.repeat,
-        mode: if a.mode == Mode::Paper { "paper" } else { "verified" }.into(),
         stress: a.stress,
         ..GuardArgs::new(run, a.scenario.clone())
     };
@@ -107,7 +104,19 @@ pub fn execute(a: &Plan, agent: &AgentSpec, guard: &GuardSpec, stop_flag: &Atomi
     eprintln!("sa2co run {run}: {}", pids.join(" "));
 
     let t0 = Instant::now();
-    wait_ready(&life_sub, &mut procs, run, |r, generation| sup.on_ready(r, generation, 0))?;
+    let mut reported = None;
+    wait_ready(&life_sub, &mut procs, run, |r, m| {
+        if r == Role::Guard {
+            reported = Some(m.value);
+        }
+        sup.on_ready(r, m.generation, 0)
+    })?;
+    // The guard process says what it runs: a setting lost on the way is refused, not run.
+    ensure!(
+        reported == Some(sa2co_guard::process::ready_config(&a.guard)),
+        "the guard process reports running {reported:?} (mode, 4·assessor kind + fallback), not {} as asked",
+        a.guard.describe()
+    );
     start(&telemetry, &life_pub, &sim_bell, run)?;
     eprintln!("sa2co run {run}: all four ready after {:.1} s; started", t0.elapsed().as_secs_f64());
 

@@ -81,13 +81,13 @@ pub type LifePub = iceoryx2::port::publisher::Publisher<Ipc, Lifecycle, ()>;
 pub type TelemetrySub = iceoryx2::port::subscriber::Subscriber<Ipc, [f64], TelemetryHeader>;
 
 /// Waits until each of the four processes says it is ready, telling `on_ready` of each.
-pub fn wait_ready(life_sub: &LifeSub, procs: &mut Procs, run: RunId, mut on_ready: impl FnMut(Role, u32)) -> Result<()> {
+pub fn wait_ready(life_sub: &LifeSub, procs: &mut Procs, run: RunId, mut on_ready: impl FnMut(Role, &Lifecycle)) -> Result<()> {
     let t0 = Instant::now();
     let mut ready: Vec<Role> = Vec::new();
     while ready.len() < 4 {
         while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
             if let (true, Ok(r)) = (m.is(run.0, LifeKind::Ready), m.role()) {
-                on_ready(r, m.generation);
+                on_ready(r, &m);
                 if !ready.contains(&r) {
                     ready.push(r);
                 }

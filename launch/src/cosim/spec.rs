@@ -92,50 +92,13 @@ impl AgentSpec {
     }
 }
 
-/// `--guard`: what judges the agent's proposals.
-#[derive(Debug, Clone, PartialEq)]
-pub enum GuardSpec {
-    /// The exact AC power flow.
-    Exact,
-    /// A frozen security-assessment network (a folder with `security.json`).
-    Network(PathBuf),
-}
-
-impl FromStr for GuardSpec {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        if s == "exact" {
-            return Ok(GuardSpec::Exact);
-        }
-        let p = Path::new(s);
-        if !SecurityFolder::new(p).exists() {
-            return Err(format!("'{s}': expected 'exact' or a folder with a frozen security network (security.json, security.safetensors)"));
-        }
-        std::path::absolute(p).map(GuardSpec::Network).map_err(|e| format!("'{s}': {e}"))
-    }
-}
-
-impl GuardSpec {
-    /// Without `--guard`: the network frozen beside a trained policy (`sa2co train --out DIR`
-    /// writes `DIR/policy/` and `DIR/security/`), else the exact power flow.
-    pub fn default_for(agent: &AgentSpec) -> Self {
-        match agent {
-            AgentSpec::Policy(Spec::Checkpoint(dir, _), _) => {
-                dir.parent().map(|d| RunFolder::new(d).security()).filter(SecurityFolder::exists).map_or(GuardSpec::Exact, |s| GuardSpec::Network(s.dir().to_owned()))
-            }
-            _ => GuardSpec::Exact,
-        }
-    }
-
-    pub fn dir(&self) -> Option<&Path> {
-        match self {
-            GuardSpec::Exact => None,
-            GuardSpec::Network(d) => Some(d),
-        }
-    }
-
-    pub fn name(&self) -> String {
-        self.dir().map_or("exact".to_string(), |d| d.display().to_string())
+/// The frozen security network that came with a policy (`--guard network`): the `security/`
+/// folder beside a trained policy folder (`sa2co train --out DIR` writes `DIR/policy/` and
+/// `DIR/security/`), when there is one.
+pub fn policy_network(agent: &AgentSpec) -> Option<PathBuf> {
+    match agent {
+        AgentSpec::Policy(Spec::Checkpoint(dir, _), _) => dir.parent().map(|d| RunFolder::new(d).security()).filter(SecurityFolder::exists).map(|s| s.dir().to_owned()),
+        _ => None,
     }
 }
 
@@ -151,27 +114,24 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_guard_defaults_to_the_network_beside_a_checkpoint() {
+    fn the_network_of_a_policy_is_the_one_beside_its_folder() {
         let dir = tempfile::tempdir().unwrap();
         let policy = dir.path().join("policy");
         std::fs::create_dir_all(&policy).unwrap();
         std::fs::write(policy.join("sac.json"), "{}").unwrap();
         let agent: AgentSpec = policy.to_str().unwrap().parse().unwrap();
         assert_eq!(agent.name(), policy.display().to_string(), "a folder goes to sa2co-agent as it is, made absolute");
-        assert_eq!(GuardSpec::default_for(&agent), GuardSpec::Exact);
+        assert_eq!(policy_network(&agent), None);
         let security = dir.path().join("security");
         std::fs::create_dir_all(&security).unwrap();
         std::fs::write(security.join("security.json"), "{}").unwrap();
-        assert_eq!(GuardSpec::default_for(&agent), GuardSpec::Network(security.clone()));
-        // The same policy in int8: named absolute for sa2co-agent, and the same guard beside it.
+        assert_eq!(policy_network(&agent), Some(security.clone()));
+        // The same policy in int8: named absolute for sa2co-agent, and the same network beside it.
         let int8: AgentSpec = format!("int8:{}", policy.display()).parse().unwrap();
         assert_eq!(int8, AgentSpec::Policy(Spec::Checkpoint(policy.clone(), sa2co_agent::policy::Precision::Int8), format!("int8:{}", policy.display())));
-        assert_eq!(GuardSpec::default_for(&int8), GuardSpec::Network(security.clone()));
+        assert_eq!(policy_network(&int8), Some(security));
         assert!("int8:/no/such/policy".parse::<AgentSpec>().unwrap_err().contains("trained policy folder"));
-        assert_eq!(GuardSpec::default_for(&"rule".parse().unwrap()), GuardSpec::Exact);
-        assert_eq!(security.to_str().unwrap().parse::<GuardSpec>().unwrap(), GuardSpec::Network(security));
-        assert_eq!("exact".parse::<GuardSpec>().unwrap(), GuardSpec::Exact);
-        assert!("nowhere".parse::<GuardSpec>().unwrap_err().contains("expected 'exact'"));
+        assert_eq!(policy_network(&"rule".parse().unwrap()), None);
     }
 
     #[test]
@@ -184,7 +144,7 @@ mod tests {
         assert_eq!(spec, AgentSpec::Python(abs.clone()));
         assert_eq!(spec.name(), format!("python:{}", abs.display()));
         assert_eq!(spec.name().parse::<AgentSpec>().unwrap(), spec, "what `sa2co swap` sends parses to the same agent");
-        assert_eq!(GuardSpec::default_for(&spec), GuardSpec::Exact);
+        assert_eq!(policy_network(&spec), None);
         assert!("python:/no/such.py".parse::<AgentSpec>().unwrap_err().contains("no such Python file"));
     }
 }

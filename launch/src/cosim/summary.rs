@@ -24,8 +24,8 @@ pub struct Summary {
     pub scenario: String,
     pub period: String,
     pub agent: String,
-    /// `exact` (AC power flow) or the security network's folder.
-    pub guard: String,
+    /// What the guard process ran (it reports its mode, assessor kind and fallback when ready).
+    pub guard: sa2co_core::GuardConfig,
     pub mode: &'static str,
     pub realtime_ms: Option<u64>,
     pub spin: bool,
@@ -47,7 +47,8 @@ pub struct Summary {
     pub hold_reasons: BTreeMap<&'static str, usize>,
     /// Messages on the command topic the simulator refused (unassessed, other step or run).
     pub refused_commands: u64,
-    /// `verified` (every command checked by the exact power flow before it is sent) or `paper`.
+    /// The guard's mode: `verified` (every command checked by the exact power flow before it is
+    /// sent), `paper` or `unguarded`.
     pub guard_mode: &'static str,
     /// What the exact power flow said of the assessor's verdicts, from the guard's commands.
     pub assessor: sa2co_guard::Record,
@@ -198,7 +199,7 @@ pub fn print(s: &Summary) {
         s.steps,
         s.days,
         s.agent,
-        s.guard,
+        s.guard.describe(),
         if s.spin { ", spinning" } else { "" }
     );
     println!("  cost {:.2} GBP/day; uncontrolled {:.2} GBP/day; improvement {:.2} %", s.cost_per_day, s.uncontrolled_cost_per_day, s.improvement_pct);

@@ -84,7 +84,7 @@ wire_enum! {
 }
 
 wire_enum! {
-    /// Why a command is what it is. [`CommandHeader::reason`](crate::msg::CommandHeader::reason)
+    /// Why a command is what it is. The command header's `reason`
     /// says why the agent's proposal was not executed (or [`Reason::Safe`] when it was);
     /// `hold_reason` why the optimiser's answer was not either, for the hold and least-violation commands.
     Reason, "reason" {
@@ -132,8 +132,11 @@ wire_enum! {
 }
 
 wire_enum! {
-    /// What the solver minimises ([`SolveRequestHeader::objective`](crate::msg::SolveRequestHeader::objective)).
-    Objective, "objective" {
+    /// What the optimiser minimises when it replaces an unsafe proposal (the solve request's
+    /// `objective` on the wire).
+    #[derive(serde::Serialize, serde::Deserialize)]
+    #[serde(rename_all = "kebab-case")]
+    Fallback, "fallback objective" {
         /// Eq. 26: the cheapest safe command of the hour.
         Cost = 0 => "cost",
         /// The safe command closest to the proposal carried in the request's slice.
@@ -142,7 +145,7 @@ wire_enum! {
 }
 
 wire_enum! {
-    /// The solver's verdict on its answer ([`SolveResponseHeader::status`](crate::msg::SolveResponseHeader::status)).
+    /// The solver's verdict on its answer (the solve response's `status`).
     SolveStatus, "solve status" {
         /// Optimal and inside the limits by the solver's AC check.
         Optimal = 0 => "optimal",
@@ -156,7 +159,7 @@ wire_enum! {
 }
 
 wire_enum! {
-    /// [`Lifecycle::kind`](crate::msg::Lifecycle::kind): start-up, checkpoint and shut-down handshakes.
+    /// The lifecycle message's `kind`: start-up, checkpoint and shut-down handshakes.
     LifeKind, "lifecycle kind" {
         /// The process has opened its services and waits for the first message.
         Ready = 0 => "ready",
@@ -233,16 +236,16 @@ mod tests {
         check(Source::ALL, Source::code, Source::name);
         check(Reason::ALL, Reason::code, Reason::name);
         check(ExactCheck::ALL, ExactCheck::code, ExactCheck::name);
-        check(Objective::ALL, Objective::code, Objective::name);
+        check(Fallback::ALL, Fallback::code, Fallback::name);
         check(SolveStatus::ALL, SolveStatus::code, SolveStatus::name);
         check(LifeKind::ALL, LifeKind::code, LifeKind::name);
         check(Role::ALL, Role::code, Role::name);
         assert_eq!(Reason::from_u8(200), None);
         assert_eq!(Source::from_u8(2), Some(Source::Hold));
         assert_eq!(LifeKind::try_from(9).unwrap_err().to_string(), "unknown lifecycle kind 9");
-        assert_eq!("nearest".parse::<Objective>().unwrap_err(), "unknown objective 'nearest' (cost, project)");
+        assert_eq!("nearest".parse::<Fallback>().unwrap_err(), "unknown fallback objective 'nearest' (cost, project)");
         // The v3 protocol's codes, as outside implementations have them.
         assert_eq!((Reason::AgentLate.code(), Reason::SolverFailed.code(), Source::Hold.code()), (6, 10, 2));
-        assert_eq!((LifeKind::Episode.code(), SolveStatus::Failed.code(), Objective::Project.code(), Role::Launcher.code()), (5, 3, 1, 4));
+        assert_eq!((LifeKind::Episode.code(), SolveStatus::Failed.code(), Fallback::Project.code(), Role::Launcher.code()), (5, 3, 1, 4));
     }
 }

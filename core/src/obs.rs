@@ -1,6 +1,5 @@
 //! The observation layout (eq. 12 plus the RE outputs of Section V): what every agent needs to
-//! read a state message's slice. The simulator builds its observations by it; it lives here so
-//! that an outside agent needs this crate alone.
+//! read a state message's slice. The simulator builds its observations by it.
 
 /// Hours of prices in each observation (the present one and the next 23).
 pub const PRICE_HORIZON: usize = 24;
@@ -60,25 +59,11 @@ impl ObsLayout {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
-
-    /// The layout a state message declares, checked against what it carries (obs + 2 bounds
-    /// per ESS) and against this build's price horizon.
-    pub fn of_state(h: &crate::msg::StateHeader, len: usize) -> Result<Self, String> {
-        let layout = ObsLayout { n_bus: h.n_bus as usize, n_ess: h.n_ess as usize, n_wt: h.n_wt as usize, n_pv: h.n_pv as usize };
-        if h.price_horizon as usize != PRICE_HORIZON || h.n_obs as usize != layout.len() || Some(len) != layout.len().checked_add(2 * layout.n_ess) {
-            return Err(format!(
-                "state of step {}: declares {} observations with {} buses, {} ESS, {} WT, {} PV and a {}-h price horizon, carries {} values; this build expects a {PRICE_HORIZON}-h horizon and obs + 2 bounds per ESS",
-                h.meta.step, h.n_obs, h.n_bus, h.n_ess, h.n_wt, h.n_pv, h.price_horizon, len
-            ));
-        }
-        Ok(layout)
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::msg::StateHeader;
 
     /// A 33-bus feeder with 4 ESS, 2 WT and 2 PV: 33 loads, P_r, 4 × (P_ESS, SoE, P_min, P_max),
     /// 24 prices, 2 + 2 RE outputs = 33 + 1 + 16 + 24 + 4 = 78 values, the parts in eq. 12's order.
@@ -88,10 +73,5 @@ mod tests {
         assert_eq!(l.len(), 78);
         assert_eq!((l.p_r(), l.p_ess(), l.soe(), l.p_min(), l.p_max()), (33, 34..38, 38..42, 42..46, 46..50));
         assert_eq!((l.prices(), l.wt(), l.pv()), (50..74, 74..76, 76..78));
-        let h = StateHeader { n_obs: 78, n_bus: 33, n_ess: 4, n_wt: 2, n_pv: 2, price_horizon: 24, ..Default::default() };
-        assert_eq!(ObsLayout::of_state(&h, 86), Ok(l));
-        assert!(ObsLayout::of_state(&h, 85).unwrap_err().contains("carries 85 values"));
-        assert!(ObsLayout::of_state(&StateHeader { price_horizon: 12, ..h }, 86).unwrap_err().contains("12-h price horizon"));
-        assert!(ObsLayout::of_state(&StateHeader { n_ess: u32::MAX, ..h }, 86).is_err());
     }
 }

@@ -1,0 +1,244 @@
+//! How the guard is configured: one type that `sa2co run`, `eval`, `reproduce`, `train`, the guard
+//! process and Python all parse, pass on and print, so a setting cannot change on its way to
+//! the process that enforces it.
+
+use crate::codes::Fallback;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// How much the guard trusts its assessor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// The default: the assessor decides, and the exact AC power flow checks every command
+    /// before it is sent; a command it finds unsafe is replaced (optimiser, least harm, hold).
+    /// Safe for any agent, not only the one the security network was trained beside.
+    #[default]
+    Verified,
+    /// The paper's SA2CO: the assessor alone decides whether the proposal goes through. For
+    /// Table III's SA2CO row, its ablations and training as the paper trains; the network's
+    /// false negatives are executed.
+    Paper,
+    /// The paper's unguarded baselines (SAC, CSAC): the proposal is executed as it is.
+    Unguarded,
+}
+
+impl Mode {
+    pub const ALL: [Mode; 3] = [Mode::Verified, Mode::Paper, Mode::Unguarded];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Verified => "verified",
+            Mode::Paper => "paper",
+            Mode::Unguarded => "unguarded",
+        }
+    }
+
+    /// Its code on the wire (the guard process's ready message reports the mode it runs).
+    pub fn code(self) -> u32 {
+        self as u32
+    }
+
+    pub fn from_code(c: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.code() == c)
+    }
+}
+
+impl std::str::FromStr for Mode {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| format!("unknown guard mode '{s}' (verified, paper, unguarded)"))
+    }
+}
+
+impl std::fmt::Display for Mode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What judges a proposal.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "kind")]
+pub enum AssessorConfig {
+    /// The exact AC power flow.
+    #[default]
+    Exact,
+    /// SA2CO's frozen security-assessment network in `dir` (`security.json`, `security.safetensors`).
+    Network { dir: PathBuf },
+    /// The network, and the exact power flow for the proposals it predicts within `band_pu` of a limit.
+    Hybrid { dir: PathBuf, band_pu: f64 },
+}
+
+impl AssessorConfig {
+    /// The security network's folder, when there is one.
+    pub fn dir(&self) -> Option<&Path> {
+        match self {
+            AssessorConfig::Exact => None,
+            AssessorConfig::Network { dir } | AssessorConfig::Hybrid { dir, .. } => Some(dir),
+        }
+    }
+
+    pub fn band_pu(&self) -> Option<f64> {
+        match self {
+            AssessorConfig::Hybrid { band_pu, .. } => Some(*band_pu),
+            _ => None,
+        }
+    }
+
+    /// "exact", "network" or "hybrid".
+    pub fn kind(&self) -> &'static str {
+        match self {
+            AssessorConfig::Exact => "exact",
+            AssessorConfig::Network { .. } => "network",
+            AssessorConfig::Hybrid { .. } => "hybrid",
+        }
+    }
+}
+
+/// The guard's whole configuration: assessor × mode × fallback objective.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct GuardConfig {
+    pub assessor: AssessorConfig,
+    pub mode: Mode,
+    pub fallback: Fallback,
+}
+
+impl Default for Fallback {
+    fn default() -> Self {
+        Fallback::Cost
+    }
+}
+
+impl GuardConfig {
+    /// The configuration of the paper's SA2CO (Table III): its frozen network in `dir`, alone.
+    pub fn paper(dir: PathBuf) -> Self {
+        GuardConfig { assessor: AssessorConfig::Network { dir }, mode: Mode::Paper, fallback: Fallback::Cost }
+    }
+
+    /// No guard: the unguarded baselines' way.
+    pub fn unguarded() -> Self {
+        GuardConfig { mode: Mode::Unguarded, ..GuardConfig::default() }
+    }
+
+    /// One line, as reports print it, e.g. `verified, exact, cost` or `paper, network DIR, cost`.
+    pub fn describe(&self) -> String {
+        let assessor = match &self.assessor {
+            AssessorConfig::Exact => "exact".to_string(),
+            AssessorConfig::Network { dir } => format!("network {}", dir.display()),
+            AssessorConfig::Hybrid { dir, band_pu } => format!("hybrid {} within {band_pu} p.u.", dir.display()),
+        };
+        format!("{}, {assessor}, {}", self.mode, self.fallback.name())
+    }
+}
+
+/// The guard's flags, the same in every command and in the guard process.
+#[derive(clap::Args, Debug, Clone, PartialEq)]
+pub struct GuardFlags {
+    /// What judges the agent's proposals: `exact` (the AC power flow), `network` (the frozen
+    /// security network that came with the policy) or a security-network folder DIR.
+    #[arg(long = "guard", value_name = "exact|network|DIR", default_value = "exact")]
+    pub assessor: String,
+    /// With a network: proposals it predicts within PU of a limit are judged by the exact AC power
+    /// flow instead (the hybrid guard; `sa2co reproduce`'s ablation uses 0.01).
+    #[arg(long, value_name = "PU")]
+    pub exact_band: Option<f64>,
+    /// verified: the exact AC power flow checks every command before it is sent, whatever judged
+    /// the proposal (safe for any agent); paper: the assessor alone, as in the paper; unguarded:
+    /// proposals executed as they are.
+    #[arg(long, value_enum, default_value_t = Mode::Verified)]
+    pub guard_mode: Mode,
+    /// What the optimiser minimises when it replaces a proposal: cost (eq. 26) or project (the
+    /// safe command closest to the proposal).
+    #[arg(long, default_value = "cost")]
+    pub fallback: Fallback,
+}
+
+impl Default for GuardFlags {
+    fn default() -> Self {
+        GuardFlags::from_config(&GuardConfig::default())
+    }
+}
+
+impl GuardFlags {
+    /// The configuration these flags ask for. `network` is `policy_network`, the network that
+    /// came with the policy (none: refused, naming the flag).
+    pub fn config(&self, policy_network: Option<&Path>) -> Result<GuardConfig, String> {
+        let dir = match self.assessor.as_str() {
+            "exact" => None,
+            "network" => Some(policy_network.ok_or("--guard network: this policy came with no frozen security network; give its folder, or --guard exact")?.to_path_buf()),
+            d => Some(PathBuf::from(d)),
+        };
+        let assessor = match (dir, self.exact_band) {
+            (None, None) => AssessorConfig::Exact,
+            (None, Some(_)) => return Err("--exact-band needs a security network to go with (--guard network or DIR); the exact power flow already checks everything".into()),
+            (Some(dir), None) => AssessorConfig::Network { dir },
+            (Some(dir), Some(b)) if b.is_finite() && b >= 0.0 => AssessorConfig::Hybrid { dir, band_pu: b },
+            (Some(_), Some(b)) => return Err(format!("--exact-band must be a non-negative number of p.u., got {b}")),
+        };
+        Ok(GuardConfig { assessor, mode: self.guard_mode, fallback: self.fallback })
+    }
+
+    /// The flags that give `c` to another process.
+    pub fn from_config(c: &GuardConfig) -> Self {
+        GuardFlags {
+            assessor: c.assessor.dir().map_or("exact".to_string(), |d| d.display().to_string()),
+            exact_band: c.assessor.band_pu(),
+            guard_mode: c.mode,
+            fallback: c.fallback,
+        }
+    }
+
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = vec!["--guard".to_string(), self.assessor.clone()];
+        if let Some(b) = self.exact_band {
+            v.extend(["--exact-band".to_string(), format!("{b:?}")]);
+        }
+        v.extend(["--guard-mode".to_string(), self.guard_mode.name().to_string(), "--fallback".to_string(), self.fallback.name().to_string()]);
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        g: GuardFlags,
+    }
+
+    fn parse(args: &[String]) -> Result<GuardFlags, clap::Error> {
+        Cli::try_parse_from(std::iter::once("x".to_string()).chain(args.iter().cloned())).map(|c| c.g)
+    }
+
+    /// No flags: verified with the exact check, cost fallback; every configuration goes through
+    /// the flags another process is given and back unchanged, unguarded included.
+    #[test]
+    fn every_configuration_round_trips_through_the_flags() {
+        assert_eq!(parse(&[]).unwrap().config(None).unwrap(), GuardConfig::default());
+        assert_eq!(GuardConfig::default(), GuardConfig { assessor: AssessorConfig::Exact, mode: Mode::Verified, fallback: Fallback::Cost });
+        let dir = PathBuf::from("/m/a b/security");
+        let assessors = [AssessorConfig::Exact, AssessorConfig::Network { dir: dir.clone() }, AssessorConfig::Hybrid { dir: dir.clone(), band_pu: 0.1 + 0.2 }];
+        for assessor in &assessors {
+            for mode in Mode::ALL {
+                for fallback in Fallback::ALL.iter().copied() {
+                    let c = GuardConfig { assessor: assessor.clone(), mode, fallback };
+                    let back = parse(&GuardFlags::from_config(&c).to_args()).unwrap().config(None).unwrap();
+                    assert_eq!(back, c);
+                    let json: GuardConfig = serde_json::from_str(&serde_json::to_string(&c).unwrap()).unwrap();
+                    assert_eq!(json, c);
+                }
+            }
+        }
+        let net = parse(&["--guard".into(), "network".into()]).unwrap();
+        assert_eq!(net.config(Some(&dir)).unwrap().assessor, AssessorConfig::Network { dir: dir.clone() });
+        assert!(net.config(None).unwrap_err().contains("--guard network"));
+        let band = parse(&["--exact-band".into(), "0.01".into()]).unwrap();
+        assert!(band.config(None).unwrap_err().contains("--exact-band needs a security network"));
+        assert!(parse(&["--guard-mode".into(), "trusting".into()]).is_err());
+        assert!(parse(&["--fallback".into(), "nearest".into()]).unwrap_err().to_string().contains("unknown fallback objective 'nearest'"));
+    }
+}

@@ -1,0 +1,14 @@
+//! sa2co-core: the domain vocabulary that the grid simulator, the guard, the learners and the
+//! wire protocol share, without any of their machinery: where a command came from and why
+//! ([`codes`]), what an observation holds ([`obs`]), how the guard is configured ([`guard`]) and
+//! the stress flags every command takes ([`stress`]).
+
+pub mod codes;
+pub mod guard;
+pub mod obs;
+pub mod stress;
+
+pub use codes::{ExactCheck, Fallback, LifeKind, Reason, Role, SolveStatus, Source, UnknownCode};
+pub use guard::{AssessorConfig, GuardConfig, Mode};
+pub use obs::{ObsLayout, PRICE_HORIZON};
+pub use stress::StressArgs;
