@@ -203,8 +203,10 @@ impl Network {
                 return Err(cerr(row.line, format!("branch connects bus {} to itself", buses[from].id)));
             }
             let (r, x) = (v[bc::BR_R], v[bc::BR_X]);
-            if r < 0.0 || (r == 0.0 && x == 0.0) {
-                return Err(cerr(row.line, format!("branch {}-{} has impedance r={r}, x={x}; r must be >= 0 and |z| > 0", buses[from].id, buses[to].id)));
+            // MATPOWER takes any finite z with |z| > 0: a three-winding transformer's star
+            // equivalent can have a leg with r slightly negative.
+            if !(r.is_finite() && x.is_finite()) || (r == 0.0 && x == 0.0) {
+                return Err(cerr(row.line, format!("branch {}-{} has impedance r={r}, x={x}; |z| > 0 is required", buses[from].id, buses[to].id)));
             }
             let tap = if v[bc::TAP] == 0.0 { 1.0 } else { v[bc::TAP] };
             branches.push(Branch { from, to, r_pu: r, x_pu: x, b_pu: v[bc::BR_B], tap, shift_rad: v[bc::SHIFT].to_radians(), in_service: v[bc::BR_STATUS] > 0.0 });

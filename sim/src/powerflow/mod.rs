@@ -1,14 +1,15 @@
 //! Exact AC power flow: the ground truth for every executed command.
 //!
 //! Two solvers of the same equations (eq. 7–10): [`NewtonRaphson`], the general polar method on
-//! the bus admittance matrix (PYPOWER's `newtonpf`), and [`RadialSweep`], a backward/forward
-//! current sweep for radial feeders, the hot path. Both stop when the largest active or reactive
+//! the sparse bus admittance matrix (PYPOWER's `newtonpf`), and [`RadialSweep`], a
+//! backward/forward current sweep for single-source radial feeders, the hot path. Both stop when the largest active or reactive
 //! power mismatch is below [`TOLERANCE_PU`] and return an error rather than an unconverged state.
 
+mod lu;
 mod newton;
 mod sweep;
 
-pub use newton::NewtonRaphson;
+pub use newton::{NewtonOptions, NewtonRaphson, Start};
 pub use sweep::RadialSweep;
 
 use crate::error::Result;
@@ -16,7 +17,8 @@ use crate::network::{BusKind, Network};
 
 /// Largest allowed |ΔP| or |ΔQ| at any bus, p.u. of the system base.
 pub const TOLERANCE_PU: f64 = 1e-9;
-/// Iteration caps: Newton converges quadratically, the sweep linearly.
+/// Iteration caps: Newton converges quadratically, the sweep linearly. Newton's is the default
+/// of [`NewtonOptions::max_iter`] (MATPOWER's `pf.nr.max_it` is 10).
 pub const NEWTON_MAX_IT: usize = 20;
 pub const SWEEP_MAX_IT: usize = 200;
 
@@ -66,6 +68,11 @@ pub struct Solution {
     pub source_q_mvar: Vec<f64>,
     /// Series losses, Σ r·|I|² over in-service branches.
     pub loss_mw: f64,
+    /// Where the solver started: "case" (the file's Vm∠Va), "dc", "previous solution", or
+    /// "slack" (the sweep's start).
+    pub start: &'static str,
+    /// Why it did not start where it was asked to (an earlier start that failed), if it did not.
+    pub start_note: Option<String>,
 }
 
 impl Solution {
@@ -162,6 +169,45 @@ impl PowerFlowSolver for AutoSolver {
     }
 }
 
+/// Solves one network for a sequence of injections (the hours of a day, say), each solve
+/// starting from the previous solution, the solver's set-up (and Newton's LU analysis) reused:
+/// lightsim2grid's `TimeSerie`. `Auto` chooses as [`AutoSolver`] does.
+pub fn run_series(net: &Network, injs: &[Injections], method: Method, opts: NewtonOptions) -> Result<(Vec<Solution>, Method)> {
+    let newton = |net: &Network| NewtonRaphson::with_options(net, opts).solve_series(injs);
+    let sweep = |s: &mut RadialSweep| -> Result<Vec<Solution>> {
+        let mut out: Vec<Solution> = Vec::with_capacity(injs.len());
+        for inj in injs {
+            let mut sol = Solution::default();
+            match out.last() {
+                None => s.solve_into(inj, &mut sol)?,
+                Some(prev) => s.solve_from(inj, prev, &mut sol)?,
+            }
+            out.push(sol);
+        }
+        Ok(out)
+    };
+    match method {
+        Method::Newton => Ok((newton(net)?, method)),
+        Method::Sweep => Ok((sweep(&mut RadialSweep::new(net)?)?, method)),
+        Method::Auto => match RadialSweep::new(net) {
+            Ok(mut s) => Ok((sweep(&mut s)?, Method::Sweep)),
+            Err(_) => Ok((newton(net)?, Method::Newton)),
+        },
+    }
+}
+
+/// [`run_with`] with Newton's options (iteration limit, start).
+pub fn run_with_options(net: &Network, inj: &Injections, method: Method, opts: NewtonOptions) -> Result<(Solution, Method)> {
+    match method {
+        Method::Newton => Ok((NewtonRaphson::with_options(net, opts).solve(inj)?, method)),
+        Method::Sweep => Ok((RadialSweep::new(net)?.solve(inj)?, method)),
+        Method::Auto => match RadialSweep::new(net) {
+            Ok(mut s) => Ok((s.solve(inj)?, Method::Sweep)),
+            Err(_) => Ok((NewtonRaphson::with_options(net, opts).solve(inj)?, Method::Newton)),
+        },
+    }
+}
+
 /// One-shot power flow with the chosen method.
 pub fn run(net: &Network, inj: &Injections, method: Method) -> Result<Solution> {
     run_with(net, inj, method).map(|(s, _)| s)
@@ -169,12 +215,5 @@ pub fn run(net: &Network, inj: &Injections, method: Method) -> Result<Solution> 
 
 /// [`run`], also saying which method solved it (`Auto` resolved).
 pub fn run_with(net: &Network, inj: &Injections, method: Method) -> Result<(Solution, Method)> {
-    match method {
-        Method::Newton => Ok((NewtonRaphson::new(net).solve(inj)?, method)),
-        Method::Sweep => Ok((RadialSweep::new(net)?.solve(inj)?, method)),
-        Method::Auto => {
-            let mut s = AutoSolver::new(net);
-            Ok((s.solve(inj)?, s.method()))
-        }
-    }
+    run_with_options(net, inj, method, NewtonOptions::default())
 }

@@ -77,6 +77,21 @@ impl RadialSweep {
     }
 }
 
+impl RadialSweep {
+    /// Sweeps starting from `prev`'s voltages (the previous hour of a series, say).
+    pub fn solve_from(&mut self, inj: &Injections, prev: &Solution, out: &mut Solution) -> Result<()> {
+        if prev.vm_pu.len() != self.v.len() || prev.va_rad.len() != self.v.len() {
+            return Err(SimError::PowerFlow { method: "sweep", msg: format!("warm start has {} buses, the network {}", prev.vm_pu.len(), self.v.len()) });
+        }
+        for i in 0..self.v.len() {
+            self.s[i] = Complex64::new(inj.p_mw[i], inj.q_mvar[i]) / self.base;
+            self.v[i] = Complex64::from_polar(prev.vm_pu[i], prev.va_rad[i]);
+        }
+        self.v[self.slack] = self.v_slack;
+        self.sweep(out, "previous solution")
+    }
+}
+
 impl PowerFlowSolver for RadialSweep {
     fn solve_into(&mut self, inj: &Injections, out: &mut Solution) -> Result<()> {
         let v0 = self.v_slack;
@@ -84,6 +99,13 @@ impl PowerFlowSolver for RadialSweep {
             self.s[i] = Complex64::new(inj.p_mw[i], inj.q_mvar[i]) / self.base;
             self.v[i] = v0;
         }
+        self.sweep(out, "slack")
+    }
+}
+
+impl RadialSweep {
+    fn sweep(&mut self, out: &mut Solution, start: &'static str) -> Result<()> {
+        let v0 = self.v_slack;
         let mut it = 0;
         let worst = loop {
             if it == SWEEP_MAX_IT {
@@ -116,6 +138,8 @@ impl PowerFlowSolver for RadialSweep {
         out.va_rad.extend(self.v.iter().map(|x| x.arg()));
         out.iterations = it;
         out.mismatch_pu = worst;
+        out.start = start;
+        out.start_note = None;
         let s = self.slack;
         // j[slack] now holds the current leaving the substation into the feeder.
         let s_slack = v0 * self.j[s].conj() + self.ysh[s].conj() * v0.norm_sqr() - self.s[s];
