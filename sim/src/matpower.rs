@@ -640,10 +640,14 @@ fn binary(a: &Value, b: &Value, op: &str) -> Result<Value, String> {
     }
 }
 
+/// A matrix literal's number. NaN is accepted as MATLAB does (pandapower writes it in columns the
+/// power flow does not use, such as a generator's MBASE); [`crate::Network`] refuses it, naming
+/// the line, in any column it uses.
 fn parse_number(t: &str) -> Option<f64> {
     match t {
         "Inf" | "inf" => Some(f64::INFINITY),
         "-Inf" | "-inf" => Some(f64::NEG_INFINITY),
+        "NaN" | "nan" => Some(f64::NAN),
         _ => t.parse().ok().filter(|x: &f64| x.is_finite()),
     }
 }

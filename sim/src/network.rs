@@ -117,9 +117,16 @@ impl Network {
 
     pub fn from_case(case: &MatpowerCase) -> Result<Self> {
         let cerr = |line: usize, msg: String| SimError::Case { file: case.file.clone(), line, msg };
+        let used = |row: &crate::matpower::Row, what: &str, cols: &[(usize, &str)]| -> Result<()> {
+            match cols.iter().find(|(c, _)| row.values[*c].is_nan()) {
+                Some((_, name)) => Err(cerr(row.line, format!("{what} column {name} is NaN; the power flow needs it"))),
+                None => Ok(()),
+            }
+        };
         let mut buses = Vec::with_capacity(case.bus.len());
         let mut index = HashMap::new();
         for row in &case.bus {
+            used(row, "bus", &[(bcol::BUS_I, "BUS_I"), (bcol::BUS_TYPE, "BUS_TYPE"), (bcol::PD, "PD"), (bcol::QD, "QD"), (bcol::GS, "GS"), (bcol::BS, "BS"), (bcol::VM, "VM"), (bcol::VA, "VA"), (bcol::BASE_KV, "BASE_KV")])?;
             let v = &row.values;
             let id = v[bcol::BUS_I];
             if id < 1.0 || id.fract() != 0.0 {
@@ -146,6 +153,7 @@ impl Network {
         let mut gens = Vec::new();
         let mut has_gen = vec![false; buses.len()];
         for row in &case.gen {
+            used(row, "gen", &[(gc::GEN_BUS, "GEN_BUS"), (gc::PG, "PG"), (gc::QG, "QG"), (gc::QMAX, "QMAX"), (gc::QMIN, "QMIN"), (gc::VG, "VG"), (gc::GEN_STATUS, "GEN_STATUS")])?;
             let v = &row.values;
             let bus = v[gc::GEN_BUS];
             let Some(&i) = index.get(&(bus as usize)).filter(|_| bus.fract() == 0.0) else {
@@ -192,6 +200,7 @@ impl Network {
         }
         let mut branches = Vec::with_capacity(case.branch.len());
         for row in &case.branch {
+            used(row, "branch", &[(bc::F_BUS, "F_BUS"), (bc::T_BUS, "T_BUS"), (bc::BR_R, "BR_R"), (bc::BR_X, "BR_X"), (bc::BR_B, "BR_B"), (bc::TAP, "TAP"), (bc::SHIFT, "SHIFT"), (bc::BR_STATUS, "BR_STATUS")])?;
             let v = &row.values;
             let end = |col: usize| -> Result<usize> {
                 let id = v[col];

@@ -113,6 +113,24 @@ fn bad_cases_are_refused_with_the_line() {
     // Missing baseMVA.
     let e = case_err(&good.replace("mpc.baseMVA = 10;", ""));
     assert!(e.contains("baseMVA"), "{e}");
+    // A zero impedance, with its line; a negative r (a star-equivalent leg) is read as MATPOWER does.
+    let line = good.lines().position(|l| l.starts_with("\t17\t18\t")).unwrap() + 1;
+    let e = case_err(&good.replace("\t17\t18\t0.7320\t0.5740", "\t17\t18\t0\t0"));
+    assert!(e.contains(&format!("broken.m:{line}")) && e.contains("|z| > 0"), "{e}");
+    let neg = good.replace("\t17\t18\t0.7320\t0.5740", "\t17\t18\t-0.0001\t0.5740");
+    assert!(Network::from_case(&sa2co_sim::matpower::MatpowerCase::parse(&neg, "neg.m").unwrap()).is_ok());
+    // NaN where MATPOWER leaves a column unused is read; in a column the power flow uses it is refused.
+    let e = case_err(&good.replace("\t17\t18\t0.7320\t0.5740", "\t17\t18\tNaN\t0.5740"));
+    assert!(e.contains("broken.m:") && e.contains("NaN"), "{e}");
+    let pp = std::fs::read_to_string(data_dir().join("networks/pandapower/trafo3w.m")).unwrap();
+    assert!(pp.contains("\tNaN\t"), "the export writes NaN in MBASE");
+    let first = pp.lines().position(|l| l.starts_with("mpc.branch = [")).unwrap() + 1;
+    let mut lines: Vec<String> = pp.lines().map(str::to_owned).collect();
+    let mut f: Vec<&str> = lines[first].split('\t').collect();
+    f[2] = "NaN";
+    lines[first] = f.join("\t");
+    let e = case_err(&lines.join("\n"));
+    assert!(e.contains(&format!("broken.m:{}", first + 1)) && e.contains("BR_R is NaN"), "{e}");
 }
 
 #[test]
