@@ -1,9 +1,16 @@
-//! Sparse LU (faer) on a fixed pattern: the symbolic analysis (fill-reducing ordering,
-//! elimination structure) once per network, the numeric factorisation in reused storage at every
-//! Newton iteration.
+//! Sparse LU (faer) on a fixed pattern. The symbolic analysis, an approximate-minimum-degree
+//! ordering of the (structurally symmetric) pattern, is done once per network; each Newton
+//! iteration runs faer's left-looking simplicial LU (Gilbert–Peierls with partial pivoting, as
+//! KLU) in reused storage.
+//!
+//! Why not faer's `SymbolicLu`: its COLAMD column ordering ignores the symmetric structure, and
+//! on lv_schutterwald's Jacobian it left ~3× the flops of AMD (measured, 2 ms vs 0.6 ms an
+//! iteration).
 
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::sparse::linalg::lu::{factorize_symbolic_lu, NumericLu, SymbolicLu};
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::perm::PermRef;
+use faer::sparse::linalg::amd;
+use faer::sparse::linalg::lu::simplicial::{factorize_simplicial_numeric_lu, factorize_simplicial_numeric_lu_scratch, solve_in_place_scratch, SimplicialLu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par};
 
@@ -11,21 +18,27 @@ pub(crate) struct SparseLu {
     n: usize,
     col_ptr: Vec<usize>,
     row_idx: Vec<usize>,
-    symbolic: Result<SymbolicLu<usize>, String>,
-    numeric: NumericLu<usize, f64>,
+    /// Fill-reducing column order (AMD) and its inverse; an error if the analysis failed.
+    col_perm: Result<(Vec<usize>, Vec<usize>), String>,
+    row_perm: Vec<usize>,
+    row_perm_inv: Vec<usize>,
+    lu: SimplicialLu<usize, f64>,
+    factored: bool,
     mem: MemBuffer,
 }
 
 impl SparseLu {
     /// `col_ptr`/`row_idx`: the matrix's pattern in compressed columns, rows sorted.
     pub(crate) fn new(n: usize, col_ptr: Vec<usize>, row_idx: Vec<usize>) -> Self {
-        let symbolic = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
-        let symbolic = factorize_symbolic_lu(symbolic, Default::default()).map_err(|e| format!("symbolic LU analysis failed: {e:?}"));
-        let req = match &symbolic {
-            Ok(s) => s.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()).or(s.solve_in_place_scratch::<f64>(1, Par::Seq)),
-            Err(_) => faer::dyn_stack::StackReq::empty(),
+        let nnz = row_idx.len();
+        let col_perm = {
+            let pattern = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+            let (mut fwd, mut inv) = (vec![0usize; n], vec![0usize; n]);
+            let mut mem = MemBuffer::new(amd::order_scratch::<usize>(n, nnz));
+            amd::order(&mut fwd, &mut inv, pattern, amd::Control::default(), MemStack::new(&mut mem)).map(|_| (fwd, inv)).map_err(|e| format!("ordering failed: {e:?}"))
         };
-        SparseLu { n, col_ptr, row_idx, symbolic, numeric: NumericLu::new(), mem: MemBuffer::new(req) }
+        let req = StackReq::any_of(&[factorize_simplicial_numeric_lu_scratch::<usize, f64>(n, n), solve_in_place_scratch::<usize, f64>(n, 1, Par::Seq)]);
+        SparseLu { n, col_ptr, row_idx, col_perm, row_perm: vec![0; n], row_perm_inv: vec![0; n], lu: SimplicialLu::new(), factored: false, mem: MemBuffer::new(req) }
     }
 
     pub(crate) fn pattern(&self) -> (&[usize], &[usize]) {
@@ -39,13 +52,35 @@ impl SparseLu {
     /// Factorises the matrix with these values (in pattern order) and overwrites `rhs` with the
     /// solution. An error when a pivot is zero or the solution is not finite.
     pub(crate) fn solve(&mut self, values: &[f64], rhs: &mut [f64]) -> Result<(), String> {
-        let symbolic = self.symbolic.as_ref().map_err(|e| e.clone())?;
+        self.factor(values)?;
+        self.solve_factored(rhs)
+    }
+
+    /// Numeric factorisation, kept for [`Self::solve_factored`].
+    pub(crate) fn factor(&mut self, values: &[f64]) -> Result<(), String> {
+        self.factored = false;
+        let (fwd, inv) = self.col_perm.as_ref().map_err(|e| e.clone())?;
+        let col_perm = PermRef::new_checked(fwd, inv, self.n);
         let pattern = SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx);
         let a = SparseColMatRef::new(pattern, values);
-        let stack = MemStack::new(&mut self.mem);
-        let lu = symbolic.factorize_numeric_lu(&mut self.numeric, a, Par::Seq, stack, Default::default()).map_err(|e| format!("singular matrix ({e:?})"))?;
-        let stack = MemStack::new(&mut self.mem);
-        lu.solve_in_place_with_conj(Conj::No, MatMut::from_column_major_slice_mut(rhs, self.n, 1), Par::Seq, stack);
+        factorize_simplicial_numeric_lu(&mut self.row_perm, &mut self.row_perm_inv, &mut self.lu, a, col_perm, MemStack::new(&mut self.mem)).map_err(|e| format!("singular matrix ({e:?})"))?;
+        self.factored = true;
+        Ok(())
+    }
+
+    pub(crate) fn is_factored(&self) -> bool {
+        self.factored
+    }
+
+    /// Solves with the last factorisation.
+    pub(crate) fn solve_factored(&mut self, rhs: &mut [f64]) -> Result<(), String> {
+        let (fwd, inv) = self.col_perm.as_ref().map_err(|e| e.clone())?;
+        if !self.factored {
+            return Err("no factorisation".into());
+        }
+        let col_perm = PermRef::new_checked(fwd, inv, self.n);
+        let row_perm = PermRef::new_checked(&self.row_perm, &self.row_perm_inv, self.n);
+        self.lu.solve_in_place_with_conj(row_perm, col_perm, Conj::No, MatMut::from_column_major_slice_mut(rhs, self.n, 1), Par::Seq, MemStack::new(&mut self.mem));
         if rhs.iter().all(|x| x.is_finite()) {
             Ok(())
         } else {

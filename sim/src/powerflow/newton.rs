@@ -129,7 +129,13 @@ pub struct NewtonRaphson {
     dc: Option<DcStart>,
     dc_branches: Vec<(usize, usize, f64, f64)>,
     gs_pu: Vec<f64>,
+    /// Where Auto's case start failed on an earlier solve: later ones start from DC directly.
+    case_start_failed: Option<String>,
     v: Vec<Complex64>,
+    /// |V|, angle and V/|V| of `v`, kept beside it (no atan2 or hypot per Jacobian entry).
+    vm: Vec<f64>,
+    va: Vec<f64>,
+    vn: Vec<Complex64>,
     ibus: Vec<Complex64>,
     sbus: Vec<Complex64>,
     rhs: Vec<f64>,
@@ -190,6 +196,10 @@ impl NewtonRaphson {
             base: net.base_mva,
             file: net.file.clone(),
             v: v_case.clone(),
+            vm: vec![0.0; n],
+            va: vec![0.0; n],
+            vn: vec![Complex64::new(0.0, 0.0); n],
+            case_start_failed: None,
             ibus: vec![Complex64::new(0.0, 0.0); n],
             sbus: vec![Complex64::new(0.0, 0.0); n],
             rhs: vec![0.0; dim],
@@ -292,22 +302,27 @@ impl NewtonRaphson {
                 self.write(out, it, worst, start.name(), note);
                 Ok(())
             }
-            Start::Auto => match attempt(self, Start::Case) {
-                Ok((it, worst)) => {
-                    self.write(out, it, worst, "case", note);
-                    Ok(())
+            Start::Auto => {
+                if let Some(why) = self.case_start_failed.clone() {
+                    let (it, worst) = attempt(self, Start::Dc)?;
+                    let why = format!("{why} (on an earlier solve)");
+                    self.write(out, it, worst, "dc", Some(note.map_or(why.clone(), |n| format!("{n}; {why}"))));
+                    return Ok(());
                 }
-                Err(first) => {
-                    let why = format!("Newton from the case's voltages failed ({first}); solved from a DC start through the transformer phase shifts");
-                    let (it, worst) = attempt(self, Start::Dc).map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("from the case's voltages: {first}; from a DC start: {e}") })?;
-                    let note = Some(match note {
-                        Some(n) => format!("{n}; {why}"),
-                        None => why,
-                    });
-                    self.write(out, it, worst, "dc", note);
-                    Ok(())
+                match attempt(self, Start::Case) {
+                    Ok((it, worst)) => {
+                        self.write(out, it, worst, "case", note);
+                        Ok(())
+                    }
+                    Err(first) => {
+                        let why = format!("Newton from the case's voltages failed ({first}); solved from a DC start through the transformer phase shifts");
+                        let (it, worst) = attempt(self, Start::Dc).map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("from the case's voltages: {first}; from a DC start: {e}") })?;
+                        self.case_start_failed = Some(why.clone());
+                        self.write(out, it, worst, "dc", Some(note.map_or(why.clone(), |n| format!("{n}; {why}"))));
+                        Ok(())
+                    }
                 }
-            },
+            }
         }
     }
 
@@ -323,7 +338,10 @@ impl NewtonRaphson {
                 rhs[p] += self.sbus[i].re;
             }
         }
-        dc.lu.solve(&dc.values, &mut rhs).map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("DC start of {}: {e} (an island without a reference bus?)", self.file) })?;
+        if !dc.lu.is_factored() {
+            dc.lu.factor(&dc.values).map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("DC start of {}: {e} (an island without a reference bus?)", self.file) })?;
+        }
+        dc.lu.solve_factored(&mut rhs).map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("DC start of {}: {e} (an island without a reference bus?)", self.file) })?;
         for (i, &p) in dc.pos.iter().enumerate() {
             let theta = if p == NONE { self.v_case[i].arg() } else { rhs[p] };
             self.v[i] = Complex64::from_polar(self.v_case[i].norm(), theta);
@@ -400,6 +418,10 @@ impl NewtonRaphson {
 
     /// Newton from the present `v`: (iterations, final mismatch) or why it failed.
     fn iterate(&mut self, max_iter: usize) -> Result<(usize, f64)> {
+        for (i, v) in self.v.iter().enumerate() {
+            (self.vm[i], self.va[i]) = (v.norm(), v.arg());
+            self.vn[i] = v / self.vm[i];
+        }
         let mut worst = self.mismatch();
         let (mut it, mut step) = (0, f64::INFINITY);
         while !(worst < TOLERANCE_PU || (step < STEP_TOL && worst < self.roundoff_floor)) {
@@ -412,8 +434,13 @@ impl NewtonRaphson {
             solved.map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("Jacobian: {e}") })?;
             step = self.rhs.iter().fold(0.0, |m, x| m.max(x.abs()));
             for &i in &self.pvpq {
-                let vm = self.v[i].norm() + if self.mpos[i] != NONE { self.rhs[self.mpos[i]] } else { 0.0 };
-                self.v[i] = Complex64::from_polar(vm, self.v[i].arg() + self.rhs[self.apos[i]]);
+                if self.mpos[i] != NONE {
+                    self.vm[i] += self.rhs[self.mpos[i]];
+                }
+                self.va[i] += self.rhs[self.apos[i]];
+                let (sin, cos) = self.va[i].sin_cos();
+                self.vn[i] = Complex64::new(cos, sin);
+                self.v[i] = self.vn[i] * self.vm[i];
             }
             worst = self.mismatch();
         }
@@ -439,7 +466,7 @@ impl NewtonRaphson {
             for k in self.y.row_ptr[i]..self.y.row_ptr[i + 1] {
                 let j = self.y.col[k];
                 let yv = self.y.val[k] * self.v[j];
-                let vn = self.v[j] / self.v[j].norm();
+                let vn = self.vn[j];
                 let mut dva = Complex64::i() * vi * (-yv).conj();
                 let mut dvm = vi * (self.y.val[k] * vn).conj();
                 if i == j {
