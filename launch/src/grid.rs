@@ -3,7 +3,7 @@
 use crate::args::{apply_injections, Inject};
 use anyhow::{Context, Result};
 use sa2co_sim::env::{full_charge_stress, rollout, RunSummary, StressTest};
-use sa2co_sim::powerflow::{self, Injections, Method};
+use sa2co_sim::powerflow::{self, Injections, Method, NewtonOptions, Start};
 use sa2co_sim::{Env, Network, PeriodName, Scenario};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -22,6 +22,16 @@ pub struct PfArgs {
     /// newton (any network), sweep (single-source radial feeders) or auto (sweep where it applies).
     #[arg(long, default_value = "newton")]
     method: Method,
+    /// Newton's iteration limit (per start).
+    #[arg(long, default_value_t = powerflow::NEWTON_MAX_IT)]
+    max_iter: usize,
+    /// Newton's start: case (the file's Vm/Va, as MATPOWER), dc, or auto (case, then dc if it fails).
+    #[arg(long, default_value = "auto")]
+    start: Start,
+    /// Solve this many hours, the loads scaled by each value in turn (comma-separated), each hour
+    /// warm-started from the previous one; prints one line per hour.
+    #[arg(long, value_delimiter = ',')]
+    series: Vec<f64>,
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -44,6 +54,8 @@ struct PfReport {
     loss_kw: f64,
     iterations: usize,
     mismatch_pu: f64,
+    start: &'static str,
+    start_note: Option<String>,
     conversions: Vec<String>,
     q_limit_violations: Vec<sa2co_sim::network::QLimitViolation>,
     solve_us: f64,
@@ -54,8 +66,30 @@ pub fn pf(a: PfArgs) -> Result<()> {
     anyhow::ensure!(a.load_scale.is_finite() && a.load_scale >= 0.0, "--load-scale must be a non-negative number, got {}", a.load_scale);
     let mut inj = Injections::from_loads(&net, a.load_scale);
     apply_injections(&net, &mut inj, &a.inject)?;
+    anyhow::ensure!(a.max_iter >= 1, "--max-iter must be at least 1");
+    let opts = NewtonOptions { max_iter: a.max_iter, start: a.start };
+    if !a.series.is_empty() {
+        anyhow::ensure!(a.series.iter().all(|x| x.is_finite() && *x >= 0.0), "--series values must be non-negative numbers");
+        let injs: Vec<Injections> = a
+            .series
+            .iter()
+            .map(|&k| {
+                let mut inj = Injections::from_loads(&net, a.load_scale * k);
+                apply_injections(&net, &mut inj, &a.inject).map(|_| inj)
+            })
+            .collect::<Result<_>>()?;
+        let t0 = Instant::now();
+        let (sols, used) = powerflow::run_series(&net, &injs, a.method, opts)?;
+        let solve_us = t0.elapsed().as_secs_f64() * 1e6;
+        println!("{} ({} buses), {} power flow, {} hours in {:.1} us", net.name, net.n_bus(), used.name(), sols.len(), solve_us);
+        println!("{:>5} {:>7} {:>10} {:>6} {:>12} {:>12}", "hour", "scale", "min |V|", "iter", "slack P MW", "losses kW");
+        for (h, (s, k)) in sols.iter().zip(&a.series).enumerate() {
+            println!("{:>5} {:>7.3} {:>10.5} {:>6} {:>12.4} {:>12.2}", h, k, s.min_vm().1, s.iterations, s.slack_p_mw, s.loss_mw * 1e3);
+        }
+        return Ok(());
+    }
     let t0 = Instant::now();
-    let (s, used) = powerflow::run_with(&net, &inj, a.method)?;
+    let (s, used) = powerflow::run_with_options(&net, &inj, a.method, opts)?;
     let solve_us = t0.elapsed().as_secs_f64() * 1e6;
     let rep = PfReport {
         case: net.name.clone(),
@@ -66,6 +100,8 @@ pub fn pf(a: PfArgs) -> Result<()> {
         loss_kw: s.loss_mw * 1e3,
         iterations: s.iterations,
         mismatch_pu: s.mismatch_pu,
+        start: s.start,
+        start_note: s.start_note.clone(),
         conversions: net.conversions.clone(),
         q_limit_violations: net.q_limit_violations(&s.source_q_mvar),
         solve_us,
@@ -84,7 +120,10 @@ pub fn pf(a: PfArgs) -> Result<()> {
     }
     let (imin, vmin) = s.min_vm();
     println!("slack P {:.4} MW, Q {:.4} MVAr; losses {:.2} kW", rep.slack_p_mw, rep.slack_q_mvar, rep.loss_kw);
-    println!("min |V| {:.5} p.u. at bus {}; converged in {} iterations (mismatch {:.1e} p.u.)", vmin, net.buses[imin].id, rep.iterations, rep.mismatch_pu);
+    println!("min |V| {:.5} p.u. at bus {}; converged in {} iterations from the {} start (mismatch {:.1e} p.u.)", vmin, net.buses[imin].id, rep.iterations, rep.start, rep.mismatch_pu);
+    if let Some(n) = &rep.start_note {
+        println!("note: {n}");
+    }
     for v in &rep.q_limit_violations {
         println!("warning: bus {} reactive output {:.4} MVAr is outside its limits [{:.4}, {:.4}]", v.bus, v.q_mvar, v.qmin_mvar, v.qmax_mvar);
     }

@@ -41,10 +41,6 @@ impl SparseLu {
         SparseLu { n, col_ptr, row_idx, col_perm, row_perm: vec![0; n], row_perm_inv: vec![0; n], lu: SimplicialLu::new(), factored: false, mem: MemBuffer::new(req) }
     }
 
-    pub(crate) fn pattern(&self) -> (&[usize], &[usize]) {
-        (&self.col_ptr, &self.row_idx)
-    }
-
     pub(crate) fn nnz(&self) -> usize {
         self.row_idx.len()
     }

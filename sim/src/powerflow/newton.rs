@@ -5,8 +5,8 @@
 //!
 //! Sparse throughout: Y in compressed rows, the Jacobian's pattern and each Y entry's place in it
 //! fixed at construction, and faer's sparse LU with its symbolic analysis done once; an
-//! iteration costs O(non-zeros), not O(buses³). Small systems use a dense LU on the same values,
-//! which is faster there.
+//! iteration costs O(non-zeros), not O(buses³). Measured faster than the former dense solver
+//! even on case33bw (47 µs against 176 µs a solve), so there is no dense path.
 //!
 //! Start: MATPOWER's, the case's Vm∠Va at every bus (generator set-points at sources). Where
 //! Newton fails from it (a file without angles below a 150° transformer shift), [`Start::Auto`]
@@ -26,15 +26,12 @@ use super::{Injections, PowerFlowSolver, Solution, NEWTON_MAX_IT, TOLERANCE_PU};
 use crate::error::{Result, SimError};
 use crate::network::{BusKind, Network};
 use crate::ybus::{ybus_sparse, SparseYbus};
-use nalgebra::{DMatrix, DVector};
 use num_complex::Complex64;
 
 /// A step below this (p.u. of |V|, radians of angle) leaves |V| unchanged at 1e-6 p.u. by orders.
 pub const STEP_TOL: f64 = 1e-11;
 /// How many machine epsilons of Σ|Y_ij| the mismatch may keep once the state stops moving.
 pub const ROUNDOFF_FACTOR: f64 = 1e3;
-/// Up to this many unknowns the Jacobian is factorised dense (measured faster there).
-pub const DENSE_MAX_UNKNOWNS: usize = 0;
 
 const NONE: usize = usize::MAX;
 
@@ -124,7 +121,6 @@ pub struct NewtonRaphson {
     jpos: Vec<[usize; 4]>,
     jval: Vec<f64>,
     lu: SparseLu,
-    dense: bool,
     /// Built on first use: most solves never need it.
     dc: Option<DcStart>,
     dc_branches: Vec<(usize, usize, f64, f64)>,
@@ -216,7 +212,6 @@ impl NewtonRaphson {
             jpos,
             jval: vec![0.0; nnz],
             lu: SparseLu::new(dim, col_ptr, row_idx),
-            dense: dim <= DENSE_MAX_UNKNOWNS,
             dc: None,
             dc_branches,
             gs_pu: net.buses.iter().map(|b| b.gs_mw / net.base_mva).collect(),
@@ -430,8 +425,7 @@ impl NewtonRaphson {
             }
             it += 1;
             self.jacobian();
-            let solved = if self.dense { self.solve_dense() } else { self.lu.solve(&self.jval, &mut self.rhs) };
-            solved.map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("Jacobian: {e}") })?;
+            self.lu.solve(&self.jval, &mut self.rhs).map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("Jacobian: {e}") })?;
             step = self.rhs.iter().fold(0.0, |m, x| m.max(x.abs()));
             for &i in &self.pvpq {
                 if self.mpos[i] != NONE {
@@ -481,20 +475,6 @@ impl NewtonRaphson {
                 }
             }
         }
-    }
-
-    fn solve_dense(&mut self) -> Result<(), String> {
-        let (col_ptr, row_idx) = self.lu.pattern();
-        let dim = self.rhs.len();
-        let mut jac = DMatrix::<f64>::zeros(dim, dim);
-        for c in 0..dim {
-            for k in col_ptr[c]..col_ptr[c + 1] {
-                jac[(row_idx[k], c)] = self.jval[k];
-            }
-        }
-        let dx = jac.lu().solve(&DVector::from_column_slice(&self.rhs)).ok_or("singular matrix")?;
-        self.rhs.copy_from_slice(dx.as_slice());
-        Ok(())
     }
 
     fn write(&self, out: &mut Solution, it: usize, worst: f64, start: &'static str, note: Option<String>) {
