@@ -100,8 +100,12 @@ def main():
                 ls_dc, ls_warm, why = lightsim(net)
             except Exception as e:  # lightsim2grid refuses some networks: say so, do not guess.
                 ls_dc, ls_warm, why = None, None, str(e)[:40]
-            pp.runpp(net, init="dc", calculate_voltage_angles=True, voltage_depend_loads=False)
-            t_pp = median_us(lambda: pp.runpp(net, init="dc", calculate_voltage_angles=True, voltage_depend_loads=False), budget=0.5, min_rounds=3)
+            run = lambda: pp.runpp(net, init="dc", calculate_voltage_angles=True, voltage_depend_loads=False, max_iteration=30)
+            try:
+                run()
+                t_pp = median_us(run, budget=0.5, min_rounds=3)
+            except pp.LoadflowNotConverged:
+                t_pp, why = float("nan"), (why + " pandapower did not converge").strip()
             rows.append((name, sa2co[name], ls_dc, ls_warm, t_pp, why))
     print(f"CPU: {cpu}")
     print(f"{'case':16} {'buses':>5} {'auto':>6} {'sa2co auto':>10} {'sa2co dc':>9} {'ls dc':>9} {'dc ratio':>8} {'sa2co warm':>10} {'ls warm':>8} {'pp':>9} {'pp/sa2co':>8}")
@@ -113,7 +117,8 @@ def main():
         if ls_dc:
             ratios_dc.append(r_dc)
             ratios_warm.append(r_warm)
-        ratios_pp.append(r_pp)
+        if r_pp == r_pp:
+            ratios_pp.append(r_pp)
         fmt = lambda x: f"{x:9.1f}" if x else f"{'-':>9}"
         print(f"{name:16} {s['buses']:5d} {s['auto_method']:>6} {s['auto_us']:10.1f} {s['newton_dc_us']:9.1f} {fmt(ls_dc)} {r_dc:8.2f} {s['newton_warm_us']:10.1f} {fmt(ls_warm)[1:]} {t_pp:9.0f} {r_pp:8.0f} {why}")
     if not ratios_dc:
