@@ -117,9 +117,16 @@ impl Network {
 
     pub fn from_case(case: &MatpowerCase) -> Result<Self> {
         let cerr = |line: usize, msg: String| SimError::Case { file: case.file.clone(), line, msg };
+        let used = |row: &crate::matpower::Row, what: &str, cols: &[(usize, &str)]| -> Result<()> {
+            match cols.iter().find(|(c, _)| row.values[*c].is_nan()) {
+                Some((_, name)) => Err(cerr(row.line, format!("{what} column {name} is NaN; the power flow needs it"))),
+                None => Ok(()),
+            }
+        };
         let mut buses = Vec::with_capacity(case.bus.len());
         let mut index = HashMap::new();
         for row in &case.bus {
+            used(row, "bus", &[(bcol::BUS_I, "BUS_I"), (bcol::BUS_TYPE, "BUS_TYPE"), (bcol::PD, "PD"), (bcol::QD, "QD"), (bcol::GS, "GS"), (bcol::BS, "BS"), (bcol::VM, "VM"), (bcol::VA, "VA"), (bcol::BASE_KV, "BASE_KV")])?;
             let v = &row.values;
             let id = v[bcol::BUS_I];
             if id < 1.0 || id.fract() != 0.0 {
@@ -146,6 +153,7 @@ impl Network {
         let mut gens = Vec::new();
         let mut has_gen = vec![false; buses.len()];
         for row in &case.gen {
+            used(row, "gen", &[(gc::GEN_BUS, "GEN_BUS"), (gc::PG, "PG"), (gc::QG, "QG"), (gc::QMAX, "QMAX"), (gc::QMIN, "QMIN"), (gc::VG, "VG"), (gc::GEN_STATUS, "GEN_STATUS")])?;
             let v = &row.values;
             let bus = v[gc::GEN_BUS];
             let Some(&i) = index.get(&(bus as usize)).filter(|_| bus.fract() == 0.0) else {
@@ -192,6 +200,7 @@ impl Network {
         }
         let mut branches = Vec::with_capacity(case.branch.len());
         for row in &case.branch {
+            used(row, "branch", &[(bc::F_BUS, "F_BUS"), (bc::T_BUS, "T_BUS"), (bc::BR_R, "BR_R"), (bc::BR_X, "BR_X"), (bc::BR_B, "BR_B"), (bc::TAP, "TAP"), (bc::SHIFT, "SHIFT"), (bc::BR_STATUS, "BR_STATUS")])?;
             let v = &row.values;
             let end = |col: usize| -> Result<usize> {
                 let id = v[col];
@@ -203,8 +212,10 @@ impl Network {
                 return Err(cerr(row.line, format!("branch connects bus {} to itself", buses[from].id)));
             }
             let (r, x) = (v[bc::BR_R], v[bc::BR_X]);
-            if r < 0.0 || (r == 0.0 && x == 0.0) {
-                return Err(cerr(row.line, format!("branch {}-{} has impedance r={r}, x={x}; r must be >= 0 and |z| > 0", buses[from].id, buses[to].id)));
+            // MATPOWER takes any finite z with |z| > 0: a three-winding transformer's star
+            // equivalent can have a leg with r slightly negative.
+            if !(r.is_finite() && x.is_finite()) || (r == 0.0 && x == 0.0) {
+                return Err(cerr(row.line, format!("branch {}-{} has impedance r={r}, x={x}; |z| > 0 is required", buses[from].id, buses[to].id)));
             }
             let tap = if v[bc::TAP] == 0.0 { 1.0 } else { v[bc::TAP] };
             branches.push(Branch { from, to, r_pu: r, x_pu: x, b_pu: v[bc::BR_B], tap, shift_rad: v[bc::SHIFT].to_radians(), in_service: v[bc::BR_STATUS] > 0.0 });
