@@ -118,7 +118,7 @@ fn reproduce_writes_table3_from_its_runs_and_reuses_them() {
         let hybrid = json(&out.join(format!("eval/sa2co-s{s}-hybrid.json")));
         assert!(exact["unsafe_executed"].as_u64() <= exact["infeasible"].as_u64());
         assert!(hybrid["exact_checks"].as_u64().unwrap() > 0);
-        assert_eq!(json(&out.join(format!("eval/sa2co-s{s}-project.json")))["fallback"], "project");
+        assert_eq!(json(&out.join(format!("eval/sa2co-s{s}-project.json")))["guard"]["fallback"], "project");
     }
 
     for stem in ["fig4_reward", "fig5_dispatch_days", "fig6_voltages", "fig7_unsafe_training"] {
