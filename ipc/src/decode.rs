@@ -110,6 +110,6 @@ mod tests {
         let s = solve_request(&h, &v).unwrap();
         assert_eq!((s.p_mw, s.q_mvar, s.lo, s.hi, s.proposal), (&v[..2], &v[2..4], &v[4..5], &v[5..6], Some(&v[6..])));
         assert!(solve_request(&SolveRequestHeader { objective: Fallback::Cost.code(), ..h }, &v).unwrap_err().contains("expected 6"));
-        assert!(solve_request(&SolveRequestHeader { objective: 9, ..h }, &v).unwrap_err().contains("unknown objective 9"));
+        assert!(solve_request(&SolveRequestHeader { objective: 9, ..h }, &v).unwrap_err().contains("unknown fallback objective 9"));
     }
 }
