@@ -120,7 +120,10 @@ pub fn pf(a: PfArgs) -> Result<()> {
     }
     let (imin, vmin) = s.min_vm();
     println!("slack P {:.4} MW, Q {:.4} MVAr; losses {:.2} kW", rep.slack_p_mw, rep.slack_q_mvar, rep.loss_kw);
-    println!("min |V| {:.5} p.u. at bus {}; converged in {} iterations from the {} start (mismatch {:.1e} p.u.)", vmin, net.buses[imin].id, rep.iterations, rep.start, rep.mismatch_pu);
+    println!(
+        "min |V| {:.5} p.u. at bus {}; converged in {} iterations from the {} start (mismatch {:.1e} p.u.)",
+        vmin, net.buses[imin].id, rep.iterations, rep.start, rep.mismatch_pu
+    );
     if let Some(n) = &rep.start_note {
         println!("note: {n}");
     }

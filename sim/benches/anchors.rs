@@ -31,7 +31,27 @@ fn time(budget: Duration, mut f: impl FnMut()) -> f64 {
 }
 
 fn rows_json(rows: &[Row]) -> String {
-    let r: Vec<String> = rows.iter().map(|r| format!("[{}]", r.values.iter().map(|x| if x.is_finite() { format!("{x:e}") } else if x.is_nan() { "0".into() } else if *x > 0.0 { "1e10".into() } else { "-1e10".into() }).collect::<Vec<_>>().join(","))).collect();
+    let r: Vec<String> = rows
+        .iter()
+        .map(|r| {
+            format!(
+                "[{}]",
+                r.values
+                    .iter()
+                    .map(|x| if x.is_finite() {
+                        format!("{x:e}")
+                    } else if x.is_nan() {
+                        "0".into()
+                    } else if *x > 0.0 {
+                        "1e10".into()
+                    } else {
+                        "-1e10".into()
+                    })
+                    .collect::<Vec<_>>()
+                    .join(",")
+            )
+        })
+        .collect();
     format!("[{}]", r.join(","))
 }
 

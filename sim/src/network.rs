@@ -126,7 +126,21 @@ impl Network {
         let mut buses = Vec::with_capacity(case.bus.len());
         let mut index = HashMap::new();
         for row in &case.bus {
-            used(row, "bus", &[(bcol::BUS_I, "BUS_I"), (bcol::BUS_TYPE, "BUS_TYPE"), (bcol::PD, "PD"), (bcol::QD, "QD"), (bcol::GS, "GS"), (bcol::BS, "BS"), (bcol::VM, "VM"), (bcol::VA, "VA"), (bcol::BASE_KV, "BASE_KV")])?;
+            used(
+                row,
+                "bus",
+                &[
+                    (bcol::BUS_I, "BUS_I"),
+                    (bcol::BUS_TYPE, "BUS_TYPE"),
+                    (bcol::PD, "PD"),
+                    (bcol::QD, "QD"),
+                    (bcol::GS, "GS"),
+                    (bcol::BS, "BS"),
+                    (bcol::VM, "VM"),
+                    (bcol::VA, "VA"),
+                    (bcol::BASE_KV, "BASE_KV"),
+                ],
+            )?;
             let v = &row.values;
             let id = v[bcol::BUS_I];
             if id < 1.0 || id.fract() != 0.0 {
@@ -200,7 +214,20 @@ impl Network {
         }
         let mut branches = Vec::with_capacity(case.branch.len());
         for row in &case.branch {
-            used(row, "branch", &[(bc::F_BUS, "F_BUS"), (bc::T_BUS, "T_BUS"), (bc::BR_R, "BR_R"), (bc::BR_X, "BR_X"), (bc::BR_B, "BR_B"), (bc::TAP, "TAP"), (bc::SHIFT, "SHIFT"), (bc::BR_STATUS, "BR_STATUS")])?;
+            used(
+                row,
+                "branch",
+                &[
+                    (bc::F_BUS, "F_BUS"),
+                    (bc::T_BUS, "T_BUS"),
+                    (bc::BR_R, "BR_R"),
+                    (bc::BR_X, "BR_X"),
+                    (bc::BR_B, "BR_B"),
+                    (bc::TAP, "TAP"),
+                    (bc::SHIFT, "SHIFT"),
+                    (bc::BR_STATUS, "BR_STATUS"),
+                ],
+            )?;
             let v = &row.values;
             let end = |col: usize| -> Result<usize> {
                 let id = v[col];

@@ -59,7 +59,8 @@ impl SparseLu {
         let col_perm = PermRef::new_checked(fwd, inv, self.n);
         let pattern = SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx);
         let a = SparseColMatRef::new(pattern, values);
-        factorize_simplicial_numeric_lu(&mut self.row_perm, &mut self.row_perm_inv, &mut self.lu, a, col_perm, MemStack::new(&mut self.mem)).map_err(|e| format!("singular matrix ({e:?})"))?;
+        factorize_simplicial_numeric_lu(&mut self.row_perm, &mut self.row_perm_inv, &mut self.lu, a, col_perm, MemStack::new(&mut self.mem))
+            .map_err(|e| format!("singular matrix ({e:?})"))?;
         self.factored = true;
         Ok(())
     }

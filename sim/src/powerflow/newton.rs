@@ -311,7 +311,8 @@ impl NewtonRaphson {
                     }
                     Err(first) => {
                         let why = format!("Newton from the case's voltages failed ({first}); solved from a DC start through the transformer phase shifts");
-                        let (it, worst) = attempt(self, Start::Dc).map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("from the case's voltages: {first}; from a DC start: {e}") })?;
+                        let (it, worst) = attempt(self, Start::Dc)
+                            .map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("from the case's voltages: {first}; from a DC start: {e}") })?;
                         self.case_start_failed = Some(why.clone());
                         self.write(out, it, worst, "dc", Some(note.map_or(why.clone(), |n| format!("{n}; {why}"))));
                         Ok(())
@@ -336,7 +337,9 @@ impl NewtonRaphson {
         if !dc.lu.is_factored() {
             dc.lu.factor(&dc.values).map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("DC start of {}: {e} (an island without a reference bus?)", self.file) })?;
         }
-        dc.lu.solve_factored(&mut rhs).map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("DC start of {}: {e} (an island without a reference bus?)", self.file) })?;
+        dc.lu
+            .solve_factored(&mut rhs)
+            .map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("DC start of {}: {e} (an island without a reference bus?)", self.file) })?;
         for (i, &p) in dc.pos.iter().enumerate() {
             let theta = if p == NONE { self.v_case[i].arg() } else { rhs[p] };
             self.v[i] = Complex64::from_polar(self.v_case[i].norm(), theta);
@@ -362,14 +365,12 @@ impl NewtonRaphson {
         }
         let mut entries: Vec<(usize, usize)> = (0..m).map(|i| (i, i)).collect();
         let mut vals: Vec<f64> = vec![0.0; m];
-        let mut add = |i: usize, j: usize, b: f64, constant: &mut Vec<f64>| {
-            match (pos[i], pos[j]) {
-                (NONE, _) => {}
-                (pi, NONE) => constant[pi] -= b * self.v_case[j].arg(),
-                (pi, pj) => {
-                    entries.push((pi, pj));
-                    vals.push(b);
-                }
+        let mut add = |i: usize, j: usize, b: f64, constant: &mut Vec<f64>| match (pos[i], pos[j]) {
+            (NONE, _) => {}
+            (pi, NONE) => constant[pi] -= b * self.v_case[j].arg(),
+            (pi, pj) => {
+                entries.push((pi, pj));
+                vals.push(b);
             }
         };
         for &(f, t, b, shift) in &self.dc_branches {
