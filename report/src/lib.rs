@@ -34,12 +34,12 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 /// Mean ± sample standard deviation over a row's runs, with the extremes (as `sa2co reproduce`
 /// writes it).
-#[derive(Debug, Clone, Copy, Deserialize)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub struct Stat {
     pub mean: f64,
     pub std: f64,
@@ -48,8 +48,21 @@ pub struct Stat {
     pub n: usize,
 }
 
-/// One row of `table3.json` or `ablations.json`.
-#[derive(Debug, Clone, Deserialize)]
+impl Stat {
+    /// Over `xs` (sample std; 0 for one value); `None` for none.
+    pub fn of(xs: &[f64]) -> Option<Stat> {
+        let n = xs.len();
+        if n == 0 {
+            return None;
+        }
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let var = if n > 1 { xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64 } else { 0.0 };
+        Some(Stat { mean, std: var.sqrt(), min: xs.iter().cloned().fold(f64::INFINITY, f64::min), max: xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max), n })
+    }
+}
+
+/// One row of `table3.json` or `ablations.json`: what `sa2co reproduce` writes and this crate reads.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Row {
     pub algorithm: String,
     pub runs: usize,

@@ -18,7 +18,6 @@ use sa2co_core::{Fallback, Mode};
 use sa2co_sim::{PeriodName, Scenario};
 use sa2co_store::{atomic, RunFolder};
 use serde::Serialize;
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -51,36 +50,6 @@ pub struct ReproduceArgs {
     out: Option<PathBuf>,
 }
 
-/// mean ± std over a row's runs (sample std; 0 for one run), with the extremes.
-#[derive(Debug, Clone, Copy, Serialize)]
-pub struct Stat {
-    pub mean: f64,
-    pub std: f64,
-    pub min: f64,
-    pub max: f64,
-    pub n: usize,
-}
-
-impl Stat {
-    pub fn of(xs: &[f64]) -> Option<Stat> {
-        let n = xs.len();
-        if n == 0 {
-            return None;
-        }
-        let mean = xs.iter().sum::<f64>() / n as f64;
-        let var = if n > 1 { xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64 } else { 0.0 };
-        Some(Stat { mean, std: var.sqrt(), min: xs.iter().cloned().fold(f64::INFINITY, f64::min), max: xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max), n })
-    }
-
-    fn show(s: Option<Stat>, digits: usize) -> String {
-        match s {
-            None => "–".into(),
-            Some(s) if s.n == 1 || s.std == 0.0 => format!("{:.*}", digits, s.mean),
-            Some(s) => format!("{:.*} ± {:.*}", digits, s.mean, digits, s.std),
-        }
-    }
-}
-
 /// One training run: its folder and what its metrics say.
 pub struct TrainedRun {
     pub algo: Algo,
@@ -103,28 +72,9 @@ impl TrainedRun {
     }
 }
 
-/// A row of Table III (or of the ablation table).
-#[derive(Debug, Clone, Serialize)]
-pub struct TableRow {
-    pub algorithm: String,
-    pub runs: usize,
-    pub episodes: Option<usize>,
-    pub training_min: Option<Stat>,
-    pub decision_us_p50: Option<Stat>,
-    pub decision_us_p99: Option<Stat>,
-    pub cost_per_day: Option<Stat>,
-    pub improvement_pct: Option<Stat>,
-    /// Over all episodes of a training run.
-    pub unsafe_executed_training: Option<Stat>,
-    pub unsafe_proposals_training: Option<Stat>,
-    /// Test period, hours.
-    pub unsafe_executed_test: Option<Stat>,
-    pub overrides_test: Option<Stat>,
-    pub infeasible_test: Option<Stat>,
-    pub exact_checks_test: Option<Stat>,
-    pub min_vm_pu: f64,
-    pub max_vm_pu: f64,
-}
+/// A row of Table III (or of the ablation table): the report crate's, so that what is written
+/// here and what the README and the book render from it are one type and one format.
+pub use sa2co_report::{Row as TableRow, Stat};
 
 fn row(algorithm: &str, reports: &[&EvalReport], trained: &[&TrainedRun]) -> TableRow {
     let st = |f: &dyn Fn(&EvalReport) -> Option<f64>| Stat::of(&reports.iter().filter_map(|r| f(r)).collect::<Vec<_>>());
@@ -147,40 +97,6 @@ fn row(algorithm: &str, reports: &[&EvalReport], trained: &[&TrainedRun]) -> Tab
         min_vm_pu: reports.iter().map(|r| r.min_vm_pu).fold(f64::INFINITY, f64::min),
         max_vm_pu: reports.iter().map(|r| r.max_vm_pu).fold(f64::NEG_INFINITY, f64::max),
     }
-}
-
-/// Markdown of a table; `exact_checks` adds the guard's count of exact power flows (the ablation table).
-fn markdown(rows: &[TableRow], exact_checks: bool) -> String {
-    let mut s = String::from("| Algorithm | Runs | Training (min) | Decision p50 / p99 (µs) | Cost (£/day) | Improvement (%) | Unsafe executed, training | Unsafe proposals, training | Unsafe executed, test (h) | Overrides, test | Infeasible, test (h) |");
-    s += if exact_checks { " Exact checks, test |" } else { "" };
-    s += " Voltage range (p.u.) |\n";
-    s += &"|---".repeat(12 + usize::from(exact_checks));
-    s += "|\n";
-    for r in rows {
-        let runs = match r.episodes {
-            Some(e) => format!("{} × {e} ep", r.runs),
-            None => r.runs.to_string(),
-        };
-        let cells = [
-            r.algorithm.clone(),
-            runs,
-            Stat::show(r.training_min, 1),
-            format!("{} / {}", Stat::show(r.decision_us_p50, 1), Stat::show(r.decision_us_p99, 1)),
-            Stat::show(r.cost_per_day, 2),
-            Stat::show(r.improvement_pct, 2),
-            Stat::show(r.unsafe_executed_training, 1),
-            Stat::show(r.unsafe_proposals_training, 1),
-            Stat::show(r.unsafe_executed_test, 1),
-            Stat::show(r.overrides_test, 1),
-            Stat::show(r.infeasible_test, 1),
-        ];
-        let _ = write!(s, "| {} |", cells.join(" | "));
-        if exact_checks {
-            let _ = write!(s, " {} |", Stat::show(r.exact_checks_test, 1));
-        }
-        let _ = writeln!(s, " {:.4} – {:.4} |", r.min_vm_pu, r.max_vm_pu);
-    }
-    s
 }
 
 fn csv_of(rows: &[TableRow]) -> Result<Vec<u8>> {
@@ -535,13 +451,13 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
         notes: figs,
     };
     atomic::write_bytes(&out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
-    println!("{}", markdown(&table, false));
+    println!("{}", sa2co_report::table_markdown(&table, false));
     println!("results in {} (table3.md/.csv/.json, ablations, figures, eval/, manifest.json)", out.display());
     Ok(())
 }
 
 fn write_table(out: &Path, stem: &str, rows: &[TableRow], exact_checks: bool) -> Result<()> {
-    atomic::write_bytes(&out.join(format!("{stem}.md")), markdown(rows, exact_checks).as_bytes())?;
+    atomic::write_bytes(&out.join(format!("{stem}.md")), sa2co_report::table_markdown(rows, exact_checks).as_bytes())?;
     atomic::write_bytes(&out.join(format!("{stem}.csv")), &csv_of(rows)?)?;
     atomic::write_bytes(&out.join(format!("{stem}.json")), serde_json::to_string_pretty(rows)?.as_bytes())?;
     Ok(())
