@@ -91,11 +91,10 @@ pub struct Labels {
 
 /// Rolls one situation out for the training period: `actor` proposes (the teacher when `None`),
 /// the guard (exact, verified) decides, and the teacher labels every state.
-pub fn rollout(sc: &Scenario, actor: Option<&mut Trained>) -> Result<Labels> {
+pub fn rollout(sc: &Scenario, mut actor: Option<&mut Trained>) -> Result<Labels> {
     let mut guard = Guard::new(sc, PeriodName::Train, Assessor::Exact, Mode::Verified)?;
     let mut opt = LocalSolver::new(sc).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
     let mut mpc = Mpc::for_scenario(sc)?;
-    let mut actor = actor;
     let (mut obs, mut a, mut p) = (Vec::new(), vec![0.0; sc.ess.len()], vec![0.0; sc.ess.len()]);
     let mut out = Labels::default();
     let mut step = 0u64;

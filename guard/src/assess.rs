@@ -81,7 +81,7 @@ impl Assessor {
     /// The verdict on a proposal for the present hour. The network sees only admissible proposals
     /// (finite, within bounds), as in training: it was never taught anything else.
     pub fn assess(&mut self, replica: &mut Replica, p: &[f64]) -> Assessment {
-        let exact = |c: crate::replica::Check| Assessment { reason: c.reason, flagged: c.violations, exact: c.ran };
+        let exact = |c: crate::replica::Check| Assessment { reason: c.reason, flagged: c.violation.buses, exact: c.ran };
         match self {
             Assessor::Exact => exact(replica.check(p)),
             Assessor::Learning(l) => {

@@ -13,7 +13,7 @@ use anyhow::{Context, Result};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use sa2co_core::GuardConfig;
+use sa2co_core::{AssessorConfig, GuardConfig};
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, open_topic, Error, Ipc, Role, RunId, TopicFactory};
 use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown, MAX_BLOCK};
@@ -42,10 +42,10 @@ pub struct GuardArgs {
 /// The guard's ready message carries the mode and fallback codes it runs and its assessor's kind
 /// (0 exact, 1 network, 2 hybrid): `[mode, 4·kind + fallback]`.
 pub fn ready_config(c: &GuardConfig) -> [f64; 2] {
-    let kind = match c.assessor.kind() {
-        "exact" => 0,
-        "network" => 1,
-        _ => 2,
+    let kind = match c.assessor {
+        AssessorConfig::Exact => 0,
+        AssessorConfig::Network { .. } => 1,
+        AssessorConfig::Hybrid { .. } => 2,
     };
     [f64::from(c.mode.code()), f64::from(4 * kind + c.fallback.code())]
 }

@@ -11,9 +11,8 @@ pub struct Check {
     /// [`Reason::Safe`], [`Reason::VoltageLimits`], [`Reason::PowerFlowFailed`], or why the
     /// command was not admissible ([`Reason::NotFinite`], [`Reason::OutOfBounds`]; no power flow then).
     pub reason: Reason,
-    /// Buses outside the limits (every bus when the command is not admissible or its power flow fails).
-    pub violations: usize,
-    /// How far outside ([`Violation::unknown`] when the command is not admissible or its power flow fails).
+    /// Buses outside the limits and how far (every bus, by an unknown amount, when the command is
+    /// not admissible or its power flow fails: [`Violation::unknown`]).
     pub violation: Violation,
     /// Whether a power flow was run.
     pub ran: bool,
@@ -112,15 +111,15 @@ impl<'a> Replica<'a> {
     pub fn check(&mut self, p: &[f64]) -> Check {
         let n_bus = self.env.scenario().network.n_bus();
         if let Err(reason) = self.admissible(p) {
-            return Check { reason, violations: n_bus, violation: Violation::unknown(n_bus), ran: false };
+            return Check { reason, violation: Violation::unknown(n_bus), ran: false };
         }
         match self.env.power_flow(p) {
             Ok(s) => {
                 let violation = self.limits.violation(&s.vm_pu);
                 let reason = if violation.buses == 0 { Reason::Safe } else { Reason::VoltageLimits };
-                Check { reason, violations: violation.buses, violation, ran: true }
+                Check { reason, violation, ran: true }
             }
-            Err(_) => Check { reason: Reason::PowerFlowFailed, violations: n_bus, violation: Violation::unknown(n_bus), ran: true },
+            Err(_) => Check { reason: Reason::PowerFlowFailed, violation: Violation::unknown(n_bus), ran: true },
         }
     }
 

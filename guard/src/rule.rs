@@ -139,7 +139,7 @@ impl<'a> Guard<'a> {
                     checks += 1;
                     let c = self.replica.check(p);
                     match (a.reason == Reason::Safe, c.safe()) {
-                        (true, false) => (Assessment { reason: c.reason, flagged: c.violations, exact: true }, ExactCheck::FalseNegative),
+                        (true, false) => (Assessment { reason: c.reason, flagged: c.violation.buses, exact: true }, ExactCheck::FalseNegative),
                         (false, true) => (a, ExactCheck::FalsePositive),
                         _ => (a, ExactCheck::Agreed),
                     }
@@ -153,13 +153,13 @@ impl<'a> Guard<'a> {
             return decision(p.to_vec(), Source::Agent, Reason::None, checks);
         }
         let input = SolveInput::new(&self.replica, proposal);
-        let (least, hold_reason) = match opt.solve(&input) {
-            Ok(Answer::Safe(p) | Answer::LeastViolation(p, _)) if p.len() != input.lo.len() => (None, Reason::SolverFailed),
-            Ok(answer) => {
-                let (mut p, why) = match answer {
-                    Answer::Safe(p) => (p, None),
-                    Answer::LeastViolation(p, r) => (p, Some(r)),
-                };
+        let answer = opt.solve(&input).map(|a| match a {
+            Answer::Safe(p) => (p, None),
+            Answer::LeastViolation(p, r) => (p, Some(r)),
+        });
+        let (least, hold_reason) = match answer {
+            Ok((p, _)) if p.len() != input.lo.len() => (None, Reason::SolverFailed),
+            Ok((mut p, why)) => {
                 // The solver works to its own tolerance; the grid takes the bounds exactly.
                 for (x, (lo, hi)) in p.iter_mut().zip(input.lo.iter().zip(&input.hi)) {
                     *x = x.clamp(*lo, *hi);
