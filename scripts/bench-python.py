@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmarks of the Python package, all in one invocation:
 
-1. The Gymnasium environment's step from Python (gym.make("sa2co/ieee33-v0"), guard off, the
+1. The Gymnasium environment's step from Python (gym.make("sa2co/ieee33-v0", guard_mode="unguarded"), the
    wrappers gym.make adds included; also the bare class and the exact guard), beside a
    pandapower-backed step of the same feeder (case33bw: loads and renewables of the hour, the
    ESS powers as loads, pandapower's Newton power flow, the hour's cost), measured in this run.
@@ -99,17 +99,17 @@ def main():
     a = ap.parse_args()
 
     rng = np.random.default_rng(0)
-    env = gym.make("sa2co/ieee33-v0")
+    env = gym.make("sa2co/ieee33-v0", guard_mode="unguarded")
     actions = rng.uniform(-1, 1, size=(a.steps, env.action_space.shape[0])).astype(np.float32)
     rows = []
     for name, e in [
         ("gym.make('sa2co/ieee33-v0'), guard off", env),
         ("Sa2coEnv unwrapped, guard off", env.unwrapped),
-        ("gym.make(..., guard='exact')", gym.make("sa2co/ieee33-v0", guard="exact")),
+        ("gym.make(...), the default guard (verified, exact)", gym.make("sa2co/ieee33-v0")),
     ]:
         us = env_step_us(e, actions if "exact" not in name else actions[: a.steps // 4])
         rows.append((name, us))
-    pp_us = pandapower_step_us(gym.make("sa2co/ieee33-v0", action="power"), a.pp_steps)
+    pp_us = pandapower_step_us(gym.make("sa2co/ieee33-v0", action="power", guard_mode="unguarded"), a.pp_steps)
     rows.append(("pandapower case33bw step (runpp, NR)", pp_us))
     print("environment step, µs (steps/s):")
     for name, us in rows:

@@ -18,7 +18,7 @@ PY
     # What the wheel is built from: the package and every workspace crate it links.
     _sa2co_hash="$(cd "$_sa2co_root" && find python/Cargo.toml python/Cargo.lock python/pyproject.toml python/src python/sa2co \
         build sim/src sim/Cargo.toml guard/src guard/Cargo.toml agent/src agent/Cargo.toml ipc/src ipc/Cargo.toml \
-        nn/src nn/Cargo.toml solver/src solver/Cargo.toml store/src store/Cargo.toml Cargo.toml \
+        core/src core/Cargo.toml nn/src nn/Cargo.toml solver/src solver/Cargo.toml store/src store/Cargo.toml Cargo.toml \
         -type f \( -name '*.rs' -o -name '*.toml' -o -name '*.py' -o -name 'Cargo.lock' \) ! -name '_build.py' 2>/dev/null \
         | LC_ALL=C sort | xargs sha256sum | sha256sum | cut -c1-16)"
     # Read without importing the package (which loads libtorch): the installed _build.py beside a built _core.

@@ -1,11 +1,14 @@
 //! sa2co-agent: what proposes ESS powers. SAC with prioritised replay ([`sac`], [`replay`]).
 
 mod hand;
+pub mod learning;
+pub mod optim;
 pub mod policy;
 #[cfg(feature = "process")]
 pub mod process;
 pub mod replay;
 pub mod sac;
+pub mod security;
 pub mod teacher;
 pub mod train;
 

@@ -7,9 +7,9 @@
 //! [`crate::action_to_power`].
 
 use crate::hand::{Hand, Inputs};
+use crate::optim::AdamW;
 use crate::replay::{Batch, PrioritizedReplay};
 use sa2co_nn::mlp::Mlp;
-use sa2co_nn::optim::AdamW;
 use sa2co_store::{atomic, PolicyFolder};
 use serde::{Deserialize, Serialize};
 use std::path::Path;

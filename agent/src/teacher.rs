@@ -12,7 +12,6 @@
 
 use crate::policy::Trained;
 use crate::sac::{Sac, SacConfig};
-use crate::train::powers_step;
 use crate::{action_to_power, power_to_action};
 use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};
@@ -123,8 +122,8 @@ pub fn rollout(sc: &Scenario, mut actor: Option<&mut Trained>) -> Result<Labels>
             (None, Some(t)) => p.copy_from_slice(t),
             (None, None) => p.fill(0.0),
         }
-        let s = powers_step(&mut guard, &mut opt, &p, false)?;
-        out.unsafe_executed += usize::from(s.result.violations > 0);
+        let s = guard.step(Some(&p), &mut opt)?;
+        out.unsafe_executed += usize::from(s.outcome.violations > 0);
         step += 1;
     }
     Ok(out)

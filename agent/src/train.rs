@@ -27,17 +27,17 @@
 //! taken at episode ends with the whole training state, so `--resume` repeats an uninterrupted
 //! run exactly.
 
+use crate::learning::Learning;
 use crate::replay::{Batch, PrioritizedReplay};
 use crate::sac::{Sac, SacConfig, UpdateStats};
+use crate::security::SecurityConfig;
 use crate::{action_to_power, power_to_action};
 use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sa2co_core::{Reason, Source};
 use sa2co_guard::assess::{restore_assessor, save_assessor};
-use sa2co_guard::learning::Learning;
-use sa2co_guard::security::SecurityConfig;
-use sa2co_guard::{Assessor, Guard, LocalSolver, Mode};
+use sa2co_guard::{Assessor, Guard, LocalSolver, Mode, Transition};
 use sa2co_sim::{PeriodName, Scenario};
 use sa2co_store::{atomic, Checkpoint, RunFolder};
 use serde::{Deserialize, Serialize};
@@ -374,35 +374,13 @@ pub fn read_metrics(out: &Path, episodes: usize) -> Result<Vec<EpisodeMetrics>> 
     Ok(m)
 }
 
-/// What one training step did: the guard's decision, the grid's step and eq. 14's reward.
-#[derive(Debug, Clone)]
-pub struct GuardedStep {
-    pub decision: sa2co_guard::Decision,
-    pub result: sa2co_sim::env::StepResult,
-    pub reward: f64,
-}
-
-/// One step of training, after the agent's action: the action `a` in [−1, 1]^K mapped onto the
-/// present bounds ([`action_to_power`], into `p`), the guard's decision ([`Guard::decide`]), the
-/// grid's step with the decided command, and eq. 14's reward, whose violations are those of the
-/// proposal as the assessor judged it (`flagged`), or, `unguarded`, those the executed proposal
-/// caused. [`Trainer`] and the Python environment (`python/`) both step this way.
-pub fn guarded_step(guard: &mut Guard, opt: &mut dyn sa2co_guard::Optimiser, a: &[f64], bounds: &[(f64, f64)], unguarded: bool, p: &mut Vec<f64>) -> Result<GuardedStep> {
+/// One step of a learner, after its action: the action `a` in [−1, 1]^K mapped onto the present
+/// bounds ([`action_to_power`], into `p`), then [`Guard::step`]. [`Trainer`] and the Python
+/// environment (`python/`) both step this way.
+pub fn guarded_step(guard: &mut Guard, opt: &mut dyn sa2co_guard::Optimiser, a: &[f64], bounds: &[(f64, f64)], p: &mut Vec<f64>) -> Result<Transition> {
     p.clear();
     p.extend(a.iter().zip(bounds).map(|(&x, &(lo, hi))| action_to_power(x, lo, hi)));
-    powers_step(guard, opt, p, unguarded)
-}
-
-/// [`guarded_step`] for a proposal already in MW (an agent that proposes powers, as the
-/// co-simulation's agents do).
-pub fn powers_step(guard: &mut Guard, opt: &mut dyn sa2co_guard::Optimiser, p: &[f64], unguarded: bool) -> Result<GuardedStep> {
-    let decision = guard.decide(Some(p), opt);
-    let result = guard.commit(&decision.p_ess_mw)?;
-    // Unguarded, SAC and CSAC are judged by what they executed, which is their proposal.
-    let bad = if unguarded { result.violations } else { decision.flagged };
-    // Eq. 14 for every algorithm's learning curve; CSAC learns from the cost term and its constraint.
-    let reward = guard.replica().env().reward(result.hour, result.cost_gbp, bad);
-    Ok(GuardedStep { decision, result, reward })
+    Ok(guard.step(Some(p), opt)?)
 }
 
 pub struct Trainer<'a> {
@@ -482,16 +460,16 @@ impl<'a> Trainer<'a> {
         let mut p = vec![0.0; self.sc.ess.len()];
         let mut m = EpisodeMetrics::new(e as usize + 1);
         let t0 = Instant::now();
-        let unguarded = self.cfg.algo.unguarded();
         while !self.guard.replica().env().done() {
             self.guard.replica().env().observe(&mut obs);
             let bounds = self.guard.replica().env().bounds();
             let a = self.learner.propose(&obs);
-            let GuardedStep { decision: d, result: r, reward } = guarded_step(&mut self.guard, &mut self.opt, &a, &bounds, unguarded, &mut p)?;
+            let Transition { decision: d, outcome: r, reward, .. } = guarded_step(&mut self.guard, &mut self.opt, &a, &bounds, &mut p)?;
             let env = self.guard.replica().env();
             m.record(reward, r.cost_gbp, d.reason, d.source, d.hold_reason, r.violations);
             env.observe(&mut next_obs);
-            let stored = if unguarded { a } else { Learner::stored_action(&a, &d.p_ess_mw, &bounds) };
+            let stored = Learner::stored_action(&a, &d.p_ess_mw, &bounds);
+            // CSAC learns from the cost term and its constraint; the rest from eq. 14.
             let (learned, cost) = match self.cfg.algo {
                 Algo::Csac => (env.reward(r.hour, r.cost_gbp, 0), r.violations as f64),
                 _ => (reward, 0.0),

@@ -5,8 +5,8 @@
 //! multiplier must come back from the checkpoint too).
 
 use sa2co_agent::sac::SacConfig;
+use sa2co_agent::security::SecurityConfig;
 use sa2co_agent::train::{Algo, CsacConfig, EpisodeMetrics, TrainConfig, Trainer};
-use sa2co_guard::security::SecurityConfig;
 use sa2co_sim::Scenario;
 use std::ops::ControlFlow;
 use std::path::Path;

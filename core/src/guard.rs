@@ -6,6 +6,12 @@ use crate::codes::Fallback;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// A co-simulation's lockstep deadlines from each state's send time, µs: generous, since each
+/// step waits anyway; they bound the stall when the agent (then the optimiser decides) or the
+/// solver (then least harm or hold) is gone.
+pub const AGENT_DEADLINE_US: u64 = 200_000;
+pub const SOLVER_DEADLINE_US: u64 = 1_000_000;
+
 /// How much the guard trusts its assessor.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]

@@ -9,6 +9,6 @@ pub mod obs;
 pub mod stress;
 
 pub use codes::{ExactCheck, Fallback, LifeKind, Reason, Role, SolveStatus, Source, UnknownCode};
-pub use guard::{AssessorConfig, GuardConfig, Mode};
+pub use guard::{AssessorConfig, GuardConfig, Mode, AGENT_DEADLINE_US, SOLVER_DEADLINE_US};
 pub use obs::{ObsLayout, PRICE_HORIZON};
 pub use stress::StressArgs;

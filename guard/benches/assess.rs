@@ -1,12 +1,10 @@
 //! The two ways the guard can judge one ieee33 proposal, side by side: the security network
 //! (66 inputs, two hidden layers of 128, the 12 high-risk buses; random weights of the shipped
-//! shape: inference time does not depend on their values) and the exact AC power flow; and one
-//! training step of the security network (batch 64, libtorch, one thread), which a training step
-//! of SA2CO takes until the network freezes.
+//! shape: inference time does not depend on their values) and the exact AC power flow. The
+//! network's training step is benchmarked on the training side (`sa2co-agent`, security_train).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
-use sa2co_guard::security::{SecurityConfig, SecurityTrainer};
 use sa2co_guard::security_net::{SecurityMeta, SecurityNet};
 use sa2co_guard::Replica;
 use sa2co_sim::powerflow::Injections;
@@ -51,19 +49,6 @@ fn assess(c: &mut Criterion) {
         })
     });
     c.bench_function("guard/exact_power_flow_ieee33", |b| b.iter(|| guard.check(&p)));
-
-    // Labels need not be power flows for timing: random injections, |V| near 1.
-    tch::set_num_threads(1);
-    let n_bus = sc.network.n_bus();
-    let risk = sa2co_guard::risk::high_risk_buses(&sc).unwrap();
-    let mut trainer = SecurityTrainer::new(n_bus, risk.clone(), risk.iter().map(|b| b + 1).collect(), SecurityConfig::default());
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    for _ in 0..2000 {
-        let inj = Injections { p_mw: (0..n_bus).map(|_| rng.gen_range(0.0..0.2)).collect(), q_mvar: (0..n_bus).map(|_| rng.gen_range(0.0..0.1)).collect() };
-        let vm: Vec<f64> = (0..n_bus).map(|_| rng.gen_range(0.92..1.0)).collect();
-        trainer.observe(&inj, &vm);
-    }
-    c.bench_function("guard/security_net_train_step_b64", |b| b.iter(|| trainer.train_step(&mut rng)));
 }
 
 criterion_group!(benches, assess);

@@ -1,13 +1,15 @@
 //! The assessor: the verdict on an agent's proposal before the switching rule. The exact AC power
 //! flow, SA2CO's frozen security-assessment network (optionally with the exact power flow near the
-//! limits), or, while SA2CO trains, the exact power flow teaching that network until it freezes.
+//! limits), or, while SA2CO trains, a [`Learner`]: the exact power flow teaching that network
+//! until it freezes. The learner is written on the training side (`sa2co-agent`), so this crate
+//! and the guard binary do not link libtorch.
 
-use crate::learning::{Learning, LearningProgress};
-use crate::replica::Replica;
+use crate::replica::{Check, Replica};
 use crate::security_net::SecurityNet;
 use anyhow::{Context, Result};
 use sa2co_core::{AssessorConfig, Reason};
 use sa2co_sim::powerflow::Injections;
+use sa2co_sim::scenario::Limits;
 use sa2co_sim::Scenario;
 use sa2co_store::{atomic, Checkpoint, RunFolder};
 use std::path::Path;
@@ -25,6 +27,37 @@ pub struct Assessment {
     pub exact: bool,
 }
 
+/// An assessor that learns while it judges: SA2CO's security network in training (Algorithm 1
+/// lines 8–13). Every verdict is the exact power flow's; once the network is good enough it is
+/// handed over with [`take_frozen`](Learner::take_frozen) and the guard judges with it.
+pub trait Learner: Send {
+    /// The exact verdict on `p`, and whatever the learner learns from it.
+    fn judge(&mut self, replica: &mut Replica, p: &[f64]) -> Check;
+    /// The network, once, at the step it froze.
+    fn take_frozen(&mut self) -> Option<SecurityNet>;
+    /// At the end of a training run that ended before the network converged: freezes it as it
+    /// stands, so the run still yields a deployable SA2CO; `None` when it has seen too little to
+    /// be calibrated at all.
+    fn freeze_unconverged(&self, limits: &Limits) -> Result<Option<SecurityNet>>;
+    /// Proposals judged so far.
+    fn steps(&self) -> u64;
+    /// Running RMSE of its predictions (p.u.), once it has trained.
+    fn running_rmse(&self) -> Option<f64>;
+    /// Reseeds what it draws from (seed, episode), so a resumed run repeats an uninterrupted one.
+    fn begin_episode(&mut self, episode: u64);
+    /// Its state, into a checkpoint folder.
+    fn save_state(&self, ck: &Checkpoint) -> Result<()>;
+    /// Back to where [`save_state`](Learner::save_state) left it, `steps` judged.
+    fn restore_state(&mut self, steps: u64, ck: &Checkpoint) -> Result<()>;
+}
+
+/// Where a learning assessor stands, kept in its checkpoint.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LearningProgress {
+    pub steps: u64,
+    pub frozen_at_step: Option<u64>,
+}
+
 pub enum Assessor {
     Exact,
     /// With `exact_band`, a proposal whose predicted voltages come within that many p.u. of a
@@ -37,7 +70,7 @@ pub enum Assessor {
         exact_band: Option<f64>,
         frozen_at_step: Option<u64>,
     },
-    Learning(Box<Learning>),
+    Learning(Box<dyn Learner>),
 }
 
 impl Assessor {
@@ -81,13 +114,13 @@ impl Assessor {
     /// The verdict on a proposal for the present hour. The network sees only admissible proposals
     /// (finite, within bounds), as in training: it was never taught anything else.
     pub fn assess(&mut self, replica: &mut Replica, p: &[f64]) -> Assessment {
-        let exact = |c: crate::replica::Check| Assessment { reason: c.reason, flagged: c.violation.buses, exact: c.ran };
+        let exact = |c: Check| Assessment { reason: c.reason, flagged: c.violation.buses, exact: c.ran };
         match self {
             Assessor::Exact => exact(replica.check(p)),
             Assessor::Learning(l) => {
                 let c = l.judge(replica, p);
                 if let Some(net) = l.take_frozen() {
-                    let at = l.steps - 1;
+                    let at = l.steps() - 1;
                     *self = Assessor::network(net, replica.env().scenario(), Some(at)).expect("a network trained on this scenario fits it");
                 }
                 exact(c)
@@ -136,7 +169,7 @@ pub fn save_assessor(a: &Assessor, ck: &Checkpoint) -> Result<()> {
     let steps = match a {
         Assessor::Learning(l) => {
             l.save_state(ck)?;
-            l.steps
+            l.steps()
         }
         _ => 0,
     };

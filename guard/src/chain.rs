@@ -40,12 +40,16 @@ pub fn run(guard: &mut Guard, steps: usize, opt: &mut dyn Optimiser, propose: &m
         guard.replica_mut().sync(&obs)?;
         propose(step, &obs, &mut p);
         let proposed = now_ns();
-        let decision = guard.decide(Some(&p), opt);
-        let decided = now_ns();
-        let result = env.step(&decision.p_ess_mw)?;
-        guard.commit(&decision.p_ess_mw)?;
-        let stamps = Stamps { observed, proposed, decided, executed: now_ns() };
-        on_step(&ChainStep { step, decision: &decision, result: &result, soe: env.soe(), stamps });
+        let (mut decided, mut executed, mut result) = (0, 0, None);
+        let t = guard.step_then(Some(&p), opt, |d| {
+            decided = now_ns();
+            result = Some(env.step(&d.p_ess_mw)?);
+            executed = now_ns();
+            Ok::<_, sa2co_sim::SimError>(())
+        })?;
+        let result = result.expect("the command was executed");
+        let stamps = Stamps { observed, proposed, decided, executed };
+        on_step(&ChainStep { step, decision: &t.decision, result: &result, soe: env.soe(), stamps });
     }
     Ok(())
 }

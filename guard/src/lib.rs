@@ -5,7 +5,8 @@
 //! least-violation command and the hold does less harm, each with where it came from and why.
 //!
 //! - [`replica`]: the guard's copy of the grid and the exact power-flow check of a command;
-//! - [`assess`]: the assessor (exact power flow, security network, hybrid, learning);
+//! - [`assess`]: the assessor (exact power flow, security network, hybrid, or a [`Learner`]
+//!   written on the training side: this crate does not link libtorch);
 //! - [`fallback`]: the optimiser and its objective;
 //! - [`rule`]: the switching rule and the assessor's record;
 //! - [`chain`]: the dispatch loop in one process; [`process`]: the guard process of a co-simulation.
@@ -14,17 +15,15 @@ pub mod assess;
 pub mod chain;
 pub mod fallback;
 pub mod judge;
-pub mod learning;
 #[cfg(feature = "process")]
 pub mod process;
 pub mod replica;
 pub mod risk;
 pub mod rule;
-pub mod security;
 pub mod security_net;
 
-pub use assess::{Assessment, Assessor};
+pub use assess::{Assessment, Assessor, Learner};
 pub use fallback::{Answer, Fallback, LocalSolver, Optimiser, SolveInput};
 pub use replica::{Check, Replica};
-pub use rule::{Decision, Guard, Mode, Record};
+pub use rule::{Decision, Guard, Mode, Record, Transition};
 pub use sa2co_core::{AssessorConfig, GuardConfig};

@@ -2,24 +2,91 @@
 //! decides the step with [`Guard::decide`] (asking the solver process until the solver
 //! deadline), sends the command marked assessed, and commits it to its replica.
 //!
-//! While SA2CO trains (`sa2co train --cosim`) its assessor is the [`Learning`](crate::learning::Learning)
-//! one: the replica restarts at each episode, each episode's end is reported with the network's
-//! state, and the launcher's checkpoint requests are answered with the assessor's part.
+//! While SA2CO trains (`sa2co train --cosim`) its assessor is a [`Learner`] (the training side's
+//! `sa2co-guard-learn` runs this process with one): the replica restarts at each episode, each
+//! episode's end is reported with the network's state, and the launcher's checkpoint requests
+//! are answered with the assessor's part.
 
-use crate::assess::Assessor;
+use crate::assess::{restore_assessor, Assessor, Learner};
 use crate::fallback::{Answer, Optimiser, SolveInput};
-use crate::rule::Guard;
+use crate::rule::{Decision, Guard, Mode};
 use anyhow::{Context, Result};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use sa2co_core::{AssessorConfig, GuardConfig};
+use sa2co_ipc::args::GuardArgs as Args;
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, open_topic, Error, Ipc, Role, RunId, TopicFactory};
 use sa2co_ipc::wait::{Doorbell, Inbox, Shutdown, MAX_BLOCK};
 use sa2co_ipc::{now_ns, topic, Fallback, LifeKind, Meta, Reason, SolveStatus, Source, Trace, PROTOCOL_VERSION};
 use sa2co_sim::{PeriodName, Scenario};
+use sa2co_store::{Checkpoint, RunFolder};
+use std::cell::Cell;
+use std::path::Path;
 use std::time::Duration;
+
+/// Makes SA2CO's learning assessor for a training run: from the `security` part of its
+/// config.json, the folder it freezes into and the run's seed.
+pub type MakeLearner = fn(&Scenario, &serde_json::Value, &Path, u64) -> Result<Box<dyn Learner>>;
+
+/// The parts of a run's config.json the guard needs (it is written by `sa2co train`).
+#[derive(serde::Deserialize)]
+struct TrainPart {
+    algo: String,
+    seed: u64,
+    security: serde_json::Value,
+}
+
+/// The guard process, from its command line. `learner` trains SA2CO's network when a training
+/// run asks for it: the deployed `sa2co-guard` has none and refuses such a run.
+pub fn main(name: &'static str, learner: Option<MakeLearner>) -> Result<()> {
+    let a: Args = sa2co_ipc::args::from_env(name, "Assesses every proposal of a co-simulated run, with the exact AC power flow or a frozen security network");
+    let period: PeriodName = a.period.parse().map_err(|e| anyhow::anyhow!("--period: {e}"))?;
+    anyhow::ensure!(a.agent_deadline_us < a.solver_deadline_us, "--agent-deadline-us ({}) must be below --solver-deadline-us ({})", a.agent_deadline_us, a.solver_deadline_us);
+    let sc = Scenario::load_with(&a.scenario, &a.stress).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
+    // The process's own configuration, exactly as the flags say; a training run's is its algorithm's.
+    let mut config = a.guard.config(None).map_err(anyhow::Error::msg)?;
+    anyhow::ensure!(
+        a.learn.is_none() || a.guard == sa2co_core::guard::GuardFlags::default(),
+        "--learn: a training run's guard is its algorithm's (config.json); --guard, --exact-band, --guard-mode and --fallback go with a run"
+    );
+    let mut assessor = Assessor::from_config(&config.assessor, &sc).context("--guard")?;
+    let training = match &a.learn {
+        None => None,
+        Some(dir) => {
+            let run = RunFolder::new(dir);
+            let path = run.config();
+            let cfg: TrainPart = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)
+                .with_context(|| format!("parsing {}", path.display()))?;
+            // Training judges as the paper does: the assessor alone (SA2CO's learning network, or exact).
+            config.mode = Mode::Paper;
+            if cfg.algo == "sa2co" {
+                let make = learner.with_context(|| {
+                    format!("{}: SA2CO trains its security network in sa2co-guard-learn, the training side's guard; {name} only runs a frozen one", path.display())
+                })?;
+                assessor = Assessor::Learning(make(&sc, &cfg.security, run.security().dir(), cfg.seed)?);
+            }
+            if let Some(ck) = &a.resume_from {
+                restore_assessor(&mut assessor, &sc, &run, &Checkpoint::new(ck))?;
+            }
+            let hours = sa2co_sim::Env::new(&sc, period)?.hours() as u64;
+            Some(Training { dir: dir.clone(), hours, first_episode: a.first_episode })
+        }
+    };
+    let args = GuardArgs {
+        run: a.run,
+        period,
+        agent_deadline: Duration::from_micros(a.agent_deadline_us),
+        solver_deadline: Duration::from_micros(a.solver_deadline_us),
+        spin: a.spin,
+        resume: a.resume,
+        repeat: a.repeat,
+        config,
+    };
+    serve(args, &sc, assessor, training)?;
+    Ok(())
+}
 
 #[derive(Debug, Clone)]
 pub struct GuardArgs {
@@ -75,7 +142,8 @@ struct RemoteSolver<'a> {
     run: RunId,
     step: u64,
     deadline_ns: u64,
-    trace: Trace,
+    /// The step's trace, which the solver's hops are added to (read again when the command is sent).
+    trace: &'a Cell<Trace>,
     fallback: Fallback,
 }
 
@@ -96,11 +164,11 @@ impl RemoteSolver<'_> {
             n_bus: n_bus as u32,
             n_ess: i.lo.len() as u32,
             _reserved: 0,
-            trace: self.trace,
+            trace: self.trace.get(),
         };
         let parts = [&i.injections.p_mw[..], &i.injections.q_mvar, &i.lo, &i.hi, proposal];
         let sent = service::send(&self.request_pub, header, &parts).map_err(|e| Error(format!("a solver request: {e}")))?;
-        self.trace.solver_sent_ns = sent;
+        self.trace.set(Trace { solver_sent_ns: sent, ..self.trace.get() });
         self.bell.ring()?;
         let (run, answers) = (self.run.0, &self.answer_sub);
         let answer = self.inbox.until(Some(self.deadline_ns), self.stop, || {
@@ -114,9 +182,7 @@ impl RemoteSolver<'_> {
             Ok(None)
         })?;
         if let Some((h, _)) = &answer {
-            self.trace.solver_recv_ns = h.trace.solver_recv_ns;
-            self.trace.solver_reply_ns = h.meta.sent_ns;
-            self.trace.guard_reply_ns = now_ns();
+            self.trace.set(Trace { solver_recv_ns: h.trace.solver_recv_ns, solver_reply_ns: h.meta.sent_ns, guard_reply_ns: now_ns(), ..self.trace.get() });
         }
         Ok(answer)
     }
@@ -241,6 +307,7 @@ pub fn serve(a: GuardArgs, sc: &Scenario, assessor: Assessor, training: Option<T
     let answers = open_topic::<topic::SolveResponse>(&node, a.run)?;
     let inbox = Inbox::new(&service::open_wake(&node, a.run, Role::Guard)?, a.spin)?;
     let sim = Doorbell::new(&service::open_wake(&node, a.run, Role::Sim)?, a.spin)?;
+    let trace = Cell::new(Trace::default());
     let mut solver = RemoteSolver {
         requests: &requests,
         request_pub: service::publisher::<topic::SolveRequest>(&requests, 2 * sc.network.n_bus() + 3 * n_ess)?,
@@ -251,7 +318,7 @@ pub fn serve(a: GuardArgs, sc: &Scenario, assessor: Assessor, training: Option<T
         run: a.run,
         step: 0,
         deadline_ns: 0,
-        trace: Trace::default(),
+        trace: &trace,
         fallback: a.config.fallback,
     };
     let life = service::open_lifecycle(&node, a.run)?;
@@ -314,31 +381,34 @@ pub fn serve(a: GuardArgs, sc: &Scenario, assessor: Assessor, training: Option<T
         };
         let agent_deadline = state_sent + agent_ns;
         let proposal = inbox.until(Some(agent_deadline), &stop, || proposal_for(&proposal_sub, a.run, t, agent_deadline, &mut newest_generation))?;
-        let (generation, mut trace, p) = match proposal {
+        let (generation, step_trace, p) = match proposal {
             Some((h, p, recv)) => (h.generation, Trace { proposal_sent_ns: h.meta.sent_ns, guard_recv_ns: recv, ..h.trace }, Some(p)),
             None => (NO_GENERATION, Trace { state_sent_ns: state_sent, ..Default::default() }, None),
         };
         solver.step = t;
         solver.deadline_ns = state_sent + solver_ns;
-        solver.trace = trace;
-        let d = guard.decide(p.as_deref(), &mut solver);
-        trace = solver.trace;
-        let header = CommandHeader {
-            meta: Meta::new(a.run.0, t),
-            assessed: ASSESSED,
-            generation: if d.source == Source::Agent { generation } else { NO_GENERATION },
-            source: d.source as u8,
-            reason: d.reason as u8,
-            hold_reason: d.hold_reason as u8,
-            exact_check: d.exact_check as u8,
-            flagged: d.flagged as u32,
-            exact_checks: d.exact_checks,
-            _reserved: 0,
-            trace,
+        trace.set(step_trace);
+        // Sent between the decision and the replica's commit: the commit's power flow is not on
+        // the command's path.
+        let send = |d: &Decision| -> Result<()> {
+            let header = CommandHeader {
+                meta: Meta::new(a.run.0, t),
+                assessed: ASSESSED,
+                generation: if d.source == Source::Agent { generation } else { NO_GENERATION },
+                source: d.source as u8,
+                reason: d.reason as u8,
+                hold_reason: d.hold_reason as u8,
+                exact_check: d.exact_check as u8,
+                flagged: d.flagged as u32,
+                exact_checks: d.exact_checks,
+                _reserved: 0,
+                trace: trace.get(),
+            };
+            service::send(&command_pub, header, &[&d.p_ess_mw])?;
+            sim.ring()?;
+            Ok(())
         };
-        service::send(&command_pub, header, &[&d.p_ess_mw])?;
-        sim.ring()?;
-        guard.commit(&d.p_ess_mw).with_context(|| format!("stepping the replica at step {t}"))?;
+        guard.step_then(p.as_deref(), &mut solver, send).with_context(|| format!("step {t}"))?;
         t += 1;
         if let Some(tr) = &training {
             if t % tr.hours == 0 {

@@ -1,6 +1,8 @@
 //! The one guarded step: the switching rule that turns (state, proposal) into the command sent
-//! to the grid. Training, evaluation, the in-process chain and the guard process all call
-//! [`Guard::decide`], so none of them can drift from the others.
+//! to the grid ([`Guard::decide`]), and the step around it ([`Guard::step`]: decide, commit,
+//! the learner's reward). Training, evaluation, the in-process chain, the Python environment and
+//! the guard process all step through [`Guard::step_then`], so none of them can drift from the
+//! others.
 
 use crate::assess::{Assessment, Assessor};
 use crate::fallback::{Answer, Optimiser, SolveInput};
@@ -29,6 +31,21 @@ pub struct Decision {
     pub exact_check: ExactCheck,
     /// Exact AC power flows run for this decision.
     pub exact_checks: u32,
+}
+
+/// What one guarded step did.
+#[derive(Debug, Clone)]
+pub struct Transition {
+    pub decision: Decision,
+    /// The grid's step with the decided command, on the guard's replica.
+    pub outcome: StepResult,
+    /// Eq. 14's reward for the learner. Its violations are the proposal's as the assessor judged
+    /// it ([`Decision::flagged`]): if δ counted only the executed command, which the guard has
+    /// already made safe, the agent would never learn that its proposal was unsafe. Unguarded,
+    /// they are those the executed proposal caused.
+    pub reward: f64,
+    /// Time the decision took (the rule, its exact checks, the optimiser), ns.
+    pub decide_ns: u64,
 }
 
 /// The assessor's record over a run: what the exact power flow said of its verdicts.
@@ -179,6 +196,30 @@ impl<'a> Guard<'a> {
             Some((p, c)) if !hold_check.safe() && c.violation.less_harm_than(&hold_check.violation) => decision(p, Source::LeastViolation, hold_reason, checks),
             _ => decision(hold, Source::Hold, hold_reason, checks),
         }
+    }
+
+    /// The one guarded step: the decision, committed to the replica, and the learner's reward.
+    pub fn step(&mut self, proposal: Option<&[f64]>, opt: &mut dyn Optimiser) -> Result<Transition> {
+        self.step_then(proposal, opt, |_| Ok(()))
+    }
+
+    /// [`step`](Self::step) with `execute` called between the decision and the commit: where
+    /// the command goes to the grid (the guard process sends it, the in-process chain steps its
+    /// simulator), so the replica's power flow is not on the command's path.
+    pub fn step_then<E: From<sa2co_sim::SimError>>(
+        &mut self,
+        proposal: Option<&[f64]>,
+        opt: &mut dyn Optimiser,
+        execute: impl FnOnce(&Decision) -> std::result::Result<(), E>,
+    ) -> std::result::Result<Transition, E> {
+        let t0 = std::time::Instant::now();
+        let decision = self.decide(proposal, opt);
+        let decide_ns = t0.elapsed().as_nanos() as u64;
+        execute(&decision)?;
+        let outcome = self.commit(&decision.p_ess_mw)?;
+        let counted = if self.mode == Mode::Unguarded { outcome.violations } else { decision.flagged };
+        let reward = self.replica.env().reward(outcome.hour, outcome.cost_gbp, counted);
+        Ok(Transition { decision, outcome, reward, decide_ns })
     }
 
     /// Steps the replica with the command the simulator is executing.

@@ -210,10 +210,10 @@ pub struct GuardArgs {
     #[arg(long, default_value = "test")]
     pub period: String,
     /// From each state's send time; no proposal by then → the solver.
-    #[arg(long, default_value_t = 200_000)]
+    #[arg(long, default_value_t = sa2co_core::AGENT_DEADLINE_US)]
     pub agent_deadline_us: u64,
     /// From each state's send time; no solver answer by then → hold.
-    #[arg(long, default_value_t = 1_000_000)]
+    #[arg(long, default_value_t = sa2co_core::SOLVER_DEADLINE_US)]
     pub solver_deadline_us: u64,
     /// The guard's configuration: assessor, mode and fallback objective, as every command spells it.
     #[command(flatten)]
@@ -247,8 +247,8 @@ impl GuardArgs {
             scenario,
             stress: StressArgs::default(),
             period: "test".into(),
-            agent_deadline_us: 200_000,
-            solver_deadline_us: 1_000_000,
+            agent_deadline_us: sa2co_core::AGENT_DEADLINE_US,
+            solver_deadline_us: sa2co_core::SOLVER_DEADLINE_US,
             guard: GuardFlags::default(),
             spin: false,
             learn: None,

@@ -373,8 +373,12 @@ mod tests {
         let fa = open_topic::<Command>(&node, a).unwrap();
         let fb = open_topic::<Command>(&node, b).unwrap();
         let pa = publisher::<Command>(&fa, 2).unwrap();
-        let sb = fb.subscriber_builder().create().unwrap();
-        send(&pa, CommandHeader { meta: Meta::new(a.0, 0), ..Default::default() }, &[&[0.0, 0.0]]).unwrap();
+        let (sa, sb) = (fa.subscriber_builder().create().unwrap(), fb.subscriber_builder().create().unwrap());
+        send(&pa, CommandHeader { meta: Meta::new(a.0, 7), ..Default::default() }, &[&[0.0, 0.0]]).unwrap();
+        // The positive control: run a's own subscriber gets the message, so the silence of b's is
+        // the separation, not a message that never went out.
+        let got = sa.receive().unwrap().expect("run a sees its own command");
+        assert_eq!((got.user_header().meta.run_id, got.user_header().meta.step), (a.0, 7));
         assert!(sb.receive().unwrap().is_none());
     }
 }

@@ -39,10 +39,9 @@ use std::sync::Arc;
 use std::time::Duration;
 use summary::Summary;
 
-/// Lockstep deadlines from each state's send time: generous, since each step waits anyway;
-/// they bound the stall when the agent or the solver is gone.
-const LOCKSTEP_AGENT_DEADLINE_MS: f64 = 200.0;
-const LOCKSTEP_SOLVER_DEADLINE_MS: f64 = 1000.0;
+/// Lockstep deadlines ([`sa2co_core::AGENT_DEADLINE_US`]), ms.
+const LOCKSTEP_AGENT_DEADLINE_MS: f64 = sa2co_core::AGENT_DEADLINE_US as f64 / 1e3;
+const LOCKSTEP_SOLVER_DEADLINE_MS: f64 = sa2co_core::SOLVER_DEADLINE_US as f64 / 1e3;
 /// Real-time deadlines as fractions of the step period.
 const REALTIME_AGENT_FRACTION: f64 = 0.4;
 const REALTIME_SOLVER_FRACTION: f64 = 0.8;

@@ -3,8 +3,8 @@
 use crate::cosim;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
+use sa2co_agent::security::SecurityConfig;
 use sa2co_agent::train::{CsacConfig, EpisodeMetrics, TrainConfig, Trainer};
-use sa2co_guard::security::SecurityConfig;
 use sa2co_sim::Scenario;
 use sa2co_study::eval::Row;
 use sa2co_study::learner::LearnerArgs;
@@ -84,6 +84,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         // The run's own settings; only the number of episodes may grow.
         cfg = TrainConfig { episodes: a.episodes, ..TrainConfig::load(&out)? };
     }
+    let hours = sa2co_sim::Env::new(&sc, sa2co_sim::PeriodName::Train)?.hours() as f64;
     let bar = ProgressBar::new(a.episodes as u64);
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} ep  {msg}  [{elapsed_precise} < {eta_precise}]")?);
     let stop = Arc::new(AtomicBool::new(false));
@@ -95,7 +96,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
             "reward {:.1}  cost {:.1} £/day  override {:.1}%  unsafe exec {}  guard {}  {:.0} steps/s",
             m.reward,
             m.cost_per_day,
-            100.0 * m.overrides as f64 / 480.0,
+            100.0 * m.overrides as f64 / hours,
             m.unsafe_executed,
             match (m.guard_frozen, m.guard_rmse) {
                 (true, Some(r)) => format!("frozen {r:.1e}"),

@@ -1,8 +1,9 @@
 """sa2co: safe real-time dispatch of energy storage, from Python.
 
 - ``gymnasium.make("sa2co/ieee33-v0")`` (also ``sa2co/zh118-v0``, ``sa2co/ieee33-paper-v0``):
-  the Rust learner's MDP in process (:class:`sa2co.env.Sa2coEnv`), with the SA2CO safety layer
-  as an option (``guard="exact" | "network" | None``).
+  the Rust learner's MDP in process (:class:`sa2co.env.Sa2coEnv`), behind the SA2CO guard
+  configured as ``sa2co run`` configures it (default verified, exact; ``guard_mode="unguarded"``
+  for none).
 - ``sa2co run --agent python:FILE.py``: a Python agent in the four-process co-simulation
   (:mod:`sa2co.agent`); FILE defines ``act(observation) -> powers`` or a class with that method.
 """

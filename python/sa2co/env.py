@@ -28,13 +28,18 @@ class Sa2coEnv(gym.Env):
     ----------
     scenario: ``"ieee33"``, ``"zh118"``, ``"ieee33-paper"`` or a scenario file.
     period: ``"train"`` (the Rust learner's) or ``"test"``.
-    guard: ``None`` (proposals executed as they are, as SAC trains), ``"exact"`` (assessed by the
-        exact AC power flow, as ACPF-SAC), or ``"network"`` (the frozen security network shipped in
-        ``models/<scenario>-sa2co/security``, or the folder ``security``).
-    guard_mode: ``"paper"`` (the assessor alone decides, as the Rust learner trains) or
-        ``"verified"`` (the exact power flow also checks every command before it executes, as
-        deployment runs).
+    The guard is configured as ``sa2co run``'s flags configure it, with the same default
+    (verified, exact, cost):
+
+    guard: what assesses proposals: ``"exact"`` (the exact AC power flow), ``"network"`` (the
+        frozen security network shipped in ``models/<scenario>-sa2co/security``, or the folder
+        ``security``) or a security-network folder.
+    guard_mode: ``"verified"`` (the exact power flow checks every command before it executes,
+        whatever assessed it), ``"paper"`` (the assessor alone decides, as the Rust learner trains)
+        or ``"unguarded"`` (proposals executed as they are, as SAC trains).
     fallback: what the optimiser minimises: ``"cost"`` (eq. 26) or ``"project"``.
+    exact_band: with a network, proposals it predicts within this many p.u. of a limit are
+        judged by the exact power flow instead (the hybrid guard).
     action: ``"normalized"`` (in [-1, 1], the Rust learner's map) or ``"power"`` (MW, + =
         charging, as a co-simulation agent proposes; unguarded, a power outside its bounds is an
         error, guarded it is refused as ``out_of_bounds``).
@@ -49,7 +54,7 @@ class Sa2coEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, scenario="ieee33", period="train", guard=None, security=None, guard_mode="paper", fallback="cost", action="normalized", render_mode=None):
+    def __init__(self, scenario="ieee33", period="train", guard="exact", security=None, guard_mode="verified", fallback="cost", exact_band=None, action="normalized", render_mode=None):
         from . import _core
 
         if action not in ("normalized", "power"):
@@ -59,7 +64,9 @@ class Sa2coEnv(gym.Env):
         self.render_mode = None
         self.scenario = scenario_path(scenario)
         self.guard = guard
-        self._grid = _core.Grid(self.scenario, period, guard, security, guard_mode, fallback)
+        if guard is None:
+            raise ValueError("guard=None: an unguarded environment is guard_mode='unguarded' (guard names what assesses: 'exact', 'network' or a folder)")
+        self._grid = _core.Grid(self.scenario, period, guard, guard_mode, fallback, exact_band, security)
         self._normalized = action == "normalized"
         n, m = self._grid.n_ess, self._grid.obs_len
         self.high_risk_buses = np.array(self._grid.risk_buses, dtype=np.int64)
@@ -120,6 +127,13 @@ class Sa2coEnv(gym.Env):
         if done:
             self._started = False
         return obs, reward, done, False, info
+
+    @property
+    def guard_config(self):
+        """The guard configuration this environment runs, as ``sa2co run``'s summary prints it."""
+        import json
+
+        return json.loads(self._grid.guard_config)
 
     def guard_record(self):
         """The guard's counts so far: decisions, exact checks, false negatives caught, false positives."""

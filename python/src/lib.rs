@@ -1,9 +1,10 @@
 //! `sa2co._core`: the native half of the `sa2co` Python package.
 //!
 //! - [`Grid`]: the dispatch MDP of the Rust learner, in process: the guard's replica is the grid
-//!   ([`Guard::commit`]), each step is [`sa2co_agent::train::guarded_step`] (the learner's own
-//!   action map, switching rule and eq. 14 reward), and `guard=None` is the unguarded mode of the
-//!   same rule. The Gymnasium classes (`sa2co/env.py`) wrap it.
+//!   ([`Guard::commit`]), each step is [`Guard::step`] (switching rule and eq. 14 reward; through
+//!   [`sa2co_agent::train::guarded_step`], the learner's own action map, for normalised actions),
+//!   configured by one [`GuardConfig`] with `sa2co run`'s default (verified, exact). The Gymnasium
+//!   classes (`sa2co/env.py`) wrap it.
 //! - [`AgentSession`]: the agent SDK ([`sa2co_ipc::agent::AgentSession`]) for a Python agent of
 //!   a co-simulation (`sa2co run --agent python:FILE.py`, `sa2co/agent.py`): one copy of the wire.
 //! - [`rust_rollout`]: the in-process reference (Rust policy, [`sa2co_guard::chain::run`]) that
@@ -16,8 +17,9 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList};
 use sa2co_agent::policy::{Observation, Spec};
-use sa2co_agent::train::{guarded_step, powers_step, GuardedStep};
-use sa2co_guard::{Assessor, Fallback, Guard, LocalSolver, Mode};
+use sa2co_agent::train::guarded_step;
+use sa2co_core::guard::GuardFlags;
+use sa2co_guard::{Assessor, Fallback, Guard, GuardConfig, LocalSolver, Mode, Transition};
 use sa2co_sim::{Env, PeriodName, Scenario};
 use sa2co_store::{shipped_model, SecurityFolder};
 use std::path::{Path, PathBuf};
@@ -45,27 +47,21 @@ fn write_f64(py: Python<'_>, obj: &Bound<'_, PyAny>, v: &[f64]) -> PyResult<()> 
     b.copy_from_slice(py, v)
 }
 
-/// The guard of a [`Grid`]: what judges proposals, and how far it is trusted.
-fn assessor_for(sc: &Scenario, scenario_path: &Path, guard: Option<&str>, security: Option<&str>) -> PyResult<(Assessor, bool)> {
-    match guard {
-        None => Ok((Assessor::Exact, true)),
-        Some("exact") => Ok((Assessor::Exact, false)),
-        Some("network") => {
-            let net = match security {
-                Some(d) => SecurityFolder::new(d),
-                None => shipped_model(scenario_path).security(),
-            };
-            let dir = net.dir();
-            if !net.exists() {
-                return Err(PyValueError::new_err(format!(
-                    "guard='network': no frozen security network in {} (ship one there, or give security=DIR with security.json)",
-                    dir.display()
-                )));
-            }
-            Ok((Assessor::load(Some(dir), sc).map_err(|e| err(format!("{e:#}")))?, false))
-        }
-        Some(other) => Err(PyValueError::new_err(format!("guard={other:?}: expected 'exact', 'network' or None"))),
-    }
+/// The guard configuration of a [`Grid`], parsed as `sa2co run`'s flags are: `guard` is
+/// `exact`, `network` (the frozen network shipped with the scenario's model, or `security`) or a
+/// folder; `guard_mode` verified | paper | unguarded; `fallback` cost | project.
+fn guard_config(scenario_path: &Path, guard: &str, guard_mode: &str, fallback: &str, exact_band: Option<f64>, security: Option<&str>) -> PyResult<GuardConfig> {
+    let mode = <Mode as clap::ValueEnum>::from_str(guard_mode, false).map_err(|_| err(format!("guard_mode={guard_mode:?}: expected 'verified', 'paper' or 'unguarded'")))?;
+    let fallback: Fallback = fallback.parse().map_err(|e| err(format!("fallback={fallback:?}: {e}")))?;
+    let policy_network = match security {
+        Some(d) => Some(PathBuf::from(d)),
+        None => Some(shipped_model(scenario_path).security()).filter(SecurityFolder::exists).map(|n| n.dir().to_path_buf()),
+    };
+    let flags = GuardFlags { assessor: guard.to_string(), exact_band, guard_mode: mode, fallback };
+    flags.config(policy_network.as_deref()).map_err(|e| {
+        let e = e.replace("--guard network", "guard='network'").replace("--guard", "guard").replace("--exact-band", "exact_band");
+        err(format!("{e} (scenario {})", scenario_path.display()))
+    })
 }
 
 /// One grid: a scenario's period, stepped by the Rust learner's guarded step.
@@ -74,34 +70,32 @@ struct Grid {
     // Declared before `_sc`, so it is dropped first: it borrows the scenario.
     guard: Guard<'static>,
     opt: LocalSolver,
-    unguarded: bool,
+    config: GuardConfig,
     risk: Vec<usize>,
     risk_ids: Vec<usize>,
     p: Vec<f64>,
     obs: Vec<f64>,
-    last: Option<GuardedStep>,
+    last: Option<Transition>,
     _sc: Arc<Scenario>,
 }
 
 #[pymethods]
 impl Grid {
     #[new]
-    #[pyo3(signature = (scenario, period = "train", guard = None, security = None, mode = "paper", fallback = "cost"))]
-    fn new(scenario: &str, period: &str, guard: Option<&str>, security: Option<&str>, mode: &str, fallback: &str) -> PyResult<Self> {
+    #[pyo3(signature = (scenario, period = "train", guard = "exact", guard_mode = "verified", fallback = "cost", exact_band = None, security = None))]
+    fn new(scenario: &str, period: &str, guard: &str, guard_mode: &str, fallback: &str, exact_band: Option<f64>, security: Option<&str>) -> PyResult<Self> {
         let path = PathBuf::from(scenario);
         let sc = Arc::new(Scenario::load(&path).map_err(|e| err(format!("loading scenario {scenario}: {e}")))?);
         // SAFETY: the scenario lives in the Arc held by this struct, dropped after `guard`
         // (field order); nothing hands the 'static reference out of the struct.
         let sc_ref: &'static Scenario = unsafe { &*Arc::as_ptr(&sc) };
         let period: PeriodName = period.parse().map_err(err)?;
-        let (assessor, unguarded) = assessor_for(sc_ref, &path, guard, security)?;
-        let mode = if unguarded { Mode::Unguarded } else { mode.parse::<Mode>().map_err(err)? };
-        let fallback: Fallback = fallback.parse().map_err(err)?;
-        let g = Guard::new(sc_ref, period, assessor, mode).map_err(err)?;
-        let opt = LocalSolver::with_fallback(sc_ref, fallback).map_err(|e| err(format!("setting up the optimiser: {e}")))?;
+        let config = guard_config(&path, guard, guard_mode, fallback, exact_band, security)?;
+        let g = Guard::configured(sc_ref, period, &config).map_err(|e| err(format!("guard={guard:?}: {e:#}")))?;
+        let opt = LocalSolver::with_fallback(sc_ref, config.fallback).map_err(|e| err(format!("setting up the optimiser: {e}")))?;
         let risk = sa2co_guard::risk::high_risk_buses(sc_ref).map_err(err)?;
         let risk_ids = risk.iter().map(|&i| sc_ref.network.buses[i].id).collect();
-        Ok(Grid { guard: g, opt, unguarded, risk, risk_ids, p: Vec::new(), obs: Vec::new(), last: None, _sc: sc })
+        Ok(Grid { guard: g, opt, config, risk, risk_ids, p: Vec::new(), obs: Vec::new(), last: None, _sc: sc })
     }
 
     #[getter]
@@ -145,7 +139,12 @@ impl Grid {
     }
     #[getter]
     fn unguarded(&self) -> bool {
-        self.unguarded
+        self.config.mode == Mode::Unguarded
+    }
+    /// The guard configuration this grid runs, as JSON (the run summary's `guard`).
+    #[getter]
+    fn guard_config(&self) -> String {
+        serde_json::to_string(&self.config).expect("a guard configuration serialises")
     }
 
     /// Back to the first hour of the period; writes the observation (eq. 12) into `obs`.
@@ -185,9 +184,9 @@ impl Grid {
                 return Err(PyValueError::new_err(format!("{} actions given, the scenario has {} ESS", a.len(), env.layout().n_ess)));
             }
             let bounds = env.bounds();
-            guarded_step(&mut self.guard, &mut self.opt, &a, &bounds, self.unguarded, &mut self.p)
+            guarded_step(&mut self.guard, &mut self.opt, &a, &bounds, &mut self.p)
         } else {
-            powers_step(&mut self.guard, &mut self.opt, &a, self.unguarded)
+            self.guard.step(Some(&a), &mut self.opt).map_err(anyhow::Error::from)
         }
         .map_err(|e| err(format!("{e:#}")))?;
         let env = self.guard.replica().env();
@@ -199,7 +198,7 @@ impl Grid {
         x.extend(self.risk.iter().map(|&i| env.voltages()[i]));
         write_f64(py, extra, &x)?;
         let d = &s.decision;
-        let out = (s.reward, s.result.done, s.result.cost_gbp, s.result.violations, d.source.name(), d.reason.name(), d.hold_reason.name(), d.flagged, s.result.hour);
+        let out = (s.reward, s.outcome.done, s.outcome.cost_gbp, s.outcome.violations, d.source.name(), d.reason.name(), d.hold_reason.name(), d.flagged, s.outcome.hour);
         self.last = Some(s);
         Ok(out)
     }

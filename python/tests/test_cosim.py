@@ -131,3 +131,13 @@ def test_a_python_agent_that_dies_or_hangs_is_restarted(cosim, fault):
     if fault == "stop":
         at = x["at_step"]
         assert all(row["reason"] == "agent_late" for row in trace[at - 3 : at])
+
+
+@pytest.mark.parametrize("flags, kwargs", [([], {}), (["--guard-mode", "unguarded"], {"guard_mode": "unguarded"}), (["--fallback", "project", "--guard-mode", "paper"], {"fallback": "project", "guard_mode": "paper"})])
+def test_the_environment_runs_the_guard_sa2co_run_runs(cosim, flags, kwargs):
+    """One guard configuration: given the same settings (none: the default, verified and exact),
+    the Gymnasium environment and the co-simulation's guard process report the same one."""
+    import gymnasium as gym
+
+    summary, _, _ = cosim(["--days", "1", "--agent", "rule", *flags]).finish()
+    assert gym.make("sa2co/ieee33-v0", **kwargs).unwrapped.guard_config == summary["guard"]

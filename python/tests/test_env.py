@@ -25,7 +25,7 @@ def test_the_readme_one_liner():
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_check_env_passes_unguarded(env_id):
-    env = gym.make(env_id)
+    env = gym.make(env_id, guard_mode="unguarded")
     check_env(env.unwrapped, skip_render_check=True)
 
 
@@ -51,7 +51,7 @@ def rule_rollout(env, steps):
 
 
 def test_python_rule_rollout_is_the_rust_rollout_unguarded():
-    env = gym.make("sa2co/ieee33-v0", period="test", action="power")
+    env = gym.make("sa2co/ieee33-v0", period="test", action="power", guard_mode="unguarded")
     hours = env.unwrapped.hours
     py = rule_rollout(env, hours)
     rust = _core.rust_rollout(SCENARIO, "rule", hours, "test", None)
@@ -67,7 +67,7 @@ def test_python_rule_rollout_is_the_rust_rollout_unguarded():
 
 def test_python_rule_rollout_is_the_rust_chain_with_the_exact_guard():
     steps = 24 * 20
-    env = gym.make("sa2co/ieee33-v0", period="test", action="power", guard="exact", guard_mode="verified")
+    env = gym.make("sa2co/ieee33-v0", period="test", action="power")
     py = rule_rollout(env, steps)
     rust = _core.rust_rollout(SCENARIO, "rule", steps, "test", "exact")
     assert py["source"] == rust["source"]
@@ -79,8 +79,8 @@ def test_python_rule_rollout_is_the_rust_chain_with_the_exact_guard():
 def test_the_guard_replaces_unsafe_proposals_and_says_why():
     """Full charge every hour: unguarded some hours break a limit; with the exact guard none does,
     and those hours are the optimiser's (or hold's) with reason voltage_limits."""
-    def full_charge(guard):
-        env = gym.make("sa2co/ieee33-v0", action="normalized", guard=guard)
+    def full_charge(guard_mode):
+        env = gym.make("sa2co/ieee33-v0", action="normalized", guard_mode=guard_mode)
         env.reset(seed=0)
         infos = []
         for _ in range(env.unwrapped.hours):
@@ -90,8 +90,8 @@ def test_the_guard_replaces_unsafe_proposals_and_says_why():
                 break
         return env, infos
 
-    _, bare = full_charge(None)
-    env, guarded = full_charge("exact")
+    _, bare = full_charge("unguarded")
+    env, guarded = full_charge("verified")
     unsafe_hours = [i for i, (_, info) in enumerate(bare) if info["violations"] > 0]
     assert unsafe_hours, "full charge breaks a voltage limit in some training hours"
     assert all(info["violations"] == 0 or info["source"] == "hold" for _, info in guarded)
@@ -113,7 +113,7 @@ def test_the_guard_replaces_unsafe_proposals_and_says_why():
 def test_the_action_map_is_the_rust_learners():
     """-1 is the lower bound exactly, +1 the upper (to an ulp), 0 the midpoint: the map onto the
     bounds of eq. 5-6 at the present SoE, which the observation carries."""
-    env = gym.make("sa2co/ieee33-v0")
+    env = gym.make("sa2co/ieee33-v0", guard_mode="unguarded")
     obs, _ = env.reset(seed=0)
     lay = env.unwrapped.obs_layout
     rng = np.random.default_rng(0)
@@ -140,7 +140,7 @@ def test_bad_actions_are_refused():
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([np.nan, 0, 0, 0], dtype=np.float32))
     assert (info["source"], info["reason"]) != ("agent", "safe") and info["reason"] == "not_finite"
-    bare = gym.make("sa2co/ieee33-v0", action="power")
+    bare = gym.make("sa2co/ieee33-v0", action="power", guard_mode="unguarded")
     bare.reset(seed=0)
     with pytest.raises(ValueError, match="outside its bounds"):
         bare.step(np.array([np.nan, 0, 0, 0]))
@@ -148,6 +148,10 @@ def test_bad_actions_are_refused():
         _short(gym.make("sa2co/ieee33-v0"))
     with pytest.raises(ValueError, match="guard"):
         gym.make("sa2co/ieee33-v0", guard="magic")
+    with pytest.raises(ValueError, match="guard_mode='unguarded'"):
+        gym.make("sa2co/ieee33-v0", guard=None)
+    with pytest.raises(ValueError, match="guard_mode"):
+        gym.make("sa2co/ieee33-v0", guard_mode="trusting")
 
 
 def _short(env):
@@ -181,7 +185,7 @@ def test_vectorised():
 
 
 def test_the_network_guard_runs_the_shipped_security_network():
-    env = gym.make("sa2co/ieee33-v0", guard="network", guard_mode="verified")
+    env = gym.make("sa2co/ieee33-v0", guard="network")
     env.reset(seed=0)
     for _ in range(48):
         env.step(np.ones(4, dtype=np.float32))

@@ -23,7 +23,7 @@ def test_sb3_sac_trains_on_the_env_and_serves_in_the_cosimulation(cosim, tmp_pat
     agent = load_example("sac_agent.py")
     os.environ["SA2CO_SB3_MODEL"] = model
     a = agent.Agent()
-    env = gym.make("sa2co/ieee33-v0", period="test", action="power", guard="exact", guard_mode="verified")
+    env = gym.make("sa2co/ieee33-v0", period="test", action="power")
     obs, _ = env.reset(seed=0)
     lay = env.unwrapped.obs_layout
 

@@ -11,7 +11,7 @@ use sa2co_agent::policy::{MpcPolicy, Observation, Policy, Precision, Trained};
 use sa2co_agent::train::Algo;
 use sa2co_core::guard::GuardFlags;
 use sa2co_core::{Reason, Source};
-use sa2co_guard::{Guard, GuardConfig, LocalSolver, Optimiser};
+use sa2co_guard::{Guard, GuardConfig, LocalSolver, Optimiser, Transition};
 use sa2co_sim::env::{rollout, RunSummary};
 use sa2co_sim::{Env, PeriodName, Scenario};
 use sa2co_solver::mpc::Mpc;
@@ -304,9 +304,9 @@ fn decide_all(mut guard: Guard, policy: &mut dyn Policy, opt: &mut dyn Optimiser
         guard.replica().env().observe(&mut obs);
         let t = Instant::now();
         policy.act(&Observation { step: guard.replica().env().hour() as u64, obs: &obs, layout }, &mut p);
-        let decision = guard.decide(Some(&p), opt);
-        d.decision_ns.push(t.elapsed().as_nanos() as f64);
-        let r = guard.commit(&decision.p_ess_mw)?;
+        let proposed_ns = t.elapsed().as_nanos() as u64;
+        let Transition { decision, outcome: r, decide_ns, .. } = guard.step(Some(&p), opt)?;
+        d.decision_ns.push((proposed_ns + decide_ns) as f64);
         d.unsafe_proposals += usize::from(match decision.reason {
             Reason::None => r.violations > 0,
             reason => reason != Reason::Safe,

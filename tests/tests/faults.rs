@@ -92,7 +92,7 @@ fn a_hung_agent_is_killed_and_restarted() {
 /// command. The replacement takes over from the state in hand.
 fn guard_recovered(f: &Finished, x: &Value) {
     let back = x["recovered_at_step"].as_u64().unwrap() as usize;
-    assert!(f.stderr.contains("sa2co-guard: took over the run at step"), "{}", f.stderr);
+    // The replacement is the summary's (`inject` checks its pid and steps); here, what it did.
     // The step taken over had its proposal sent to the guard that died: it falls back.
     assert_eq!(f.trace[back]["reason"], "agent_late", "{:?}", f.trace[back]);
     assert!(f.trace[back + 1..].iter().all(|r| r["source"] == "agent"), "the agent's proposals are judged again after the takeover");

@@ -3,9 +3,9 @@
 //! in one mode resumes in the other to the same end.
 
 use sa2co_agent::sac::SacConfig;
+use sa2co_agent::security::SecurityConfig;
 use sa2co_agent::train::{Algo, TrainConfig, Trainer};
 use sa2co_e2e::*;
-use sa2co_guard::security::SecurityConfig;
 use sa2co_sim::Scenario;
 use std::ops::ControlFlow;
 use std::path::Path;

@@ -4,8 +4,8 @@
 //! seen in training) stay within the freeze threshold, and it lets no unsafe one of them pass.
 
 use rand::{Rng, SeedableRng};
+use sa2co_agent::security::{SecurityConfig, SecurityTrainer};
 use sa2co_guard::judge::judge;
-use sa2co_guard::security::{SecurityConfig, SecurityTrainer};
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::{Env, PeriodName, Scenario};
 

@@ -11,9 +11,9 @@
 //! below V_min it must exceed (lowest predicted |V| − V_min). Errors far from the limits do not
 //! widen it; when the held-out set has no unsafe sample, the largest held-out error is used.
 
-use crate::security_net::{SecurityMeta, SecurityNet};
+use crate::optim::AdamW;
 use rand::Rng;
-use sa2co_nn::optim::AdamW;
+use sa2co_guard::security_net::{SecurityMeta, SecurityNet};
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::scenario::Limits;
 use sa2co_store::{atomic, SecurityFolder};

@@ -163,7 +163,7 @@ struct Step {
     tau: f32,
 }
 
-crate::simd! {
+sa2co_nn::simd! {
     /// The step over one parameter (and its Polyak twin `t`, unless empty), with the widest SIMD
     /// this CPU has (the same result on each).
     ///
