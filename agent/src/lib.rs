@@ -1,6 +1,5 @@
 //! sa2co-agent: what proposes ESS powers. SAC with prioritised replay ([`sac`], [`replay`]).
 
-mod hand;
 pub mod learning;
 pub mod optim;
 pub mod policy;
@@ -8,6 +7,7 @@ pub mod policy;
 pub mod process;
 pub mod replay;
 pub mod sac;
+mod sac_backward;
 pub mod security;
 pub mod teacher;
 pub mod train;

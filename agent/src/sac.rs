@@ -6,9 +6,9 @@
 //! stored in checkpoints); actions live in [−1, 1]^K and are mapped onto ESS powers by
 //! [`crate::action_to_power`].
 
-use crate::hand::{Hand, Inputs};
 use crate::optim::AdamW;
 use crate::replay::{Batch, PrioritizedReplay};
+use crate::sac_backward::{Hand, Inputs};
 use sa2co_nn::mlp::Mlp;
 use sa2co_store::{atomic, PolicyFolder};
 use serde::{Deserialize, Serialize};
@@ -127,8 +127,8 @@ impl ObsNorm {
     }
 }
 
-const LOG_STD_MIN: f64 = crate::hand::LOG_STD_MIN as f64;
-const LOG_STD_MAX: f64 = crate::hand::LOG_STD_MAX as f64;
+const LOG_STD_MIN: f64 = crate::sac_backward::LOG_STD_MIN as f64;
+const LOG_STD_MAX: f64 = crate::sac_backward::LOG_STD_MAX as f64;
 
 fn mlp(p: nn::Path, input: i64, hidden: i64, output: i64) -> nn::Sequential {
     nn::seq()

@@ -5,7 +5,7 @@
 
 use rand::{Rng, SeedableRng};
 use sa2co_agent::security::{SecurityConfig, SecurityTrainer};
-use sa2co_guard::judge::judge;
+use sa2co_guard::net_vs_exact::judge;
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::{Env, PeriodName, Scenario};
 

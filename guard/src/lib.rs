@@ -9,12 +9,13 @@
 //!   written on the training side: this crate does not link libtorch);
 //! - [`fallback`]: the optimiser and its objective;
 //! - [`rule`]: the switching rule and the assessor's record;
-//! - [`chain`]: the dispatch loop in one process; [`process`]: the guard process of a co-simulation.
+//! - [`in_process`]: the dispatch loop in one process; [`net_vs_exact`]: the frozen network scored
+//!   against the exact power flow (`sa2co guard-eval`); [`process`]: the guard process of a co-simulation.
 
 pub mod assess;
-pub mod chain;
 pub mod fallback;
-pub mod judge;
+pub mod in_process;
+pub mod net_vs_exact;
 #[cfg(feature = "process")]
 pub mod process;
 pub mod replica;

@@ -4,7 +4,7 @@ mod args;
 mod cosim;
 mod eval;
 mod grid;
-mod judge;
+mod guard_eval;
 mod opt;
 mod scenario_new;
 mod teach;
@@ -48,7 +48,7 @@ enum Cmd {
     /// Table III, its ablations and the figures: trains every algorithm per seed, scores each over the test period.
     Reproduce(sa2co_study::reproduce::ReproduceArgs),
     /// Score a frozen security network against the exact AC power flow (RMSE, false negatives/positives).
-    GuardEval(judge::GuardEvalArgs),
+    GuardEval(guard_eval::GuardEvalArgs),
     /// One host's end of a run's tunnel to another host (iceoryx2's link tunnel over Zenoh);
     /// `sa2co run --netns-demo` starts one on each side.
     Tunnel(sa2co_ipc::args::TunnelArgs),
@@ -75,7 +75,7 @@ fn main() -> anyhow::Result<()> {
         Cmd::Soak(a) => cosim::soak(a),
         Cmd::Train(a) => train::train(a),
         Cmd::Teach(a) => teach::teach(a),
-        Cmd::GuardEval(a) => judge::guard_eval(a),
+        Cmd::GuardEval(a) => guard_eval::guard_eval(a),
         Cmd::Eval(a) => eval::eval(a),
         Cmd::Reproduce(a) => sa2co_study::reproduce::reproduce(a),
         Cmd::Scenario(c) => scenario_new::run(c),

@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use sa2co_agent::teacher::{imitate, TeacherConfig};
 use sa2co_sim::{Env, PeriodName, Scenario};
 use sa2co_store::{atomic, RunFolder};
-use sa2co_study::learner::LearnerArgs;
+use sa2co_study::sac_flags::LearnerArgs;
 use serde::Serialize;
 use std::path::PathBuf;
 

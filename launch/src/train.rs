@@ -7,7 +7,7 @@ use sa2co_agent::security::SecurityConfig;
 use sa2co_agent::train::{CsacConfig, EpisodeMetrics, TrainConfig, Trainer};
 use sa2co_sim::Scenario;
 use sa2co_study::eval::Row;
-use sa2co_study::learner::LearnerArgs;
+use sa2co_study::sac_flags::LearnerArgs;
 use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};

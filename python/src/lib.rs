@@ -7,7 +7,7 @@
 //!   classes (`sa2co/env.py`) wrap it.
 //! - [`AgentSession`]: the agent SDK ([`sa2co_ipc::agent::AgentSession`]) for a Python agent of
 //!   a co-simulation (`sa2co run --agent python:FILE.py`, `sa2co/agent.py`): one copy of the wire.
-//! - [`rust_rollout`]: the in-process reference (Rust policy, [`sa2co_guard::chain::run`]) that
+//! - [`rust_rollout`]: the in-process reference (Rust policy, [`sa2co_guard::in_process::run`]) that
 //!   the Python tests compare the environment against.
 //!
 //! Arrays cross as buffers (`numpy` arrays of float64), so a step allocates no Python list.
@@ -212,7 +212,7 @@ impl Grid {
 
 /// The Rust in-process run of a policy by name (`rule`, `idle`, `random:7`, …) over `steps`
 /// hours of `period` from its start: with `guard="exact"` the in-process chain
-/// ([`sa2co_guard::chain::run`], the verified exact guard and the optimiser, as the
+/// ([`sa2co_guard::in_process::run`], the verified exact guard and the optimiser, as the
 /// co-simulation's twin), with `None` the policy's commands executed as they are
 /// ([`Env::step`]). Returns {"cost": [...], "soe": [[...]], "p_ess_mw": [[...]], "source": [...]}.
 #[pyfunction]
@@ -242,7 +242,7 @@ fn rust_rollout<'py>(py: Python<'py>, scenario: &str, policy: &str, steps: usize
         Some("exact") => {
             let mut g = Guard::new(&sc, period, Assessor::Exact, Mode::Verified).map_err(err)?;
             let mut opt = LocalSolver::new(&sc).map_err(err)?;
-            sa2co_guard::chain::run(&mut g, steps, &mut opt, &mut |step, obs, p| pol.act(&Observation { step, obs, layout }, p), &mut |s| {
+            sa2co_guard::in_process::run(&mut g, steps, &mut opt, &mut |step, obs, p| pol.act(&Observation { step, obs, layout }, p), &mut |s| {
                 cost.push(s.result.cost_gbp);
                 soe.push(s.soe.to_vec());
                 power.push(s.decision.p_ess_mw.clone());

@@ -97,7 +97,8 @@ impl Violation {
     }
 }
 
-/// How the GB shapes become bus powers. `peak` is the column's maximum over the whole series file.
+/// How the GB shapes become bus powers. `peak` is the scenario's stated [`Peaks`], or, without
+/// them, the column's maximum over the whole series file.
 ///
 /// bus load(t) = nominal Pd, Qd × load_scale × load_mw(t) / peak(load_mw);
 /// WT(t) = rating × wind_mw(t) / peak(wind_mw); PV(t) = rating × solar_mw(t) / peak(solar_mw);
@@ -110,6 +111,20 @@ pub struct Scaling {
     /// calibrated scenario fits (`scenarios/ieee33-paper.toml`).
     #[serde(default = "unit_scale")]
     pub price_scale: f64,
+    /// The GB outputs that stand for a unit's rating (and the feeder's peak load). Stated, they
+    /// are constants of the scenario: no value of the series after the training period changes
+    /// what a learner sees in training.
+    #[serde(default)]
+    pub peaks: Option<Peaks>,
+}
+
+/// The GB series' values that map to a rating, MW.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Peaks {
+    pub load_mw: f64,
+    pub wind_mw: f64,
+    pub solar_mw: f64,
 }
 
 fn unit_scale() -> f64 {
@@ -341,6 +356,11 @@ impl Scenario {
         let positive = |v: f64, what: &str| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(format!("{what} must be positive, got {v}"))) };
         positive(raw.scaling.load_scale, "scaling.load_scale")?;
         positive(raw.scaling.price_scale, "scaling.price_scale")?;
+        if let Some(p) = raw.scaling.peaks {
+            positive(p.load_mw, "scaling.peaks.load_mw")?;
+            positive(p.wind_mw, "scaling.peaks.wind_mw")?;
+            positive(p.solar_mw, "scaling.peaks.solar_mw")?;
+        }
         positive(raw.reward.cost_scale_gbp, "reward.cost_scale_gbp")?;
         if !(raw.reward.violation_penalty >= 0.0) {
             return Err(err(format!("reward.violation_penalty must be >= 0, got {}", raw.reward.violation_penalty)));
@@ -468,9 +488,10 @@ impl Scenario {
     pub fn profile(&self, which: PeriodName) -> Result<Profile> {
         let period = self.period(which)?;
         let window = self.series.window(period.start(), period.hours() + PRICE_HORIZON - 1)?;
-        let lp = self.series.peak(Column::Load);
-        let wp = self.series.peak(Column::Wind);
-        let sp = self.series.peak(Column::Solar);
+        let (lp, wp, sp) = match self.scaling.peaks {
+            Some(p) => (p.load_mw, p.wind_mw, p.solar_mw),
+            None => (self.series.peak(Column::Load), self.series.peak(Column::Wind), self.series.peak(Column::Solar)),
+        };
         let s = self.scaling.load_scale;
         let Stress { load, renewable } = self.stress;
         Ok(Profile {

@@ -16,8 +16,8 @@ use crate::env::{rollout, Env};
 use crate::error::{Result, SimError};
 use crate::network::Network;
 use crate::powerflow::{self, Injections, Method};
-use crate::scenario::{PeriodName, Scenario};
-use crate::timeseries::GbSeries;
+use crate::scenario::{Peaks, PeriodName, Scenario};
+use crate::timeseries::{Column, GbSeries};
 use std::collections::VecDeque;
 use std::fmt::Write;
 
@@ -67,6 +67,8 @@ pub struct Draft {
     pub nominal_mw: f64,
     pub base_min_vm: (usize, f64),
     pub load_scale: f64,
+    /// The series' largest values, stated in `[scaling]` as the scenario's peaks.
+    pub peaks: Peaks,
     pub grid_price: f64,
     pub cost_scale: f64,
     pub ess: Vec<Placed>,
@@ -97,6 +99,7 @@ impl Draft {
             nominal_mw,
             base_min_vm: (net.buses[imin].id, vmin),
             load_scale: 0.0,
+            peaks: Peaks { load_mw: series.peak(Column::Load), wind_mw: series.peak(Column::Wind), solar_mw: series.peak(Column::Solar) },
             grid_price: 0.0,
             cost_scale: 0.0,
             ess: Vec::new(),
@@ -171,7 +174,10 @@ impl Draft {
              # load_scale: the largest multiple of 0.05 at which the idle feeder stays inside the limits in\n\
              # every training hour ({lo:.4} .. {hi:.4} p.u. there).\n\
              [scaling]\n\
-             load_scale = {scale:.2}\n\n\
+             load_scale = {scale:.2}\n\
+             # The series' largest values stand for a unit's full output and the feeder's peak load, stated\n\
+             # once so that they are constants of the scenario.\n\
+             peaks = {{ load_mw = {lp:?}, wind_mw = {wp:?}, solar_mw = {sp:?} }}\n\n\
              # Eq. 11 on every bus but the slack.\n\
              [limits]\n\
              vmin_pu = {VMIN}\n\
@@ -220,6 +226,9 @@ impl Draft {
             lo = self.idle_train_vm.0,
             hi = self.idle_train_vm.1,
             scale = self.load_scale,
+            lp = self.peaks.load_mw,
+            wp = self.peaks.wind_mw,
+            sp = self.peaks.solar_mw,
             price = self.grid_price,
             cost = self.cost_scale,
             guard_note = self.guard_note,

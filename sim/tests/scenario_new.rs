@@ -43,4 +43,7 @@ fn case69_scenario_is_valid_and_its_load_scale_is_the_largest_safe_one() {
     let text = draft.toml();
     let again = Scenario::parse(&text, "case69.toml", |_, _| Ok((net.clone(), series.clone()))).unwrap();
     assert_eq!(again.ess, sc.ess);
+    // Its peaks are stated: the series' largest values, as a scenario without them would take.
+    let p = again.scaling.peaks.expect("the draft states its peaks");
+    assert_eq!((p.load_mw, p.wind_mw, p.solar_mw), (45429.0, 13667.0, 9605.0), "the file's maxima (data/gb_2019_2020_hourly.csv)");
 }

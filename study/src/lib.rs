@@ -7,5 +7,5 @@
 
 pub mod eval;
 pub mod figures;
-pub mod learner;
 pub mod reproduce;
+pub mod sac_flags;

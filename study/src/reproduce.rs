@@ -9,7 +9,7 @@
 
 use crate::eval::{evaluate, write_trace, EvalArgs, EvalReport, Row, TraceRow, DEFAULT_EXACT_BAND_PU};
 use crate::figures;
-use crate::learner::LearnerArgs;
+use crate::sac_flags::LearnerArgs;
 use anyhow::{bail, Context, Result};
 use sa2co_agent::policy::Precision;
 use sa2co_agent::train::{read_metrics, Algo, EpisodeMetrics, TrainConfig};

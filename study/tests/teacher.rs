@@ -48,3 +48,60 @@ fn the_teachers_labels_are_mpcs_commands() {
     }
     assert!(same >= trace.len() / 2, "the two trajectories agree for {same} of {} hours", trace.len());
 }
+
+/// Nothing from the test period or after it enters teaching: with every value of the series from
+/// the first test hour on changed (prices, loads, wind and solar), a short teaching run (two
+/// training days, two situations, one DAgger round) gives the same actor, bit for bit.
+#[test]
+fn the_test_period_does_not_enter_teaching() {
+    use sa2co_agent::sac::SacConfig;
+    use sa2co_agent::teacher::{imitate, TeacherConfig};
+    let data = sa2co_sim::data_dir();
+    let original = std::fs::read_to_string(data.join("gb_2019_2020_hourly.csv")).unwrap();
+    let test_start = "2020-04-13T00:00:00Z";
+    let mut changed = String::new();
+    let mut rows_changed = 0;
+    for (i, line) in original.lines().enumerate() {
+        let cells: Vec<&str> = line.split(',').collect();
+        if i == 0 || cells[0] < test_start {
+            changed.push_str(line);
+        } else {
+            let scale = [1.3, 0.7, 0.5, 0.9];
+            let out: Vec<String> = cells[1..].iter().zip(scale).map(|(c, k)| c.parse::<f64>().map_or(c.to_string(), |v| format!("{:.2}", v * k + 1.0))).collect();
+            changed.push_str(&format!("{},{}", cells[0], out.join(",")));
+            rows_changed += 1;
+        }
+        changed.push('\n');
+    }
+    assert!(rows_changed > 3360, "the test period and the days after it: {rows_changed} rows");
+    let dir = tempfile::tempdir().unwrap();
+    let series = dir.path().join("changed.csv");
+    std::fs::write(&series, changed).unwrap();
+    let text = std::fs::read_to_string(data.join("../scenarios/ieee33.toml")).unwrap();
+    let short = |csv: &std::path::Path| {
+        let t = text
+            .replace("network = \"../data/networks/case33bw.m\"", &format!("network = {:?}", data.join("networks/case33bw.m").display().to_string()))
+            .replace("series = \"../data/gb_2019_2020_hourly.csv\"", &format!("series = {:?}", csv.display().to_string()))
+            .replace("start = \"2019-09-21\"\nend = \"2019-10-10\"", "start = \"2019-09-21\"\nend = \"2019-09-22\"");
+        assert_ne!(t, text);
+        Scenario::parse(&t, "short.toml", |n, s| Ok((sa2co_sim::Network::from_file(n)?, sa2co_sim::timeseries::GbSeries::from_file(s)?))).unwrap()
+    };
+    let cfg = TeacherConfig { rounds: 1, situations: 2, epochs: 3, threads: 1, ..TeacherConfig::default() };
+    let policy = |sc: &Scenario, out: &std::path::Path| {
+        let layout = Env::new(sc, PeriodName::Train).unwrap().layout();
+        let sac_cfg = SacConfig { hidden: 32, relative_prices: Some(layout.prices().start), ..SacConfig::default() };
+        let (sac, rounds) = imitate(sc, sac_cfg, &cfg, 3, |_| {}).unwrap();
+        assert_eq!(rounds.iter().map(|r| r.labels + r.unlabelled).sum::<usize>(), 2 * 2 * 48, "two rounds of two 48-hour situations");
+        sac.save_policy(out).unwrap();
+        let mut files: Vec<_> = std::fs::read_dir(out).unwrap().map(|e| e.unwrap().path()).collect();
+        files.sort();
+        files.iter().map(|f| (f.file_name().unwrap().to_owned(), std::fs::read(f).unwrap())).collect::<Vec<_>>()
+    };
+    let a = policy(&short(&data.join("gb_2019_2020_hourly.csv")), &dir.path().join("a"));
+    let b = policy(&short(&series), &dir.path().join("b"));
+    assert!(!a.is_empty());
+    assert!(a == b, "the taught actor changed with the test period's data");
+    // The changed series is used: the same run on the test period sees other values.
+    let (orig, chg) = (short(&data.join("gb_2019_2020_hourly.csv")), short(&series));
+    assert_ne!(orig.profile(PeriodName::Test).unwrap().price, chg.profile(PeriodName::Test).unwrap().price);
+}

@@ -12,7 +12,7 @@
 
 use sa2co_agent::policy::{Observation, Spec};
 use sa2co_agent::sac::{Sac, SacConfig};
-use sa2co_guard::chain;
+use sa2co_guard::in_process;
 use sa2co_guard::security_net::SecurityMeta;
 use sa2co_guard::{Assessor, Guard, LocalSolver, Mode};
 use sa2co_sim::{Env, PeriodName, Scenario};
@@ -270,7 +270,7 @@ pub fn in_process_with(steps: usize, security: Option<&Path>, propose: &mut dyn 
     let mut guard = Guard::new(&sc, PeriodName::Test, assessor, Mode::Verified).expect("the guard");
     let mut opt = LocalSolver::new(&sc).expect("the solver");
     let mut out = Vec::new();
-    chain::run(&mut guard, steps, &mut opt, propose, &mut |s| {
+    in_process::run(&mut guard, steps, &mut opt, propose, &mut |s| {
         out.push(Step {
             source: s.decision.source.name(),
             cost_gbp: s.result.cost_gbp,

@@ -4,7 +4,7 @@
 use super::record::{in_process_record, Hops, Latency};
 use anyhow::Result;
 use sa2co_agent::policy::{Observation, Spec};
-use sa2co_guard::chain;
+use sa2co_guard::in_process;
 use sa2co_guard::{Assessor, Guard, LocalSolver, Mode};
 use sa2co_sim::env::RunSummary;
 use sa2co_sim::{Env, PeriodName, Scenario};
@@ -31,6 +31,6 @@ pub fn in_process(sc: &Scenario, period: PeriodName, steps: usize, spec: &Spec, 
     let mut opt = LocalSolver::new(sc)?;
     let mut hops = Hops::default();
     let mut guard = Guard::new(sc, period, assessor, mode)?;
-    chain::run(&mut guard, steps, &mut opt, &mut |step, obs, out| policy.act(&Observation { step, obs, layout }, out), &mut |s| in_process_record(&mut hops, &s.stamps))?;
+    in_process::run(&mut guard, steps, &mut opt, &mut |step, obs, out| policy.act(&Observation { step, obs, layout }, out), &mut |s| in_process_record(&mut hops, &s.stamps))?;
     Ok(hops.latencies())
 }

@@ -2,7 +2,7 @@
 //! agent exits and swaps, and the latency of each hop from the timestamps every message carries.
 
 use hdrhistogram::Histogram;
-use sa2co_guard::chain::Stamps;
+use sa2co_guard::in_process::Stamps;
 use sa2co_ipc::msg::TelemetryHeader;
 use sa2co_ipc::{Source, Trace};
 use sa2co_sim::env::StepResult;

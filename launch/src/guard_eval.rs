@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use sa2co_agent::policy::{Observation, Spec};
-use sa2co_guard::judge::judge;
+use sa2co_guard::net_vs_exact::judge;
 use sa2co_guard::security_net::SecurityNet;
 use sa2co_guard::{Assessor, Guard, LocalSolver, Mode};
 use sa2co_sim::{Env, PeriodName, Scenario};
