@@ -1,5 +1,5 @@
-//! One SAC update (batch 64, two hidden layers of 512, the ieee33 observation size), hand-written
-//! and through autograd, and one policy inference, on one libtorch thread. `scripts/bench-sac.sh` runs the same update in
+//! One SAC update (batch 64, two hidden layers of 512, the ieee33 observation size) and one
+//! policy inference, on one libtorch thread. `scripts/bench-sac.sh` runs the same update in
 //! PyTorch beside it.
 //!
 //! The update is timed twice: wall clock, and the CPU time of the benchmarking thread, which
@@ -20,7 +20,7 @@ const ACT: usize = 4;
 fn setup() -> (Sac, PrioritizedReplay) {
     tch::set_num_threads(1);
     tch::manual_seed(0);
-    let sac = Sac::new(OBS, ACT, SacConfig::default(), tch::Device::Cpu).unwrap();
+    let sac = Sac::new(OBS, ACT, SacConfig::default()).unwrap();
     let mut replay = PrioritizedReplay::new(10_000, OBS, ACT, 0.6);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     for _ in 0..10_000 {
@@ -65,14 +65,8 @@ fn update(c: &mut Criterion) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
     let mut batch = Batch::default();
     let mut cpu = Criterion::default().sample_size(30).with_measurement(ThreadCpu(WallTime)).configure_from_args();
-    // The hand-written update (the CPU's default), then libtorch autograd's (the reference, and
-    // what the CPU ran before), one after the other in the same run.
-    for (suffix, autograd) in [("", false), ("_autograd", true)] {
-        sac.set_autograd(autograd);
-        c.bench_function(&format!("sac_update{suffix}/b64_h512"), |b| b.iter(|| sac.train_step(&mut replay, 0.4, 0.0, &mut rng, &mut batch)));
-        cpu.bench_function(&format!("sac_update{suffix}_cpu_time/b64_h512"), |b| b.iter(|| sac.train_step(&mut replay, 0.4, 0.0, &mut rng, &mut batch)));
-    }
-    sac.set_autograd(false);
+    c.bench_function("sac_update/b64_h512", |b| b.iter(|| sac.train_step(&mut replay, 0.4, 0.0, &mut rng, &mut batch)));
+    cpu.bench_function("sac_update_cpu_time/b64_h512", |b| b.iter(|| sac.train_step(&mut replay, 0.4, 0.0, &mut rng, &mut batch)));
     let obs = vec![0.5; OBS];
     c.bench_function("sac_act/h512", |b| b.iter(|| sac.act(&obs, true)));
     // What deployment runs: the same actor in plain Rust (sa2co_nn::mlp), normalisation included.

@@ -149,7 +149,7 @@ pub struct Trained {
 
 impl Trained {
     pub fn load(dir: &Path, precision: Precision) -> anyhow::Result<Self> {
-        let sac = Sac::load(dir, tch::Device::Cpu)?;
+        let sac = Sac::load(dir)?;
         Ok(Trained { actor: sac.actor_mlp()?.with_precision(precision), norm: sac.norm, x: Vec::new() })
     }
 

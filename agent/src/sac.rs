@@ -13,7 +13,7 @@ use sa2co_nn::mlp::Mlp;
 use sa2co_store::{atomic, PolicyFolder};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use tch::{nn, nn::Module, Device, Kind, Tensor};
+use tch::{nn, Device, Kind, Tensor};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SacConfig {
@@ -127,16 +127,12 @@ impl ObsNorm {
     }
 }
 
-const LOG_STD_MIN: f64 = crate::sac_backward::LOG_STD_MIN as f64;
-const LOG_STD_MAX: f64 = crate::sac_backward::LOG_STD_MAX as f64;
-
-fn mlp(p: nn::Path, input: i64, hidden: i64, output: i64) -> nn::Sequential {
-    nn::seq()
-        .add(nn::linear(&p / "l1", input, hidden, Default::default()))
-        .add_fn(|x| x.relu())
-        .add(nn::linear(&p / "l2", hidden, hidden, Default::default()))
-        .add_fn(|x| x.relu())
-        .add(nn::linear(&p / "l3", hidden, output, Default::default()))
+/// Makes `mlp`'s three linear layers (l1, l2, l3: input → hidden → hidden → output, ReLU
+/// between) as variables of a var store; [`crate::sac_backward`] runs them.
+fn mlp(p: nn::Path, input: i64, hidden: i64, output: i64) {
+    for (name, i, o) in [("l1", input, hidden), ("l2", hidden, hidden), ("l3", hidden, output)] {
+        let _ = nn::linear(&p / name, i, o, Default::default());
+    }
 }
 
 /// What one update reports.
@@ -148,129 +144,77 @@ pub struct UpdateStats {
     pub entropy: f64,
 }
 
+/// The networks live in libtorch var stores (their initialisation, checkpoints and GEMMs); the
+/// losses and their gradients are written out in [`crate::sac_backward`], which this drives.
 pub struct Sac {
     pub cfg: SacConfig,
     pub obs_dim: usize,
     pub act_dim: usize,
-    device: Device,
     actor_vs: nn::VarStore,
-    actor: nn::Sequential,
     critic_vs: nn::VarStore,
-    q1: nn::Sequential,
-    q2: nn::Sequential,
     target_vs: nn::VarStore,
-    q1_t: nn::Sequential,
-    q2_t: nn::Sequential,
     alpha_vs: nn::VarStore,
     log_alpha: Tensor,
     actor_opt: AdamW,
     critic_opt: AdamW,
     alpha_opt: AdamW,
     target_entropy: f64,
-    /// The hand-written update ([`crate::hand`]), on the CPU; `None`: autograd's.
-    hand: Option<Hand>,
+    hand: Hand,
     pub norm: ObsNorm,
     pub updates: u64,
 }
 
 impl Sac {
-    pub fn new(obs_dim: usize, act_dim: usize, cfg: SacConfig, device: Device) -> Result<Self, tch::TchError> {
+    pub fn new(obs_dim: usize, act_dim: usize, cfg: SacConfig) -> Result<Self, tch::TchError> {
         let (o, a, h) = (obs_dim as i64, act_dim as i64, cfg.hidden);
-        let actor_vs = nn::VarStore::new(device);
-        let actor = mlp(actor_vs.root() / "actor", o, h, 2 * a);
-        let critic_vs = nn::VarStore::new(device);
-        let q1 = mlp(critic_vs.root() / "q1", o + a, h, 1);
-        let q2 = mlp(critic_vs.root() / "q2", o + a, h, 1);
-        let mut target_vs = nn::VarStore::new(device);
-        let q1_t = mlp(target_vs.root() / "q1", o + a, h, 1);
-        let q2_t = mlp(target_vs.root() / "q2", o + a, h, 1);
+        let actor_vs = nn::VarStore::new(Device::Cpu);
+        mlp(actor_vs.root() / "actor", o, h, 2 * a);
+        let critic_vs = nn::VarStore::new(Device::Cpu);
+        mlp(critic_vs.root() / "q1", o + a, h, 1);
+        mlp(critic_vs.root() / "q2", o + a, h, 1);
+        let mut target_vs = nn::VarStore::new(Device::Cpu);
+        mlp(target_vs.root() / "q1", o + a, h, 1);
+        mlp(target_vs.root() / "q2", o + a, h, 1);
         target_vs.copy(&critic_vs)?;
         target_vs.freeze();
-        let alpha_vs = nn::VarStore::new(device);
+        let alpha_vs = nn::VarStore::new(Device::Cpu);
         let log_alpha = alpha_vs.root().var("log_alpha", &[1], nn::Init::Const(cfg.alpha_init.ln()));
-        let actor_opt = AdamW::new(&actor_vs, cfg.lr_actor, cfg.weight_decay);
-        let critic_opt = AdamW::new(&critic_vs, cfg.lr_critic, cfg.weight_decay);
-        let alpha_opt = AdamW::new(&alpha_vs, cfg.lr_actor, 0.0);
-        let mut sac = Sac {
+        let hand = Self::hand(&actor_vs, &critic_vs, &target_vs, &alpha_vs, &log_alpha);
+        Ok(Sac {
             cfg,
             obs_dim,
             act_dim,
-            device,
+            actor_opt: AdamW::new(&actor_vs, cfg.lr_actor, cfg.weight_decay),
+            critic_opt: AdamW::new(&critic_vs, cfg.lr_critic, cfg.weight_decay),
+            alpha_opt: AdamW::new(&alpha_vs, cfg.lr_actor, 0.0),
             actor_vs,
-            actor,
             critic_vs,
-            q1,
-            q2,
             target_vs,
-            q1_t,
-            q2_t,
             alpha_vs,
             log_alpha,
-            actor_opt,
-            critic_opt,
-            alpha_opt,
             target_entropy: -(act_dim as f64),
-            hand: None,
+            hand,
             norm: ObsNorm::new(obs_dim, cfg.relative_prices),
             updates: 0,
-        };
-        // SA2CO_SAC_AUTOGRAD=1: the reference update on the CPU too (to compare runs).
-        sac.set_autograd(device != Device::Cpu || std::env::var_os("SA2CO_SAC_AUTOGRAD").is_some_and(|v| v == "1"));
-        Ok(sac)
+        })
     }
 
-    /// Chooses libtorch's autograd for the update (any device; the reference) or, on the CPU,
-    /// the hand-written one ([`crate::hand`]), the default there.
-    pub fn set_autograd(&mut self, on: bool) {
-        let trainable = |vs: &nn::VarStore| vs.trainable_variables();
-        if on || self.device != Device::Cpu {
-            if self.hand.take().is_some() {
-                // What the hand-written backward left: autograd accumulates onto it.
-                for mut p in [&self.critic_vs, &self.actor_vs, &self.alpha_vs].into_iter().flat_map(trainable) {
-                    p.zero_grad();
-                }
+    /// The update's handles on the var stores' tensors and gradients. The backward pass writes
+    /// into the gradients; a backward pass of zero makes them (zeros, contiguous, libtorch's own).
+    fn hand(actor: &nn::VarStore, critic: &nn::VarStore, target: &nn::VarStore, alpha: &nn::VarStore, log_alpha: &Tensor) -> Hand {
+        for p in [critic, actor, alpha].into_iter().flat_map(|vs| vs.trainable_variables()) {
+            if !p.grad().defined() {
+                (p.sum(Kind::Float) * 0.0).backward();
             }
-            return;
         }
-        if self.hand.is_none() {
-            // The hand-written backward writes into the gradients; a backward pass of zero makes
-            // them (zeros, contiguous, libtorch's own) once.
-            for p in [&self.critic_vs, &self.actor_vs, &self.alpha_vs].into_iter().flat_map(trainable) {
-                if !p.grad().defined() {
-                    (p.sum(Kind::Float) * 0.0).backward();
-                }
-            }
-            self.hand = Some(Hand::new(&self.actor_vs.variables(), &self.critic_vs.variables(), &self.target_vs.variables(), &self.log_alpha));
-        }
-    }
-
-    /// Squashed Gaussian draw: (action in [−1, 1], log-probability with the tanh correction).
-    fn sample(&self, obs: &Tensor) -> (Tensor, Tensor) {
-        let out = self.actor.forward(obs);
-        let parts = out.chunk(2, -1);
-        let mean = &parts[0];
-        let log_std = parts[1].clamp(LOG_STD_MIN, LOG_STD_MAX);
-        let std = log_std.exp();
-        let eps = mean.randn_like();
-        let u = mean + &std * &eps;
-        let a = u.tanh();
-        let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
-        let gauss: Tensor = eps.square() * -0.5 - &log_std - half_log_2pi;
-        let squash: Tensor = (a.square() * -1.0 + 1.0 + 1e-6).log();
-        let sum = |t: Tensor| t.sum_dim_intlist(-1, true, Kind::Float);
-        let log_prob = sum(gauss) - sum(squash);
-        (a, log_prob)
+        Hand::new(&actor.variables(), &critic.variables(), &target.variables(), log_alpha)
     }
 
     /// Action for a raw observation: a draw from the policy, or its mean when `deterministic`.
-    pub fn act(&self, obs: &[f64], deterministic: bool) -> Vec<f64> {
+    pub fn act(&mut self, obs: &[f64], deterministic: bool) -> Vec<f64> {
         let mut x = Vec::with_capacity(self.obs_dim);
         self.norm.apply(obs, &mut x);
-        tch::no_grad(|| {
-            let t = Tensor::from_slice(&x).to_device(self.device).unsqueeze(0);
-            let a = if deterministic { self.actor.forward(&t).chunk(2, -1)[0].tanh() } else { self.sample(&t).0 };
-            Vec::<f64>::try_from(a.squeeze_dim(0).to_kind(Kind::Double).to_device(Device::Cpu)).expect("actor output is a flat vector")
-        })
+        self.hand.act(&x, deterministic).into_iter().map(f64::from).collect()
     }
 
     /// The actor as a plain-Rust network (how deployment runs it, see [`sa2co_nn::mlp`]):
@@ -279,7 +223,7 @@ impl Sac {
         let mut named = Vec::new();
         for (name, t) in self.actor_vs.variables() {
             let shape = t.size().iter().map(|&d| d as usize).collect();
-            let values = Vec::<f32>::try_from(t.to_device(Device::Cpu).to_kind(Kind::Float).flatten(0, -1))?;
+            let values = Vec::<f32>::try_from(t.to_kind(Kind::Float).flatten(0, -1))?;
             named.push((name, shape, values));
         }
         Mlp::from_tensors("actor.", 3, &named)
@@ -288,121 +232,39 @@ impl Sac {
     /// One step of behaviour cloning: the actor's mean action, tanh(μ(s)), towards `target` in
     /// [−1, 1] (rows of `act_dim`), mean squared error, for observations already normalised.
     pub fn imitate(&mut self, obs: &[f32], target: &[f32]) {
-        let n = (target.len() / self.act_dim) as i64;
-        let x = Tensor::from_slice(obs).to_device(self.device).view([n, self.obs_dim as i64]);
-        let y = Tensor::from_slice(target).to_device(self.device).view([n, self.act_dim as i64]);
-        for mut p in self.actor_vs.trainable_variables() {
-            p.zero_grad();
-        }
-        let mean = self.actor.forward(&x).chunk(2, -1)[0].tanh();
-        let loss = (mean - y).square().mean(Kind::Float);
-        self.actor_opt.backward_step(&loss);
+        self.hand.imitation(obs, target, true);
+        self.actor_opt.step_keep_grads();
     }
 
     /// The mean squared error of [`imitate`](Self::imitate)'s loss over all of `obs`.
-    pub fn imitation_mse(&self, obs: &[f32], target: &[f32]) -> f64 {
-        let n = (target.len() / self.act_dim) as i64;
-        tch::no_grad(|| {
-            let x = Tensor::from_slice(obs).to_device(self.device).view([n, self.obs_dim as i64]);
-            let y = Tensor::from_slice(target).to_device(self.device).view([n, self.act_dim as i64]);
-            (self.actor.forward(&x).chunk(2, -1)[0].tanh() - y).square().mean(Kind::Float).double_value(&[])
-        })
+    pub fn imitation_mse(&mut self, obs: &[f32], target: &[f32]) -> f64 {
+        // In slices, so that the buffers stay the size of a batch.
+        const ROWS: usize = 1024;
+        let sum: f64 = obs.chunks(ROWS * self.obs_dim).zip(target.chunks(ROWS * self.act_dim)).map(|(x, y)| self.hand.imitation(x, y, false)).sum();
+        sum / target.len() as f64
     }
 
     /// One gradient step on critics, actor and temperature from a prioritised batch (observations
     /// already normalised), on the reward r − λ·c (λ = `penalty`, 0 but for CSAC). Returns the
     /// per-item TD errors for the new priorities.
+    ///
+    /// Critics: ½·(mean(w·(Q1 − y)²) + mean(w·(Q2 − y)²)), y = r + γ·(1 − done)·(min(Q1′, Q2′)(s′,
+    /// a′) − α·log π(a′|s′)), a′ ~ π(s′), then the targets' Polyak step in the same pass. Actor,
+    /// through the critics as they are now: mean(w·(α·log π − min(Q1, Q2)(s, a_π))), a_π ~ π(s).
+    /// Temperature: −mean(log α·(log π + target entropy)) with log π held.
     pub fn update(&mut self, b: &Batch, penalty: f64) -> (UpdateStats, Vec<f32>) {
-        let alpha = self.log_alpha.exp().detach();
-        let (critic_loss, td) = self.critic_grads(b, penalty, &alpha);
-        let hand = self.hand.is_some();
-        if hand {
-            // The targets follow the critics in the same pass (the actor's step does not use them).
-            self.critic_opt.step_keep_grads_polyak(&self.target_vs.variables(), self.cfg.tau);
-        } else {
-            self.critic_opt.step();
-        }
-        let (actor_loss, entropy) = self.actor_grads(b, &alpha);
-        let step = |opt: &mut AdamW| if hand { opt.step_keep_grads() } else { opt.step() };
-        step(&mut self.actor_opt);
-        step(&mut self.alpha_opt);
-        if !hand {
-            tch::no_grad(|| {
-                let src = self.critic_vs.variables();
-                for (name, mut dst) in self.target_vs.variables() {
-                    let _ = dst.lerp_(&src[&name], self.cfg.tau);
-                }
-            });
-        }
+        let alpha = self.log_alpha.exp().double_value(&[0]) as f32;
+        let scale = self.cfg.reward_scale as f32;
+        // (r − λ·c)·scale, rounded in f32 as libtorch's tensor ops round it.
+        let rew: Vec<f32> = b.rew.iter().zip(&b.cost).map(|(&r, &c)| if penalty == 0.0 { r } else { r - penalty as f32 * c }).map(|r| if scale == 1.0 { r } else { r * scale }).collect();
+        let inputs = Inputs { obs: &b.obs, act: &b.act, next: &b.next_obs, rew: &rew, done: &b.done, w: &b.weight };
+        let (critic_loss, td) = self.hand.critic_grads(&inputs, self.cfg.gamma as f32, alpha);
+        self.critic_opt.step_keep_grads_polyak(&self.target_vs.variables(), self.cfg.tau);
+        let (actor_loss, entropy) = self.hand.actor_grads(&inputs, alpha, self.target_entropy as f32);
+        self.actor_opt.step_keep_grads();
+        self.alpha_opt.step_keep_grads();
         self.updates += 1;
-        (UpdateStats { critic_loss, actor_loss, alpha: alpha.double_value(&[0]), entropy }, td)
-    }
-
-    /// The critics' gradients (left in their `grad()`): the loss ½·(mean(w·(Q1 − y)²) +
-    /// mean(w·(Q2 − y)²)), y = r + γ·(1 − done)·(min(Q1′, Q2′)(s′, a′) − α·log π(a′|s′)), a′ ~ π(s′).
-    /// Returns the loss and the TD errors Q1 − y.
-    fn critic_grads(&mut self, b: &Batch, penalty: f64, alpha: &Tensor) -> (f64, Vec<f32>) {
-        let n = b.rew.len();
-        if let Some(h) = &mut self.hand {
-            let scale = self.cfg.reward_scale as f32;
-            // As the tensor ops below round: (r − λ·c)·scale in f32.
-            let rew: Vec<f32> = if penalty == 0.0 { b.rew.clone() } else { b.rew.iter().zip(&b.cost).map(|(&r, &c)| r - penalty as f32 * c).collect() };
-            let rew: Vec<f32> = if scale == 1.0 { rew } else { rew.iter().map(|r| r * scale).collect() };
-            let inputs = Inputs { obs: &b.obs, act: &b.act, next: &b.next_obs, rew: &rew, done: &b.done, w: &b.weight };
-            return h.critic_grads(&inputs, self.cfg.gamma as f32, alpha.double_value(&[0]) as f32);
-        }
-        let n = n as i64;
-        let dev = self.device;
-        let t = |v: &[f32], cols: usize| Tensor::from_slice(v).to_device(dev).view([n, cols as i64]);
-        let obs = t(&b.obs, self.obs_dim);
-        let act = t(&b.act, self.act_dim);
-        let next = t(&b.next_obs, self.obs_dim);
-        let rew = if penalty == 0.0 { t(&b.rew, 1) } else { t(&b.rew, 1) - penalty * t(&b.cost, 1) };
-        let rew = if self.cfg.reward_scale == 1.0 { rew } else { rew * self.cfg.reward_scale };
-        let done = t(&b.done, 1);
-        let w = t(&b.weight, 1);
-        let target = tch::no_grad(|| {
-            let (a2, logp2) = self.sample(&next);
-            let x2 = Tensor::cat(&[&next, &a2], -1);
-            let qt = self.q1_t.forward(&x2).min_other(&self.q2_t.forward(&x2)) - alpha * logp2;
-            &rew + self.cfg.gamma * (1.0 - &done) * qt
-        });
-        let x = Tensor::cat(&[&obs, &act], -1);
-        let q1 = self.q1.forward(&x);
-        let q2 = self.q2.forward(&x);
-        let td = (&q1 - &target).detach();
-        let critic_loss: Tensor = 0.5 * ((&w * (&q1 - &target).square()).mean(Kind::Float) + (&w * (&q2 - &target).square()).mean(Kind::Float));
-        critic_loss.backward();
-        let td: Vec<f32> = Vec::<f32>::try_from(td.view([-1]).to_device(Device::Cpu)).expect("flat TD errors");
-        (critic_loss.double_value(&[]), td)
-    }
-
-    /// The actor's and the temperature's gradients: mean(w·(α·log π − min(Q1, Q2)(s, a_π))),
-    /// a_π ~ π(s), through the critics as they are (their weights get none), and
-    /// −mean(log α·(log π + target entropy)) with log π held. Returns the actor's loss and the
-    /// entropy estimate −mean(log π).
-    fn actor_grads(&mut self, b: &Batch, alpha: &Tensor) -> (f64, f64) {
-        if let Some(h) = &mut self.hand {
-            let inputs = Inputs { obs: &b.obs, act: &b.act, next: &b.next_obs, rew: &b.rew, done: &b.done, w: &b.weight };
-            return h.actor_grads(&inputs, alpha.double_value(&[0]) as f32, self.target_entropy as f32);
-        }
-        let n = b.rew.len() as i64;
-        let dev = self.device;
-        let t = |v: &[f32], cols: usize| Tensor::from_slice(v).to_device(dev).view([n, cols as i64]);
-        let obs = t(&b.obs, self.obs_dim);
-        let w = t(&b.weight, 1);
-        // The actor's loss flows through the critics; their weight gradients would be thrown
-        // away (the next critic step zeroes them), so they are not computed at all.
-        self.critic_vs.freeze();
-        let (a_pi, logp) = self.sample(&obs);
-        let x_pi = Tensor::cat(&[&obs, &a_pi], -1);
-        let q_pi = self.q1.forward(&x_pi).min_other(&self.q2.forward(&x_pi));
-        let actor_loss: Tensor = (&w * (alpha * &logp - q_pi)).mean(Kind::Float);
-        actor_loss.backward();
-        self.critic_vs.unfreeze();
-        let alpha_loss = -(&self.log_alpha * (logp.detach() + self.target_entropy)).mean(Kind::Float);
-        alpha_loss.backward();
-        (actor_loss.double_value(&[]), -logp.mean(Kind::Float).double_value(&[]))
+        (UpdateStats { critic_loss, actor_loss, alpha: f64::from(alpha), entropy }, td)
     }
 
     /// Samples a prioritised batch of raw transitions, normalises it with the present
@@ -453,12 +315,12 @@ impl Sac {
 
     /// Loads a policy written by [`save_policy`](Self::save_policy) or [`save`](Self::save),
     /// and, when the training state is there, the rest of it.
-    pub fn load(dir: &Path, device: Device) -> anyhow::Result<Self> {
+    pub fn load(dir: &Path) -> anyhow::Result<Self> {
         let files = PolicyFolder::new(dir);
         let path = files.meta();
         let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         let meta: Checkpoint = serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        let mut sac = Sac::new(meta.obs_dim, meta.act_dim, meta.cfg, device)?;
+        let mut sac = Sac::new(meta.obs_dim, meta.act_dim, meta.cfg)?;
         let p = files.actor();
         sac.actor_vs.load(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
         sac.norm = meta.norm;
@@ -479,10 +341,8 @@ impl Sac {
             sac.critic_opt.restore("opt_critic", &saved)?;
             sac.alpha_opt.restore("opt_alpha", &saved)?;
         }
-        if sac.hand.take().is_some() {
-            // `VarStore::load` may give a variable new storage (`set_data`): fresh handles.
-            sac.set_autograd(false);
-        }
+        // `VarStore::load` may give a variable new storage (`set_data`): fresh handles.
+        sac.hand = Self::hand(&sac.actor_vs, &sac.critic_vs, &sac.target_vs, &sac.alpha_vs, &sac.log_alpha);
         Ok(sac)
     }
 }
@@ -496,6 +356,123 @@ struct Checkpoint {
     updates: u64,
 }
 
+/// libtorch's autograd on the same losses, written as tensor expressions: the oracle the
+/// hand-written backward is tested against. Nothing outside the tests runs it.
+#[cfg(test)]
+mod autograd {
+    use super::*;
+    use std::collections::HashMap;
+
+    pub(super) fn forward(vars: &HashMap<String, Tensor>, prefix: &str, x: &Tensor) -> Tensor {
+        let layer = |x: &Tensor, k: u8| x.linear(&vars[&format!("{prefix}.l{k}.weight")], Some(&vars[&format!("{prefix}.l{k}.bias")]));
+        layer(&layer(&layer(x, 1).relu(), 2).relu(), 3)
+    }
+
+    pub(super) fn rows(v: &[f32], cols: usize) -> Tensor {
+        Tensor::from_slice(v).view([(v.len() / cols) as i64, cols as i64])
+    }
+
+    /// Squashed Gaussian draw: (action in [−1, 1], log-probability with the tanh correction).
+    fn sample(sac: &Sac, obs: &Tensor) -> (Tensor, Tensor) {
+        let out = forward(&sac.actor_vs.variables(), "actor", obs);
+        let parts = out.chunk(2, -1);
+        let mean = &parts[0];
+        let log_std = parts[1].clamp(f64::from(crate::sac_backward::LOG_STD_MIN), f64::from(crate::sac_backward::LOG_STD_MAX));
+        let std = log_std.exp();
+        let eps = mean.randn_like();
+        let a = (mean + &std * &eps).tanh();
+        let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+        let gauss: Tensor = eps.square() * -0.5 - &log_std - half_log_2pi;
+        let squash: Tensor = (a.square() * -1.0 + 1.0 + 1e-6).log();
+        let sum = |t: Tensor| t.sum_dim_intlist(-1, true, Kind::Float);
+        (a, sum(gauss) - sum(squash))
+    }
+
+    /// d loss / d (every trainable tensor of the stores), by store/name.
+    fn grads(loss: &Tensor, stores: &[(&str, &nn::VarStore)]) -> Vec<(String, Tensor)> {
+        let mut named: Vec<(String, Tensor)> = stores.iter().flat_map(|(prefix, vs)| vs.variables().into_iter().map(move |(k, t)| (format!("{prefix}/{k}"), t))).collect();
+        named.sort_by(|x, y| x.0.cmp(&y.0));
+        let g = Tensor::run_backward(&[loss], &named.iter().map(|(_, t)| t).collect::<Vec<_>>(), false, false);
+        named.into_iter().zip(g).map(|((k, _), g)| (k, g)).collect()
+    }
+
+    /// The critics' loss, its gradients and the TD errors Q1 − y.
+    pub(super) fn critic_grads(sac: &Sac, b: &Batch, penalty: f64, alpha: f64) -> (f64, Vec<f32>, Vec<(String, Tensor)>) {
+        let (obs, act, next) = (rows(&b.obs, sac.obs_dim), rows(&b.act, sac.act_dim), rows(&b.next_obs, sac.obs_dim));
+        let rew = rows(&b.rew, 1) - penalty * rows(&b.cost, 1);
+        let rew = if sac.cfg.reward_scale == 1.0 { rew } else { rew * sac.cfg.reward_scale };
+        let (done, w) = (rows(&b.done, 1), rows(&b.weight, 1));
+        let target = tch::no_grad(|| {
+            let (a2, logp2) = sample(sac, &next);
+            let x2 = Tensor::cat(&[&next, &a2], -1);
+            let t = sac.target_vs.variables();
+            let qt = forward(&t, "q1", &x2).min_other(&forward(&t, "q2", &x2)) - alpha * logp2;
+            &rew + sac.cfg.gamma * (1.0 - &done) * qt
+        });
+        let c = sac.critic_vs.variables();
+        let x = Tensor::cat(&[&obs, &act], -1);
+        let (q1, q2) = (forward(&c, "q1", &x), forward(&c, "q2", &x));
+        let td = Vec::<f32>::try_from((&q1 - &target).detach().view([-1])).unwrap();
+        let loss: Tensor = 0.5 * ((&w * (&q1 - &target).square()).mean(Kind::Float) + (&w * (&q2 - &target).square()).mean(Kind::Float));
+        (loss.double_value(&[]), td, grads(&loss, &[("critic", &sac.critic_vs)]))
+    }
+
+    /// The actor's loss, the entropy estimate −mean(log π), and the actor's and log α's gradients.
+    pub(super) fn actor_grads(sac: &Sac, b: &Batch, alpha: f64) -> (f64, f64, Vec<(String, Tensor)>) {
+        let (obs, w) = (rows(&b.obs, sac.obs_dim), rows(&b.weight, 1));
+        let (a_pi, logp) = sample(sac, &obs);
+        let c = sac.critic_vs.variables();
+        let x = Tensor::cat(&[&obs, &a_pi], -1);
+        let q_pi = forward(&c, "q1", &x).min_other(&forward(&c, "q2", &x));
+        let actor_loss: Tensor = (&w * (alpha * &logp - q_pi)).mean(Kind::Float);
+        let alpha_loss = -(&sac.log_alpha * (logp.detach() + sac.target_entropy)).mean(Kind::Float);
+        let mut g = grads(&actor_loss, &[("actor", &sac.actor_vs)]);
+        g.extend(grads(&alpha_loss, &[("alpha", &sac.alpha_vs)]));
+        (actor_loss.double_value(&[]), -logp.mean(Kind::Float).double_value(&[]), g)
+    }
+
+    /// Per row of `states`, how many of the actions the policy draws there (after
+    /// `manual_seed(seed)`) lie within 2⁻¹⁰ of ±1.
+    pub(super) fn near_saturation(sac: &Sac, states: &[f32], seed: i64) -> Vec<i64> {
+        tch::manual_seed(seed);
+        let (a, _) = tch::no_grad(|| sample(sac, &rows(states, sac.obs_dim)));
+        let near = a.abs().ge(1.0 - 2f64.powi(-10)).sum_dim_intlist(-1, false, Kind::Int64);
+        Vec::<i64>::try_from(near).unwrap()
+    }
+
+    /// Behaviour cloning's loss mean((tanh(μ) − y)²) and the actor's gradients.
+    pub(super) fn imitation_grads(sac: &Sac, obs: &[f32], target: &[f32]) -> (f64, Vec<(String, Tensor)>) {
+        let out = forward(&sac.actor_vs.variables(), "actor", &rows(obs, sac.obs_dim));
+        let loss = (out.chunk(2, -1)[0].tanh() - rows(target, sac.act_dim)).square().mean(Kind::Float);
+        (loss.double_value(&[]), grads(&loss, &[("actor", &sac.actor_vs)]))
+    }
+
+    /// Writes gradients into the tensors' own (in place: the optimisers hold those).
+    fn set(sac: &Sac, g: &[(String, Tensor)]) {
+        let stores = [("critic/", &sac.critic_vs), ("actor/", &sac.actor_vs), ("alpha/", &sac.alpha_vs)];
+        tch::no_grad(|| {
+            for (name, g) in g {
+                let (prefix, vs) = stores.iter().find(|(p, _)| name.starts_with(p)).unwrap();
+                let _ = vs.variables()[&name[prefix.len()..]].grad().copy_(g);
+            }
+        });
+    }
+
+    /// [`Sac::update`] with autograd's gradients, through the same optimisers.
+    pub(super) fn update(sac: &mut Sac, b: &Batch, penalty: f64) -> (UpdateStats, Vec<f32>) {
+        let alpha = f64::from(sac.log_alpha.exp().double_value(&[0]) as f32);
+        let (critic_loss, td, g) = critic_grads(sac, b, penalty, alpha);
+        set(sac, &g);
+        sac.critic_opt.step_keep_grads_polyak(&sac.target_vs.variables(), sac.cfg.tau);
+        let (actor_loss, entropy, g) = actor_grads(sac, b, alpha);
+        set(sac, &g);
+        sac.actor_opt.step_keep_grads();
+        sac.alpha_opt.step_keep_grads();
+        sac.updates += 1;
+        (UpdateStats { critic_loss, actor_loss, alpha, entropy }, td)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -504,16 +481,15 @@ mod tests {
 
     use crate::TORCH_RNG;
 
-    /// Two agents with the same weights: (autograd's update, the hand-written one).
-    fn pair(obs: usize, act: usize, cfg: SacConfig) -> (Sac, Sac) {
-        tch::manual_seed(7);
-        let mut a = Sac::new(obs, act, cfg, Device::Cpu).unwrap();
-        a.set_autograd(true);
-        tch::manual_seed(7);
-        let mut b = Sac::new(obs, act, cfg, Device::Cpu).unwrap();
-        b.set_autograd(false);
-        assert!(a.hand.is_none() && b.hand.is_some());
-        (a, b)
+    /// How far two correct f32 evaluations of the same network's gradient may lie apart,
+    /// relative to the tensor's largest element. They differ only in the order of their sums (libtorch
+    /// picks its GEMM kernel by CPU and shape): a sum of m products in another order moves by at
+    /// most γ_m ≈ m·u of the sum of its terms' magnitudes (Higham, *Accuracy and Stability of
+    /// Numerical Algorithms*, 2nd ed., §3.1), u = 2⁻²⁴, and a gradient passes through at most six
+    /// such sums one after the other (three layers forward, three back), none longer than `m`, the
+    /// largest of the hidden width, the batch and the input width.
+    fn tolerance(m: usize) -> f64 {
+        6.0 * m as f64 * f64::from(f32::EPSILON) / 2.0
     }
 
     fn batch(n: usize, obs: usize, act: usize, seed: u64) -> Batch {
@@ -532,38 +508,37 @@ mod tests {
         }
     }
 
-    /// `value` of every tensor of the named var stores, by store/name.
-    fn named(stores: &[(&str, &nn::VarStore)], value: impl Fn(&Tensor) -> Tensor) -> Vec<(String, Tensor)> {
-        let mut out: Vec<(String, Tensor)> =
-            stores.iter().flat_map(|(prefix, vs)| vs.variables().into_iter().map(move |(k, t)| (format!("{prefix}/{k}"), t))).map(|(k, t)| (k, value(&t))).collect();
+    /// `value` of every tensor of the named var stores, by store/name, for those under `only`.
+    fn named(sac: &Sac, only: &str, value: impl Fn(&Tensor) -> Tensor) -> Vec<(String, Tensor)> {
+        let stores = [("critic", &sac.critic_vs), ("target", &sac.target_vs), ("actor", &sac.actor_vs), ("alpha", &sac.alpha_vs)];
+        let mut out: Vec<(String, Tensor)> = stores.iter().flat_map(|(prefix, vs)| vs.variables().into_iter().map(move |(k, t)| (format!("{prefix}/{k}"), t))).filter(|(k, _)| k.starts_with(only)).map(|(k, t)| (k, value(&t))).collect();
         out.sort_by(|x, y| x.0.cmp(&y.0));
         out
     }
 
-    /// Every trainable tensor's gradient, by name.
-    fn grads(sac: &Sac) -> Vec<(String, Tensor)> {
-        named(&[("critic", &sac.critic_vs), ("actor", &sac.actor_vs), ("alpha", &sac.alpha_vs)], |t| t.grad().copy())
+    /// The hand-written update's gradients of the stores under `only`, by name.
+    fn grads(sac: &Sac, only: &str) -> Vec<(String, Tensor)> {
+        named(sac, only, |t| t.grad().copy())
     }
 
     /// Every tensor of the state an update changes, by name.
     fn params(sac: &Sac) -> Vec<(String, Tensor)> {
-        named(&[("critic", &sac.critic_vs), ("target", &sac.target_vs), ("actor", &sac.actor_vs), ("alpha", &sac.alpha_vs)], |t| t.detach().copy())
+        named(sac, "", |t| t.detach().copy())
     }
 
-    /// max |got − want| / max |want|, over tensors matched by name; `want` must not be all zero.
-    fn max_rel(want: &[(String, Tensor)], got: &[(String, Tensor)], only: &str) -> f64 {
+    /// max |got − want| / max |want| over tensors matched by name, each within `tol`; `want`
+    /// must not be all zero.
+    fn max_rel(want: &[(String, Tensor)], got: &[(String, Tensor)], tol: f64) -> f64 {
+        assert_eq!(want.len(), got.len());
         let mut worst = 0.0f64;
         for ((name, w), (name2, g)) in want.iter().zip(got) {
             assert_eq!(name, name2);
-            if !name.starts_with(only) {
-                continue;
-            }
             let scale = w.abs().max().double_value(&[]);
             assert!(scale > 0.0, "{name}: the reference gradient is zero everywhere, nothing is tested");
             let d = (g - w).abs().max().double_value(&[]) / scale;
             assert!(d.is_finite(), "{name}: {d}");
             worst = worst.max(d);
-            assert!(d <= 1e-4, "{name}: hand-written vs autograd differ by {d:e} of the gradient's scale {scale:e}");
+            assert!(d <= tol, "{name}: hand-written vs autograd differ by {d:e} of the gradient's scale {scale:e} (tolerance {tol:e})");
         }
         worst
     }
@@ -572,102 +547,138 @@ mod tests {
         assert!((x - y).abs() <= tol * (1.0 + y.abs()), "{what}: hand-written {x} vs autograd {y}");
     }
 
-    /// Spreads the actor's log σ outputs over [−9, 5], so that clamp holds some at −5 or 2 (no
-    /// gradient there) and lets the others through.
-    fn spread_log_std(sac: &Sac) {
+    /// Rescales the actor's output layer so that, on the rows of `obs`, the means lie within
+    /// ±1.5 and log σ spreads over [−7, 2.5]: the clamp holds some at −5 or 2 (no gradient there)
+    /// and lets the others through.
+    fn spread_outputs(sac: &Sac, obs: &[f32]) {
         let k = sac.act_dim as i64;
         let vars = sac.actor_vs.variables();
         tch::no_grad(|| {
-            let _ = vars["actor.l3.weight"].narrow(0, k, k).g_mul_scalar_(60.0);
-            let _ = vars["actor.l3.bias"].narrow(0, k, k).fill_(-2.0);
+            let _ = vars["actor.l3.bias"].shallow_clone().zero_();
+            let out = autograd::forward(&vars, "actor", &autograd::rows(obs, sac.obs_dim));
+            for (from, top, bias) in [(0, 1.5, 0.0), (k, 4.75, -2.25)] {
+                let big = out.narrow(1, from, k).abs().max().double_value(&[]);
+                let _ = vars["actor.l3.weight"].narrow(0, from, k).g_mul_scalar_(top / big);
+                let _ = vars["actor.l3.bias"].narrow(0, from, k).fill_(bias);
+            }
         });
     }
 
-    /// The hand-written gradients of every parameter (critics, actor, log α) against autograd's
-    /// on the same batch, weights and ε: at the deployed sizes, and at small odd ones with a
-    /// penalty, a reward scale, log σ clamped in places, and the two critics equal (every
-    /// min(Q1, Q2) a tie: that checks a tie's gradient is passed on once, not how it is split,
-    /// which with equal critics gives the same actor gradient either way).
+    /// The hand-written gradients of every parameter (critics, actor, log α) and of behaviour
+    /// cloning against autograd's on the same batch, weights and ε: at the deployed sizes, and
+    /// at small odd ones with a penalty, a reward scale, log σ clamped in places, and the two
+    /// critics equal (every min(Q1, Q2) a tie: that checks a tie's gradient is passed on once,
+    /// not how it is split, which with equal critics gives the same actor gradient either way).
     #[test]
     fn hand_written_gradients_match_autograd() {
         let _g = TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
         let cases = [(80, 4, SacConfig::default(), 64, 0.0, false), (7, 3, SacConfig { hidden: 24, reward_scale: 5.0, alpha_init: 0.3, ..SacConfig::default() }, 9, 0.3, true)];
         for (obs, act, cfg, n, penalty, ties) in cases {
-            let (mut a, mut b) = pair(obs, act, cfg);
-            for s in [&a, &b] {
-                spread_log_std(s);
-                if ties {
-                    let v = s.critic_vs.variables();
-                    tch::no_grad(|| {
-                        for (k, mut t) in v.iter().filter(|(k, _)| k.starts_with("q2.")).map(|(k, t)| (k.clone(), t.shallow_clone())) {
-                            t.copy_(&v[&k.replacen("q2.", "q1.", 1)]);
-                        }
-                    });
+            let tol = tolerance((cfg.hidden as usize).max(n).max(obs + act));
+            tch::manual_seed(7);
+            let mut sac = Sac::new(obs, act, cfg).unwrap();
+            if ties {
+                let v = sac.critic_vs.variables();
+                tch::no_grad(|| {
+                    for (k, mut t) in v.iter().filter(|(k, _)| k.starts_with("q2.")).map(|(k, t)| (k.clone(), t.shallow_clone())) {
+                        t.copy_(&v[&k.replacen("q2.", "q1.", 1)]);
+                    }
+                });
+            }
+            let mut bt = batch(n, obs, act, 3);
+            spread_outputs(&sac, &bt.obs);
+            // Where a drawn action is within 2⁻¹⁰ of ±1, one ulp of tanh (libm's here, libtorch's
+            // there) moves 1 − a² by up to its own size, and log(1 − a² + 10⁻⁶) by up to
+            // ln(1 + 2⁻²³/10⁻⁶) = 0.113: an ill-conditioned row, not a summation order. Such rows
+            // (of a′ at s′, drawn with seed 11, and of a_π at s, seed 12) get weight 0, so the losses
+            // and gradients compared are the well-conditioned rows'; log α's gradient, an unweighted
+            // mean of log π over all rows, is allowed 0.113 per such action, over n.
+            let (near_next, near_now) = (autograd::near_saturation(&sac, &bt.next_obs, 11), autograd::near_saturation(&sac, &bt.obs, 12));
+            for (w, (&x, &y)) in bt.weight.iter_mut().zip(near_next.iter().zip(&near_now)) {
+                if x + y > 0 {
+                    *w = 0.0;
                 }
             }
-            let bt = batch(n, obs, act, 3);
-            let ls = tch::no_grad(|| a.actor.forward(&Tensor::from_slice(&bt.obs).view([n as i64, obs as i64])).narrow(1, act as i64, act as i64));
-            let held = ls.lt(LOG_STD_MIN).logical_or(&ls.gt(LOG_STD_MAX)).sum(Kind::Int64).int64_value(&[]);
+            let kept = bt.weight.iter().filter(|&&w| w > 0.0).count();
+            assert!(kept >= n / 3, "{kept} of {n} rows are well-conditioned: too few to test");
+            let ls = tch::no_grad(|| autograd::forward(&sac.actor_vs.variables(), "actor", &autograd::rows(&bt.obs, obs)).narrow(1, act as i64, act as i64));
+            let held = ls.lt(f64::from(crate::sac_backward::LOG_STD_MIN)).logical_or(&ls.gt(f64::from(crate::sac_backward::LOG_STD_MAX))).sum(Kind::Int64).int64_value(&[]);
             assert!(held > 0 && held < (n * act) as i64, "{held} of {} log σ clamped", n * act);
 
-            let (alpha_a, alpha_b) = (a.log_alpha.exp().detach(), b.log_alpha.exp().detach());
+            let alpha = sac.log_alpha.exp().double_value(&[0]) as f32;
+            let rew: Vec<f32> = bt.rew.iter().zip(&bt.cost).map(|(&r, &c)| (r - penalty as f32 * c) * cfg.reward_scale as f32).collect();
+            let inputs = Inputs { obs: &bt.obs, act: &bt.act, next: &bt.next_obs, rew: &rew, done: &bt.done, w: &bt.weight };
             tch::manual_seed(11);
-            let (loss_a, td_a) = a.critic_grads(&bt, penalty, &alpha_a);
+            let (loss_a, td_a, ga) = autograd::critic_grads(&sac, &bt, penalty, f64::from(alpha));
             tch::manual_seed(11);
-            let (loss_b, td_b) = b.critic_grads(&bt, penalty, &alpha_b);
-            let worst = max_rel(&grads(&a), &grads(&b), "critic/");
-            eprintln!("obs {obs} act {act} batch {n}: critics' gradients within {worst:e} of their scale");
-            close(loss_b, loss_a, 1e-5, "critic loss");
+            let (loss_b, td_b) = sac.hand.critic_grads(&inputs, cfg.gamma as f32, alpha);
+            let worst = max_rel(&ga, &grads(&sac, "critic/"), tol);
+            eprintln!("obs {obs} act {act} batch {n}: critics' gradients within {worst:e} of their scale (tolerance {tol:e})");
+            close(loss_b, loss_a, tol, "critic loss");
             // Per item, against the batch's largest TD error, as the gradients are against their
-            // tensor's largest: with log σ clamped some a′ saturate, where log(1 − a′² + ε) turns a
-            // one-ulp difference in a matrix product (summed in another order, as on another CPU)
-            // into 1e-5 of an item's value; a wrong term moves the items by their own size.
+            // tensor's largest.
             let td = |v: &[f32]| vec![("td".to_string(), Tensor::from_slice(v))];
-            let worst = max_rel(&td(&td_a), &td(&td_b), "td");
+            let worst = max_rel(&td(&td_a), &td(&td_b), tol);
             eprintln!("obs {obs} act {act} batch {n}: TD errors within {worst:e} of their largest");
 
-            a.critic_opt.step();
-            b.critic_opt.step_keep_grads();
-            b.critic_vs.copy(&a.critic_vs).unwrap();
             tch::manual_seed(12);
-            let (actor_a, ent_a) = a.actor_grads(&bt, &alpha_a);
+            let (actor_a, ent_a, ga) = autograd::actor_grads(&sac, &bt, f64::from(alpha));
             tch::manual_seed(12);
-            let (actor_b, ent_b) = b.actor_grads(&bt, &alpha_b);
-            let (ga, gb) = (grads(&a), grads(&b));
-            let worst = max_rel(&ga, &gb, "actor/").max(max_rel(&ga, &gb, "alpha/"));
-            eprintln!("obs {obs} act {act} batch {n}: actor's and log α's gradients within {worst:e} of their scale");
-            close(actor_b, actor_a, 1e-5, "actor loss");
-            close(ent_b, ent_a, 1e-5, "entropy");
+            let (actor_b, ent_b) = sac.hand.actor_grads(&inputs, alpha, sac.target_entropy as f32);
+            let (ga_actor, ga_alpha): (Vec<_>, Vec<_>) = ga.into_iter().partition(|(k, _)| k.starts_with("actor/"));
+            let worst = max_rel(&ga_actor, &grads(&sac, "actor/"), tol);
+            let g_alpha = ga_alpha[0].1.abs().max().double_value(&[]);
+            let tol_alpha = tol + 0.113 * near_now.iter().sum::<i64>() as f64 / n as f64 / g_alpha;
+            let worst_alpha = max_rel(&ga_alpha, &grads(&sac, "alpha/"), tol_alpha);
+            eprintln!("obs {obs} act {act} batch {n}: actor's gradients within {worst:e} of their scale, log α's within {worst_alpha:e} (tolerance {tol_alpha:e}); {kept} of {n} rows kept");
+            close(actor_b, actor_a, tol, "actor loss");
+            close(ent_b, ent_a, tol + 0.113 * near_now.iter().sum::<i64>() as f64 / n as f64 / (1.0 + ent_a.abs()), "entropy");
+
+            let target: Vec<f32> = bt.act.iter().map(|a| 0.9 * a).collect();
+            let (mse_a, ga) = autograd::imitation_grads(&sac, &bt.obs, &target);
+            let sum_b = sac.hand.imitation(&bt.obs, &target, true);
+            let worst = max_rel(&ga, &grads(&sac, "actor/"), tol);
+            eprintln!("obs {obs} act {act} batch {n}: behaviour cloning's gradients within {worst:e} of their scale");
+            close(sum_b / (n * act) as f64, mse_a, tol, "imitation loss");
+            close(sac.imitation_mse(&bt.obs, &target), mse_a, tol, "imitation mse");
         }
     }
 
     /// Several whole updates from the same state and seed (ε drawn in the same order, so the
-    /// same noise): every tensor the update changes, the statistics and the TD errors stay
-    /// within float tolerance of autograd's.
+    /// same noise), through the same optimisers: every tensor the update changes, the
+    /// statistics and the TD errors stay close to autograd's.
     #[test]
     fn hand_written_updates_track_autograd() {
         let _g = TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
         let (obs, act, n) = (80, 4, 64);
-        let (mut a, mut b) = pair(obs, act, SacConfig { reward_scale: 10.0, alpha_init: 0.1, ..SacConfig::default() });
+        let cfg = SacConfig { reward_scale: 10.0, alpha_init: 0.1, ..SacConfig::default() };
+        let tol = tolerance((cfg.hidden as usize).max(n).max(obs + act));
+        tch::manual_seed(7);
+        let mut a = Sac::new(obs, act, cfg).unwrap();
+        tch::manual_seed(7);
+        let mut b = Sac::new(obs, act, cfg).unwrap();
         let start = params(&a);
         let batches: Vec<Batch> = (0..6).map(|k| batch(n, obs, act, 100 + k)).collect();
         tch::manual_seed(21);
-        let ra: Vec<_> = batches.iter().map(|bt| a.update(bt, 0.2)).collect();
+        let ra: Vec<_> = batches.iter().map(|bt| autograd::update(&mut a, bt, 0.2)).collect();
         tch::manual_seed(21);
         let rb: Vec<_> = batches.iter().map(|bt| b.update(bt, 0.2)).collect();
+        // Each update starts from parameters that the earlier ones moved a rounding apart:
+        // the tolerance grows with the number of updates.
         for (k, ((sa, ta), (sb, tb))) in ra.iter().zip(&rb).enumerate() {
-            let what = format!("update {k}");
-            close(sb.critic_loss, sa.critic_loss, 1e-4, &format!("{what}: critic loss"));
-            close(sb.actor_loss, sa.actor_loss, 1e-4, &format!("{what}: actor loss"));
-            close(sb.alpha, sa.alpha, 1e-6, &format!("{what}: α"));
-            close(sb.entropy, sa.entropy, 1e-4, &format!("{what}: entropy"));
+            let (what, tol) = (format!("update {k}"), tol * (k + 1) as f64);
+            close(sb.critic_loss, sa.critic_loss, tol, &format!("{what}: critic loss"));
+            close(sb.actor_loss, sa.actor_loss, tol, &format!("{what}: actor loss"));
+            close(sb.alpha, sa.alpha, tol, &format!("{what}: α"));
+            close(sb.entropy, sa.entropy, tol, &format!("{what}: entropy"));
+            let scale = ta.iter().fold(0.0f32, |m, t| m.max(t.abs()));
             for (x, y) in tb.iter().zip(ta) {
-                close(f64::from(*x), f64::from(*y), 1e-4, &format!("{what}: TD error"));
+                assert!((x - y).abs() <= tol as f32 * scale, "{what}: TD error hand-written {x} vs autograd {y}");
             }
         }
-        // What each tensor moved, compared in norm: Adam's step is about ±lr wherever a
-        // gradient is not tiny, so an element whose gradient is ~0 may step differently on a
-        // rounding; that is rare and small beside the whole tensor's move.
+        // What each tensor moved, compared in norm. Adam divides a gradient by its own running
+        // size, so an element whose gradient is within rounding of zero may step by ±lr either
+        // way; such elements are few, and in norm they stay far below the whole tensor's move.
         let mut worst = 0.0f64;
         for (((name, p0), (_, pa)), (_, pb)) in start.iter().zip(params(&a)).zip(params(&b)) {
             let (da, db) = (&pa - p0, &pb - p0);

@@ -4,9 +4,9 @@
 //! sums, the squashed Gaussian and its derivatives, the losses) as loops over f32 slices.
 //!
 //! An autograd update spent more than half its time outside the GEMMs, on ~300 dispatched ops,
-//! the graph's bookkeeping and their temporaries. [`crate::sac::Sac`] takes this path on the
-//! CPU; the autograd one (other devices) is the reference it is tested against. Every gradient
-//! is overwritten here, never accumulated, so the optimiser need not zero them.
+//! the graph's bookkeeping and their temporaries. This is [`crate::sac::Sac`]'s only path: its
+//! tests check it against libtorch's autograd on the same losses. Every gradient is overwritten
+//! here, never accumulated, so the optimiser need not zero them.
 
 use sa2co_nn::simd;
 use std::collections::HashMap;
@@ -310,7 +310,8 @@ pub(crate) struct Hand {
     log_alpha_grad: Tensor,
     obs_dim: usize,
     act_dim: usize,
-    bufs: Option<Box<Bufs>>,
+    /// The buffers of the two batch sizes used last (an update's and a single action's).
+    bufs: Vec<Box<Bufs>>,
 }
 
 impl Hand {
@@ -325,13 +326,13 @@ impl Hand {
         let obs_dim = actor.0[0].n_in;
         assert_eq!(q[0].0[0].n_in, obs_dim + act_dim);
         assert_eq!(q[0].0[0].n_out, actor.0[0].n_out, "actor and critics share the hidden width (and the scratch)");
-        Hand { actor, q, qt, log_alpha_grad, obs_dim, act_dim, bufs: None }
+        Hand { actor, q, qt, log_alpha_grad, obs_dim, act_dim, bufs: Vec::new() }
     }
 
     fn bufs(&mut self, n: usize) -> Box<Bufs> {
-        match self.bufs.take() {
-            Some(b) if b.n == n => b,
-            _ => {
+        match self.bufs.iter().position(|b| b.n == n) {
+            Some(i) => self.bufs.remove(i),
+            None => {
                 let (o, k, h) = (self.obs_dim, self.act_dim, self.actor.0[0].n_out);
                 Box::new(Bufs {
                     n,
@@ -353,6 +354,58 @@ impl Hand {
         }
     }
 
+    /// Hands buffers back, keeping the two most recent sizes.
+    fn put(&mut self, z: Box<Bufs>) {
+        self.bufs.insert(0, z);
+        self.bufs.truncate(2);
+    }
+
+    /// Actions for rows of normalised observations: tanh(mean) when `deterministic`, else a
+    /// squashed Gaussian draw (the policy that explores in training).
+    pub(crate) fn act(&mut self, obs: &[f32], deterministic: bool) -> Vec<f32> {
+        let (o, k) = (self.obs_dim, self.act_dim);
+        let mut z = self.bufs(obs.len() / o);
+        let _guard = tch::no_grad_guard();
+        z.s.m().copy_from_slice(obs);
+        self.actor.forward(&z.s.t, &mut z.pi);
+        let a = if deterministic {
+            z.pi.out.s().chunks_exact(2 * k).flat_map(|row| row[..k].iter().map(|m| m.tanh())).collect()
+        } else {
+            z.draw.draw(z.pi.out.s());
+            z.draw.a.clone()
+        };
+        self.put(z);
+        a
+    }
+
+    /// Behaviour cloning: Σ (tanh(mean(s)) − y)² over the rows of `obs` and `target` (n × k),
+    /// and, with `grads`, the gradient of its mean, mean((tanh(μ) − y)²), into the actor's.
+    pub(crate) fn imitation(&mut self, obs: &[f32], target: &[f32], grads: bool) -> f64 {
+        let (o, k) = (self.obs_dim, self.act_dim);
+        let n = obs.len() / o;
+        let mut z = self.bufs(n);
+        let Bufs { s, pi, dout, dz1, dz2, .. } = &mut *z;
+        let _guard = tch::no_grad_guard();
+        s.m().copy_from_slice(obs);
+        self.actor.forward(&s.t, pi);
+        let scale = 2.0 / (n * k) as f32;
+        let mut sum = 0.0f64;
+        for ((row, d), y) in pi.out.s().chunks_exact(2 * k).zip(dout.m().chunks_exact_mut(2 * k)).zip(target.chunks_exact(k)) {
+            for j in 0..k {
+                let t = row[j].tanh();
+                let e = t - y[j];
+                sum += f64::from(e * e);
+                d[j] = scale * e * (1.0 - t * t);
+                d[k + j] = 0.0;
+            }
+        }
+        if grads {
+            self.actor.actor_back(dout, pi, &s.t, dz2, dz1);
+        }
+        self.put(z);
+        sum
+    }
+
     /// The critics' step's gradients: the target from the target critics at (s′, a′ ~ π(s′)),
     /// the loss ½·(mean(w·(Q1 − y)²) + mean(w·(Q2 − y)²)). Returns the loss and Q1 − y.
     pub(crate) fn critic_grads(&mut self, b: &Inputs, gamma: f32, alpha: f32) -> (f64, Vec<f32>) {
@@ -362,12 +415,7 @@ impl Hand {
         let Bufs { s, x, pi, q, draw, y, dq, dz1, dz2, .. } = &mut *z;
         let _guard = tch::no_grad_guard();
 
-        s.m().copy_from_slice(b.next);
-        self.actor.forward(&s.t, pi);
-        draw.draw(pi.out.s());
-        fill_x(x.m(), b.next, &draw.a, o, k);
-        self.qt[0].forward(&x.t, &mut q[0]);
-        self.qt[1].forward(&x.t, &mut q[1]);
+        critics_at_policy(&self.actor, &self.qt, b.next, s, x, pi, q, draw);
         for i in 0..n {
             let qt = q[0].out.s()[i].min(q[1].out.s()[i]) - alpha * draw.logp[i];
             y[i] = b.rew[i] + gamma * (1.0 - b.done[i]) * qt;
@@ -389,7 +437,7 @@ impl Hand {
             let _ = dz1.tr.mm_out(&net.0[0].gw, &x.t);
         }
         let td: Vec<f32> = q[0].out.s().iter().zip(y.iter()).map(|(q, y)| q - y).collect();
-        self.bufs = Some(z);
+        self.put(z);
         (0.5 * loss / n as f64, td)
     }
 
@@ -403,12 +451,7 @@ impl Hand {
         let Bufs { s, x, pi, q, draw, dq, gl, ga, dz1, dz2, dout, dxa, .. } = &mut *z;
         let _guard = tch::no_grad_guard();
 
-        s.m().copy_from_slice(b.obs);
-        self.actor.forward(&s.t, pi);
-        draw.draw(pi.out.s());
-        fill_x(x.m(), b.obs, &draw.a, o, k);
-        self.q[0].forward(&x.t, &mut q[0]);
-        self.q[1].forward(&x.t, &mut q[1]);
+        critics_at_policy(&self.actor, &self.q, b.obs, s, x, pi, q, draw);
         let inv_n = 1.0 / n as f32;
         let mut loss = 0.0f64;
         for i in 0..n {
@@ -442,9 +485,21 @@ impl Hand {
         let g_alpha: f32 = -draw.logp.iter().map(|&l| l + target_entropy).sum::<f32>() * inv_n;
         // SAFETY: checked a one-element f32 CPU tensor in `new`; nothing else touches it now.
         unsafe { slice_mut(&self.log_alpha_grad, 1)[0] = g_alpha };
-        self.bufs = Some(z);
+        self.put(z);
         (loss / n as f64, -sum_logp / n as f64)
     }
+}
+
+/// a ~ π(`states`) (the draw in `draw`), then both critics `qs` at [states, a] (outputs in `q`).
+#[allow(clippy::too_many_arguments)]
+fn critics_at_policy(actor: &Net, qs: &[Net; 2], states: &[f32], s: &mut Mat, x: &mut Mat, pi: &mut Acts, q: &mut [Acts; 2], draw: &mut Draw) {
+    s.m().copy_from_slice(states);
+    actor.forward(&s.t, pi);
+    draw.draw(pi.out.s());
+    let (o, k) = (states.len() / draw.logp.len(), draw.std.len() / draw.logp.len());
+    fill_x(x.m(), states, &draw.a, o, k);
+    qs[0].forward(&x.t, &mut q[0]);
+    qs[1].forward(&x.t, &mut q[1]);
 }
 
 /// Rows [s, a] of the critics' input.

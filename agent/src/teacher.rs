@@ -147,7 +147,7 @@ pub struct RoundReport {
 pub fn imitate(sc: &Scenario, sac_cfg: SacConfig, cfg: &TeacherConfig, seed: u64, mut on_round: impl FnMut(&RoundReport)) -> Result<(Sac, Vec<RoundReport>)> {
     tch::manual_seed(seed as i64);
     let env = Env::new(sc, PeriodName::Train)?;
-    let mut sac = Sac::new(env.layout().len(), sc.ess.len(), SacConfig { lr_actor: cfg.lr, ..sac_cfg }, tch::Device::Cpu)?;
+    let mut sac = Sac::new(env.layout().len(), sc.ess.len(), SacConfig { lr_actor: cfg.lr, ..sac_cfg })?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut obs, mut act) = (Vec::<Vec<f64>>::new(), Vec::<Vec<f64>>::new());
     let mut reports = Vec::new();

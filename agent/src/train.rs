@@ -35,54 +35,16 @@ use crate::{action_to_power, power_to_action};
 use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sa2co_core::{Reason, Source};
+pub use sa2co_core::Algo;
+use sa2co_core::{AssessorConfig, Fallback, GuardConfig, Reason, Source};
 use sa2co_guard::assess::{restore_assessor, save_assessor};
-use sa2co_guard::{Assessor, Guard, LocalSolver, Mode, Transition};
+use sa2co_guard::{Assessor, Guard, LocalSolver, Transition};
 use sa2co_sim::{PeriodName, Scenario};
 use sa2co_store::{atomic, Checkpoint, RunFolder};
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Algo {
-    Sa2co,
-    AcpfSac,
-    Sac,
-    Csac,
-}
-
-impl Algo {
-    /// Executes its own proposals as they are: no assessor, no optimiser.
-    pub fn unguarded(self) -> bool {
-        matches!(self, Algo::Sac | Algo::Csac)
-    }
-
-    /// How the guard trains this algorithm: as the paper does (the assessor alone decides; SAC
-    /// and CSAC unguarded). Deployment verifies ([`Mode::Verified`]) whatever trained.
-    pub fn training_mode(self) -> Mode {
-        if self.unguarded() {
-            Mode::Unguarded
-        } else {
-            Mode::Paper
-        }
-    }
-}
-
-impl std::str::FromStr for Algo {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "sa2co" => Ok(Algo::Sa2co),
-            "acpf-sac" => Ok(Algo::AcpfSac),
-            "sac" => Ok(Algo::Sac),
-            "csac" => Ok(Algo::Csac),
-            _ => Err(format!("unknown algorithm '{s}' (sa2co, acpf-sac, sac, csac)")),
-        }
-    }
-}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
@@ -124,6 +86,17 @@ impl TrainConfig {
         let path = RunFolder::new(dir).config();
         let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
         serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+    }
+
+    /// The guard this algorithm trains under, as the paper trains it (Algorithm 1): SA2CO's
+    /// network (learning, then frozen into `out/security/`) or the exact power flow, in the
+    /// algorithm's training mode, with the cost fallback. [`assessor`](Self::assessor) makes it.
+    pub fn training_guard(&self, out: &Path) -> GuardConfig {
+        let assessor = match self.algo {
+            Algo::Sa2co => AssessorConfig::Network { dir: RunFolder::new(out).security().dir().to_owned() },
+            Algo::AcpfSac | Algo::Sac | Algo::Csac => AssessorConfig::Exact,
+        };
+        GuardConfig { assessor, mode: self.algo.training_mode(), fallback: Fallback::Cost }
     }
 
     /// What judges proposals while this algorithm trains; SA2CO's network freezes into `out/security/`.
@@ -243,17 +216,16 @@ pub struct Learner {
     total_steps: u64,
     batch: Batch,
     pub last: UpdateStats,
-    device: tch::Device,
     lagrange: Option<Lagrange>,
 }
 
 impl Learner {
     /// Initial weights come from libtorch's generator, seeded here from `seed` alone. `csac`:
     /// learn r − λ·c with a multiplier (CSAC), else the reward alone.
-    pub fn new(obs_dim: usize, act_dim: usize, cfg: SacConfig, seed: u64, total_steps: u64, device: tch::Device, csac: Option<CsacConfig>) -> Result<Self> {
+    pub fn new(obs_dim: usize, act_dim: usize, cfg: SacConfig, seed: u64, total_steps: u64, csac: Option<CsacConfig>) -> Result<Self> {
         tch::manual_seed(seed as i64);
         Ok(Learner {
-            sac: Sac::new(obs_dim, act_dim, cfg, device)?,
+            sac: Sac::new(obs_dim, act_dim, cfg)?,
             replay: PrioritizedReplay::new(cfg.buffer, obs_dim, act_dim, cfg.per_alpha),
             cfg,
             seed,
@@ -262,7 +234,6 @@ impl Learner {
             total_steps,
             batch: Batch::default(),
             last: UpdateStats::default(),
-            device,
             lagrange: csac.map(|cfg| Lagrange { cfg, lambda: cfg.lambda_init, episode_cost: 0.0, episode_steps: 0 }),
         })
     }
@@ -326,7 +297,7 @@ impl Learner {
 
     /// Checkpoints are taken at episode ends, so CSAC's episode cost starts again from 0.
     pub fn restore(&mut self, ck: &Checkpoint, progress: &Progress) -> Result<()> {
-        self.sac = Sac::load(ck.sac().dir(), self.device)?;
+        self.sac = Sac::load(ck.sac().dir())?;
         self.replay = PrioritizedReplay::load(&ck.replay())?;
         self.env_steps = progress.env_steps;
         if let Some(l) = &mut self.lagrange {
@@ -395,17 +366,17 @@ pub struct Trainer<'a> {
 }
 
 impl<'a> Trainer<'a> {
-    /// A new run in `out`, or the continuation of the one there when `resume`. SAC's networks
-    /// live on `device`; the security network is small enough to stay on the CPU.
-    pub fn new(sc: &'a Scenario, cfg: TrainConfig, out: &Path, resume: bool, device: tch::Device) -> Result<Self> {
+    /// A new run in `out`, or the continuation of the one there when `resume`.
+    pub fn new(sc: &'a Scenario, cfg: TrainConfig, out: &Path, resume: bool) -> Result<Self> {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         let env = sa2co_sim::Env::new(sc, PeriodName::Train)?;
         let (obs_dim, act_dim) = (env.layout().len(), sc.ess.len());
         let total_steps = (cfg.episodes * env.hours()) as u64;
-        let guard = Guard::new(sc, PeriodName::Train, cfg.assessor(sc, out)?, cfg.algo.training_mode())?;
-        let opt = LocalSolver::new(sc).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
+        let g = cfg.training_guard(out);
+        let guard = Guard::new(sc, PeriodName::Train, cfg.assessor(sc, out)?, g.mode)?;
+        let opt = LocalSolver::with_fallback(sc, g.fallback).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
         let csac = (cfg.algo == Algo::Csac).then_some(cfg.csac);
-        let learner = Learner::new(obs_dim, act_dim, cfg.sac, cfg.seed, total_steps, device, csac)?;
+        let learner = Learner::new(obs_dim, act_dim, cfg.sac, cfg.seed, total_steps, csac)?;
         let mut t = Trainer { learner, guard, opt, cfg, sc, out: out.to_owned(), episodes_done: 0, metrics: Vec::new() };
         if resume {
             t.restore().with_context(|| format!("resuming from {}", out.display()))?;
@@ -502,7 +473,7 @@ mod tests {
         let _g = crate::TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
         let cfg = SacConfig { hidden: 8, warmup: 3, buffer: 100, ..SacConfig::default() };
         let csac = CsacConfig { cost_limit: 2.0, lambda_lr: 0.1, lambda_init: 1.0 };
-        let mut l = Learner::new(2, 1, cfg, 0, 100, tch::Device::Cpu, Some(csac)).unwrap();
+        let mut l = Learner::new(2, 1, cfg, 0, 100, Some(csac)).unwrap();
         let episode = |l: &mut Learner, costs: &[f64]| {
             for (t, &c) in costs.iter().enumerate() {
                 l.learn(&[0.0, 1.0], &[0.5], -1.0, c, &[1.0, 0.0], t + 1 == costs.len());
@@ -518,7 +489,7 @@ mod tests {
             episode(&mut l, &[0.0; 3]);
         }
         assert_eq!(l.lambda(), 0.0, "λ never goes below zero");
-        let mut sac = Learner::new(2, 1, cfg, 0, 100, tch::Device::Cpu, None).unwrap();
+        let mut sac = Learner::new(2, 1, cfg, 0, 100, None).unwrap();
         episode(&mut sac, &[3.0, 0.0, 4.0]);
         assert_eq!(sac.lambda(), 0.0);
     }

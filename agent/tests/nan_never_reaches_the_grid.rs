@@ -14,7 +14,7 @@ fn a_broken_actor_is_caught_by_the_guard() {
     let layout = guard.replica().env().layout();
     let mut opt = LocalSolver::new(&sc).unwrap();
     for bad in [f64::NAN, f64::INFINITY] {
-        let sac = Sac::new(layout.len(), sc.ess.len(), SacConfig { hidden: 8, ..SacConfig::default() }, tch::Device::Cpu).unwrap();
+        let sac = Sac::new(layout.len(), sc.ess.len(), SacConfig { hidden: 8, ..SacConfig::default() }).unwrap();
         let dir = tempfile::tempdir().unwrap();
         sac.save_policy(dir.path()).unwrap();
         // Corrupt the saved weights, as a diverged training run would leave them.

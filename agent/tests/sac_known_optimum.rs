@@ -35,7 +35,7 @@ fn obs(t: usize, soe: f64) -> Vec<f64> {
 }
 
 /// Plays one episode; returns (profit £, transitions).
-fn episode(sac: &Sac, deterministic: bool) -> (f64, Vec<(Vec<f64>, f64, f64, Vec<f64>, bool)>) {
+fn episode(sac: &mut Sac, deterministic: bool) -> (f64, Vec<(Vec<f64>, f64, f64, Vec<f64>, bool)>) {
     let e = ess();
     let mut soe = e.soe_init;
     let mut profit = 0.0;
@@ -59,13 +59,13 @@ fn sac_per_reaches_the_hand_optimum_within_10_percent() {
     tch::manual_seed(3);
     tch::set_num_threads(1);
     let cfg = SacConfig { hidden: 64, batch: 64, warmup: 256, lr_actor: 1e-3, lr_critic: 1e-3, gamma: 0.99, weight_decay: 0.0, ..SacConfig::default() };
-    let mut sac = Sac::new(5, 1, cfg, tch::Device::Cpu).unwrap();
+    let mut sac = Sac::new(5, 1, cfg).unwrap();
     let mut replay = PrioritizedReplay::new(20_000, 5, 1, cfg.per_alpha);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let mut batch = Batch::default();
     let episodes = 1500;
     for ep in 0..episodes {
-        let (_, tr) = episode(&sac, false);
+        let (_, tr) = episode(&mut sac, false);
         for (o, a, r, n, d) in tr {
             sac.norm.update(&o);
             let f = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
@@ -76,7 +76,7 @@ fn sac_per_reaches_the_hand_optimum_within_10_percent() {
             }
         }
     }
-    let (profit, _) = episode(&sac, true);
+    let (profit, _) = episode(&mut sac, true);
     assert!(profit >= 0.9 * OPTIMUM, "greedy policy earns £{profit:.2}, the optimum is £{OPTIMUM}");
     assert!(profit <= OPTIMUM + 1e-9, "nothing can beat the optimum: £{profit}");
 }
@@ -85,10 +85,10 @@ fn sac_per_reaches_the_hand_optimum_within_10_percent() {
 fn checkpoint_round_trip_gives_the_same_policy() {
     let _alone = torch_alone();
     tch::manual_seed(5);
-    let sac = Sac::new(5, 1, SacConfig { hidden: 32, ..SacConfig::default() }, tch::Device::Cpu).unwrap();
+    let mut sac = Sac::new(5, 1, SacConfig { hidden: 32, ..SacConfig::default() }).unwrap();
     let dir = tempfile::tempdir().unwrap();
     sac.save(dir.path()).unwrap();
-    let back = Sac::load(dir.path(), tch::Device::Cpu).unwrap();
+    let mut back = Sac::load(dir.path()).unwrap();
     for t in 0..4 {
         assert_eq!(sac.act(&obs(t, 0.3), true), back.act(&obs(t, 0.3), true));
     }
@@ -98,7 +98,7 @@ fn checkpoint_round_trip_gives_the_same_policy() {
 fn the_plain_rust_actor_acts_as_libtorch_does() {
     let _alone = torch_alone();
     tch::manual_seed(9);
-    let mut sac = Sac::new(5, 2, SacConfig::default(), tch::Device::Cpu).unwrap();
+    let mut sac = Sac::new(5, 2, SacConfig::default()).unwrap();
     for t in 0..4 {
         sac.norm.update(&obs(t, 0.1 * t as f64));
     }

@@ -47,15 +47,15 @@ fn resumes_exactly(algo: Algo) {
     let tmp = tempfile::tempdir().unwrap();
     let (whole, parts) = (tmp.path().join("whole"), tmp.path().join("parts"));
 
-    let mut t = Trainer::new(&sc, config(&sc_path, algo, 3), &whole, false, tch::Device::Cpu).unwrap();
+    let mut t = Trainer::new(&sc, config(&sc_path, algo, 3), &whole, false).unwrap();
     t.run(|_| ControlFlow::Continue(())).unwrap();
     let reference: Vec<String> = t.metrics.iter().map(deterministic).collect();
 
-    let mut t = Trainer::new(&sc, config(&sc_path, algo, 3), &parts, false, tch::Device::Cpu).unwrap();
+    let mut t = Trainer::new(&sc, config(&sc_path, algo, 3), &parts, false).unwrap();
     t.run(|m| if m.episode == 2 { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }).unwrap();
     drop(t);
     assert!(!parts.join("policy").exists(), "the stopped run did not finish");
-    let mut t = Trainer::new(&sc, config(&sc_path, algo, 3), &parts, true, tch::Device::Cpu).unwrap();
+    let mut t = Trainer::new(&sc, config(&sc_path, algo, 3), &parts, true).unwrap();
     assert_eq!(t.episodes_done(), 2);
     t.run(|_| ControlFlow::Continue(())).unwrap();
     let resumed: Vec<String> = t.metrics.iter().map(deterministic).collect();

@@ -20,7 +20,8 @@ impl fmt::Display for UnknownCode {
 
 impl std::error::Error for UnknownCode {}
 
-/// A wire enum: its variants with their codes and names, `from_code`, `name` and `TryFrom<u32>`.
+/// A wire enum: its variants with their codes and names, `from_code`, `name`, `FromStr`,
+/// clap's `ValueEnum` and `TryFrom<u32>`.
 macro_rules! wire_enum {
     ($(#[$m:meta])* $name:ident, $what:literal { $($(#[$vm:meta])* $v:ident = $code:literal => $label:literal,)* }) => {
         $(#[$m])*
@@ -59,6 +60,16 @@ macro_rules! wire_enum {
                     let names: Vec<&str> = Self::ALL.iter().map(|v| v.name()).collect();
                     format!("unknown {} '{s}' ({})", $what, names.join(", "))
                 })
+            }
+        }
+
+        /// So that a flag lists and checks the names.
+        impl clap::ValueEnum for $name {
+            fn value_variants<'a>() -> &'a [Self] {
+                Self::ALL
+            }
+            fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+                Some(clap::builder::PossibleValue::new(self.name()))
             }
         }
 

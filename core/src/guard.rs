@@ -12,54 +12,32 @@ use std::path::{Path, PathBuf};
 pub const AGENT_DEADLINE_US: u64 = 200_000;
 pub const SOLVER_DEADLINE_US: u64 = 1_000_000;
 
-/// How much the guard trusts its assessor.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum Mode {
-    /// The default: the assessor decides, and the exact AC power flow checks every command
-    /// before it is sent; a command it finds unsafe is replaced (optimiser, least harm, hold).
-    /// Safe for any agent, not only the one the security network was trained beside.
-    #[default]
-    Verified,
-    /// The paper's SA2CO: the assessor alone decides whether the proposal goes through. For
-    /// Table III's SA2CO row, its ablations and training as the paper trains; the network's
-    /// false negatives are executed.
-    Paper,
-    /// The paper's unguarded baselines (SAC, CSAC): the proposal is executed as it is.
-    Unguarded,
+choice! {
+    /// How much the guard trusts its assessor.
+    #[derive(Default)]
+    pub enum Mode, "guard mode" {
+        /// The default: the assessor decides, and the exact AC power flow checks every command
+        /// before it is sent; a command it finds unsafe is replaced (optimiser, least harm, hold).
+        /// Safe for any agent, not only the one the security network was trained beside.
+        #[default]
+        Verified => "verified",
+        /// The paper's SA2CO: the assessor alone decides whether the proposal goes through. For
+        /// Table III's SA2CO row, its ablations and training as the paper trains; the network's
+        /// false negatives are executed.
+        Paper => "paper",
+        /// The paper's unguarded baselines (SAC, CSAC): the proposal is executed as it is.
+        Unguarded => "unguarded",
+    }
 }
 
 impl Mode {
-    pub const ALL: [Mode; 3] = [Mode::Verified, Mode::Paper, Mode::Unguarded];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Verified => "verified",
-            Mode::Paper => "paper",
-            Mode::Unguarded => "unguarded",
-        }
-    }
-
     /// Its code on the wire (the guard process's ready message reports the mode it runs).
     pub fn code(self) -> u32 {
         self as u32
     }
 
     pub fn from_code(c: u32) -> Option<Self> {
-        Self::ALL.into_iter().find(|m| m.code() == c)
-    }
-}
-
-impl std::str::FromStr for Mode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| format!("unknown guard mode '{s}' (verified, paper, unguarded)"))
-    }
-}
-
-impl std::fmt::Display for Mode {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
+        Self::ALL.iter().copied().find(|m| m.code() == c)
     }
 }
 
@@ -229,7 +207,7 @@ mod tests {
         let dir = PathBuf::from("/m/a b/security");
         let assessors = [AssessorConfig::Exact, AssessorConfig::Network { dir: dir.clone() }, AssessorConfig::Hybrid { dir: dir.clone(), band_pu: 0.1 + 0.2 }];
         for assessor in &assessors {
-            for mode in Mode::ALL {
+            for &mode in Mode::ALL {
                 for fallback in Fallback::ALL.iter().copied() {
                     let c = GuardConfig { assessor: assessor.clone(), mode, fallback };
                     let back = parse(&GuardFlags::from_config(&c).to_args()).unwrap().config(None).unwrap();

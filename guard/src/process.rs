@@ -9,12 +9,12 @@
 
 use crate::assess::{restore_assessor, Assessor, Learner};
 use crate::fallback::{Answer, Optimiser, SolveInput};
-use crate::rule::{Decision, Guard, Mode};
+use crate::rule::{Decision, Guard};
 use anyhow::{Context, Result};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use sa2co_core::{AssessorConfig, GuardConfig};
+use sa2co_core::{Algo, AssessorConfig, GuardConfig};
 use sa2co_ipc::args::GuardArgs as Args;
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, open_topic, Error, Ipc, Role, RunId, TopicFactory};
@@ -33,7 +33,7 @@ pub type MakeLearner = fn(&Scenario, &serde_json::Value, &Path, u64) -> Result<B
 /// The parts of a run's config.json the guard needs (it is written by `sa2co train`).
 #[derive(serde::Deserialize)]
 struct TrainPart {
-    algo: String,
+    algo: Algo,
     seed: u64,
     security: serde_json::Value,
 }
@@ -42,7 +42,7 @@ struct TrainPart {
 /// run asks for it: the deployed `sa2co-guard` has none and refuses such a run.
 pub fn main(name: &'static str, learner: Option<MakeLearner>) -> Result<()> {
     let a: Args = sa2co_ipc::args::from_env(name, "Assesses every proposal of a co-simulated run, with the exact AC power flow or a frozen security network");
-    let period: PeriodName = a.period.parse().map_err(|e| anyhow::anyhow!("--period: {e}"))?;
+    let period = a.period;
     anyhow::ensure!(a.agent_deadline_us < a.solver_deadline_us, "--agent-deadline-us ({}) must be below --solver-deadline-us ({})", a.agent_deadline_us, a.solver_deadline_us);
     let sc = Scenario::load_with(&a.scenario, &a.stress).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     // The process's own configuration, exactly as the flags say; a training run's is its algorithm's.
@@ -60,8 +60,8 @@ pub fn main(name: &'static str, learner: Option<MakeLearner>) -> Result<()> {
             let cfg: TrainPart = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)
                 .with_context(|| format!("parsing {}", path.display()))?;
             // Training judges as the paper does: the assessor alone (SA2CO's learning network, or exact).
-            config.mode = Mode::Paper;
-            if cfg.algo == "sa2co" {
+            config.mode = cfg.algo.training_mode();
+            if cfg.algo == Algo::Sa2co {
                 let make = learner.with_context(|| {
                     format!("{}: SA2CO trains its security network in sa2co-guard-learn, the training side's guard; {name} only runs a frozen one", path.display())
                 })?;
@@ -321,13 +321,7 @@ pub fn serve(a: GuardArgs, sc: &Scenario, assessor: Assessor, training: Option<T
         trace: &trace,
         fallback: a.config.fallback,
     };
-    let life = service::open_lifecycle(&node, a.run)?;
-    let life_pub = life.publisher_builder().create().map_err(service::context("creating the lifecycle publisher"))?;
-    let life_sub = life.subscriber_builder().create().map_err(service::context("subscribing to the lifecycle"))?;
-    // What this process runs, for the launcher to check against what it asked for.
-    let mut ready = Lifecycle::new(a.run.0, 0, LifeKind::Ready, Role::Guard, 0);
-    ready.value = ready_config(&a.config);
-    life_pub.send_copy(ready).map_err(service::context("announcing readiness"))?;
+    let (life_pub, life_sub) = announce_ready(&node, &a)?;
 
     let (agent_ns, solver_ns) = (a.agent_deadline.as_nanos() as u64, a.solver_deadline.as_nanos() as u64);
     // The simulator does not wake the guard for a new state: the proposal does, so a step costs
@@ -356,15 +350,12 @@ pub fn serve(a: GuardArgs, sc: &Scenario, assessor: Assessor, training: Option<T
             }
             continue;
         };
-        if let (Some(tr), Assessor::Learning(l)) = (&training, guard.assessor_mut()) {
-            if t % tr.hours == 0 {
-                l.begin_episode(tr.first_episode + t / tr.hours);
-            }
+        if let (Some(tr), Assessor::Learning(l)) = (training.as_ref().filter(|tr| t % tr.hours == 0), guard.assessor_mut()) {
+            l.begin_episode(tr.first_episode + t / tr.hours);
         }
         if first {
             t = st.header.meta.step;
-            guard.replica_mut().resume(st.header.hour as usize, &st.obs).with_context(|| format!("taking over at step {t}, hour {}", st.header.hour))?;
-            eprintln!("sa2co-guard: took over the run at step {t} (hour {}); its last safe command is not known here, so a hold is zero power", st.header.hour);
+            take_over(&mut guard, &st)?;
             resumed = Some((t, now_ns()));
         } else {
             if a.repeat && guard.replica().env().done() {
@@ -375,10 +366,7 @@ pub fn serve(a: GuardArgs, sc: &Scenario, assessor: Assessor, training: Option<T
         // The state a resumed guard takes over was sent before it started: its deadlines run
         // from when it was seen, so the step is still judged (the agent's proposal for it went
         // to the guard that died, so it falls to the solver).
-        let state_sent = match resumed {
-            Some((step, seen)) if step == t => seen,
-            _ => st.header.meta.sent_ns,
-        };
+        let state_sent = resumed.filter(|&(step, _)| step == t).map_or(st.header.meta.sent_ns, |(_, seen)| seen);
         let agent_deadline = state_sent + agent_ns;
         let proposal = inbox.until(Some(agent_deadline), &stop, || proposal_for(&proposal_sub, a.run, t, agent_deadline, &mut newest_generation))?;
         let (generation, step_trace, p) = match proposal {
@@ -391,36 +379,66 @@ pub fn serve(a: GuardArgs, sc: &Scenario, assessor: Assessor, training: Option<T
         // Sent between the decision and the replica's commit: the commit's power flow is not on
         // the command's path.
         let send = |d: &Decision| -> Result<()> {
-            let header = CommandHeader {
-                meta: Meta::new(a.run.0, t),
-                assessed: ASSESSED,
-                generation: if d.source == Source::Agent { generation } else { NO_GENERATION },
-                source: d.source as u8,
-                reason: d.reason as u8,
-                hold_reason: d.hold_reason as u8,
-                exact_check: d.exact_check as u8,
-                flagged: d.flagged as u32,
-                exact_checks: d.exact_checks,
-                _reserved: 0,
-                trace: trace.get(),
-            };
-            service::send(&command_pub, header, &[&d.p_ess_mw])?;
+            service::send(&command_pub, command_header(a.run, t, d, generation, trace.get()), &[&d.p_ess_mw])?;
             sim.ring()?;
             Ok(())
         };
         guard.step_then(p.as_deref(), &mut solver, send).with_context(|| format!("step {t}"))?;
         t += 1;
-        if let Some(tr) = &training {
-            if t % tr.hours == 0 {
-                let (rmse, frozen) = guard.assessor().security_state();
-                let mut m = Lifecycle::new(a.run.0, t - 1, LifeKind::Episode, Role::Guard, (tr.first_episode + t / tr.hours) as u32);
-                m.value = [rmse.unwrap_or(f64::NAN), f64::from(u8::from(frozen))];
-                life_pub.send_copy(m).map_err(service::context("reporting the episode"))?;
-                guard.replica_mut().restart()?;
-            }
+        if let Some(tr) = training.as_ref().filter(|tr| t % tr.hours == 0) {
+            end_episode(&mut guard, tr, &life_pub, a.run, t)?;
         }
     }
     Ok(t)
+}
+
+/// The lifecycle ports, and the ready message, which says what this process runs for the
+/// launcher to check against what it asked for.
+fn announce_ready(node: &Node<Ipc>, a: &GuardArgs) -> Result<(LifePub, LifeSub)> {
+    let life = service::open_lifecycle(node, a.run)?;
+    let life_pub = life.publisher_builder().create().map_err(service::context("creating the lifecycle publisher"))?;
+    let life_sub = life.subscriber_builder().create().map_err(service::context("subscribing to the lifecycle"))?;
+    let mut ready = Lifecycle::new(a.run.0, 0, LifeKind::Ready, Role::Guard, 0);
+    ready.value = ready_config(&a.config);
+    life_pub.send_copy(ready).map_err(service::context("announcing readiness"))?;
+    Ok((life_pub, life_sub))
+}
+
+/// A restarted guard takes over the run from the state in hand.
+fn take_over(guard: &mut Guard, st: &StateMsg) -> Result<()> {
+    let (t, hour) = (st.header.meta.step, st.header.hour);
+    guard.replica_mut().resume(hour as usize, &st.obs).with_context(|| format!("taking over at step {t}, hour {hour}"))?;
+    eprintln!("sa2co-guard: took over the run at step {t} (hour {hour}); its last safe command is not known here, so a hold is zero power");
+    Ok(())
+}
+
+/// The command's header: the decision's provenance, marked assessed, with the agent's
+/// generation only when the agent's proposal is what goes out.
+fn command_header(run: RunId, t: u64, d: &Decision, generation: u32, trace: Trace) -> CommandHeader {
+    CommandHeader {
+        meta: Meta::new(run.0, t),
+        assessed: ASSESSED,
+        generation: if d.source == Source::Agent { generation } else { NO_GENERATION },
+        source: d.source as u8,
+        reason: d.reason as u8,
+        hold_reason: d.hold_reason as u8,
+        exact_check: d.exact_check as u8,
+        flagged: d.flagged as u32,
+        exact_checks: d.exact_checks,
+        _reserved: 0,
+        trace,
+    }
+}
+
+/// A training episode ended after step `t − 1`: reports the security network's state to the
+/// launcher and restarts the replica's episode.
+fn end_episode(guard: &mut Guard, tr: &Training, life_pub: &LifePub, run: RunId, t: u64) -> Result<()> {
+    let (rmse, frozen) = guard.assessor().security_state();
+    let mut m = Lifecycle::new(run.0, t - 1, LifeKind::Episode, Role::Guard, (tr.first_episode + t / tr.hours) as u32);
+    m.value = [rmse.unwrap_or(f64::NAN), f64::from(u8::from(frozen))];
+    life_pub.send_copy(m).map_err(service::context("reporting the episode"))?;
+    guard.replica_mut().restart()?;
+    Ok(())
 }
 
 /// Answers the launcher's checkpoint requests with the assessor's part.

@@ -239,15 +239,20 @@ mod tests {
         Scenario::load(&sa2co_sim::data_dir().join("../scenarios/ieee33.toml")).unwrap()
     }
 
-    fn shipped_network(sc: &Scenario) -> Assessor {
-        Assessor::load(Some(&sa2co_sim::data_dir().join("../models/ieee33-sa2co/security")), sc).unwrap()
+    /// A frozen network (tests/fixtures/README.md).
+    fn fixture_network(name: &str, sc: &Scenario) -> Assessor {
+        Assessor::load(Some(&sa2co_sim::data_dir().join("../tests/fixtures").join(name)), sc).unwrap()
     }
 
-    /// A frozen network known to pass some unsafe full-charge hours (the paper-settings model's,
-    /// kept in results/): the shipped one passes none of them, so it cannot show what the
-    /// verification catches.
+    /// A frozen network that passes no unsafe full-charge hour.
+    fn cautious_network(sc: &Scenario) -> Assessor {
+        fixture_network("ieee33-security", sc)
+    }
+
+    /// A frozen network known to pass some unsafe full-charge hours: the cautious one passes none
+    /// of them, so it cannot show what the verification catches.
     fn fallible_network(sc: &Scenario) -> Assessor {
-        Assessor::load(Some(&sa2co_sim::data_dir().join("../results/ieee33/paper-settings/sa2co-s0/security")), sc).unwrap()
+        fixture_network("ieee33-security-fallible", sc)
     }
 
     struct Fixed(std::result::Result<Answer, Reason>);
@@ -369,7 +374,7 @@ mod tests {
     #[test]
     fn a_wide_hybrid_band_is_the_exact_power_flow() {
         let sc = scenario();
-        let mut hybrid = shipped_network(&sc).with_exact_band(Some(1.0)).unwrap();
+        let mut hybrid = cautious_network(&sc).with_exact_band(Some(1.0)).unwrap();
         let mut exact = Assessor::Exact;
         let mut replica = Replica::new(&sc, PeriodName::Train).unwrap();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);

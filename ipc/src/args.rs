@@ -7,6 +7,7 @@
 
 use crate::{RunId, StressArgs};
 use sa2co_core::guard::GuardFlags;
+use sa2co_core::PeriodName;
 use std::path::PathBuf;
 
 /// This process's arguments as `T`, for the binary `name`; prints the usage and exits on bad
@@ -116,9 +117,8 @@ pub struct SimArgs {
     pub scenario: PathBuf,
     #[command(flatten)]
     pub stress: StressArgs,
-    /// train, validation or test.
     #[arg(long, default_value = "test")]
-    pub period: String,
+    pub period: PeriodName,
     /// 0 = the whole period.
     #[arg(long, default_value_t = 0)]
     pub steps: usize,
@@ -149,7 +149,7 @@ impl SimArgs {
             run,
             scenario,
             stress: StressArgs::default(),
-            period: "test".into(),
+            period: PeriodName::Test,
             steps: 0,
             realtime_ms: 0,
             command_timeout_ms: 10_000,
@@ -208,7 +208,7 @@ pub struct GuardArgs {
     #[command(flatten)]
     pub stress: StressArgs,
     #[arg(long, default_value = "test")]
-    pub period: String,
+    pub period: PeriodName,
     /// From each state's send time; no proposal by then → the solver.
     #[arg(long, default_value_t = sa2co_core::AGENT_DEADLINE_US)]
     pub agent_deadline_us: u64,
@@ -246,7 +246,7 @@ impl GuardArgs {
             run,
             scenario,
             stress: StressArgs::default(),
-            period: "test".into(),
+            period: PeriodName::Test,
             agent_deadline_us: sa2co_core::AGENT_DEADLINE_US,
             solver_deadline_us: sa2co_core::SOLVER_DEADLINE_US,
             guard: GuardFlags::default(),
@@ -403,7 +403,7 @@ mod tests {
         let policy = PolicyAgentArgs { agent, policy: "random:7".into(), learn: Some("/r/out".into()), first_episode: 4, resume_from: Some("/r/out/checkpoint".into()) };
         assert_eq!(parse::<PolicyAgentArgs>(&policy.to_args()).unwrap(), policy);
         let sim = SimArgs {
-            period: "train".into(),
+            period: PeriodName::Train,
             steps: 48,
             realtime_ms: 5,
             command_timeout_ms: 7,
@@ -419,7 +419,7 @@ mod tests {
         let solver = SolverArgs { run, scenario: "/s/a b.toml".into(), stress: StressArgs { load_scale: 1.5, renewable_scale: 1.0 }, spin: true };
         assert_eq!(parse::<SolverArgs>(&solver.to_args()).unwrap(), solver);
         let guard = GuardArgs {
-            period: "train".into(),
+            period: PeriodName::Train,
             agent_deadline_us: 11,
             solver_deadline_us: 22,
             guard: GuardFlags { assessor: "/m/security".into(), exact_band: Some(0.01), guard_mode: sa2co_core::Mode::Paper, fallback: sa2co_core::Fallback::Project },

@@ -9,6 +9,7 @@ use sa2co_sim::powerflow::Injections;
 use sa2co_sim::{Env, Network};
 use sa2co_solver::opf::{single_period_opf, OpfReport};
 use sa2co_solver::period::{perfect_foresight, DayRecord, PeriodRun};
+use sa2co_solver::Status;
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -109,7 +110,7 @@ struct OptReport {
 
 fn opt_report(run: PeriodRun) -> OptReport {
     let (x, u): (&RunSummary, &RunSummary) = (&run.executed, &run.uncontrolled);
-    let count = |s: &str| run.days.iter().filter(|d| d.status == s).count();
+    let count = |s: fn(&Status) -> bool| run.days.iter().filter(|d| s(&d.status)).count();
     let max = |f: fn(&DayRecord) -> f64| run.days.iter().map(f).fold(0.0, f64::max);
     OptReport {
         days: run.days.len(),
@@ -121,9 +122,9 @@ fn opt_report(run: PeriodRun) -> OptReport {
         uncontrolled_unsafe_hours: u.hours_outside_limits,
         min_vm_pu: x.min_vm_pu,
         max_vm_pu: x.max_vm_pu,
-        days_optimal: count("optimal"),
-        days_infeasible: count("infeasible"),
-        days_unverified: count("unverified"),
+        days_optimal: count(|s| matches!(s, Status::Optimal)),
+        days_infeasible: count(|s| matches!(s, Status::Infeasible { .. })),
+        days_unverified: count(|s| matches!(s, Status::Unverified { .. })),
         solve_ms_total: run.solve_time_total().as_secs_f64() * 1e3,
         solve_ms_median: run.solve_ms_median(),
         solve_ms_max: max(|d| d.solve_ms),

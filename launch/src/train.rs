@@ -5,6 +5,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use sa2co_agent::security::SecurityConfig;
 use sa2co_agent::train::{CsacConfig, EpisodeMetrics, TrainConfig, Trainer};
+use sa2co_core::GuardConfig;
 use sa2co_sim::Scenario;
 use sa2co_study::eval::Row;
 use sa2co_study::sac_flags::LearnerArgs;
@@ -39,9 +40,6 @@ pub struct TrainArgs {
     /// libtorch threads (one is as fast as two for this size, and leaves a core free).
     #[arg(long, default_value_t = 1)]
     threads: i32,
-    /// cpu, or cuda (the first GPU libtorch sees) for SAC's networks.
-    #[arg(long, default_value = "cpu")]
-    device: String,
     /// Train through the four processes (sim, agent, guard, solver over iceoryx2, as `sa2co run`
     /// runs them) instead of function calls; the same run folder, the same results.
     #[arg(long)]
@@ -56,16 +54,9 @@ pub struct TrainArgs {
 
 pub fn train(a: TrainArgs) -> Result<()> {
     let Row::Rl(algo) = a.algo else { anyhow::bail!("--algo {}: nothing to train; `sa2co eval --algo {}` scores it", a.algo, a.algo) };
-    let device = match a.device.as_str() {
-        "cpu" => tch::Device::Cpu,
-        "cuda" if tch::Cuda::is_available() => tch::Device::Cuda(0),
-        "cuda" => anyhow::bail!("--device cuda: libtorch sees no CUDA device on this machine"),
-        d => anyhow::bail!("--device {d}: expected cpu or cuda"),
-    };
     anyhow::ensure!(a.episodes > 0 && a.checkpoint_every > 0, "--episodes and --checkpoint-every must be positive");
     anyhow::ensure!(!a.cosim || !algo.unguarded(), "--cosim trains the guarded algorithms (sa2co, acpf-sac); SAC and CSAC have no guard to run as a process");
     anyhow::ensure!(a.cost_limit >= 0.0 && a.lambda_lr >= 0.0, "--cost-limit and --lambda-lr must be non-negative");
-    anyhow::ensure!(!a.cosim || device == tch::Device::Cpu, "--cosim trains on the CPU");
     tch::set_num_threads(a.threads);
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let algo_name = a.algo.to_string();
@@ -115,11 +106,16 @@ pub fn train(a: TrainArgs) -> Result<()> {
     if a.cosim {
         cosim::learn::train(&cfg, &sc, &out, a.resume, on_episode)?;
     } else {
-        let mut t = Trainer::new(&sc, cfg, &out, a.resume, device)?;
+        let mut t = Trainer::new(&sc, cfg.clone(), &out, a.resume)?;
         bar.set_position(t.episodes_done() as u64);
         t.run(on_episode)?;
     }
     bar.finish();
-    println!("run folder: {} (metrics.csv, policy/, security/, checkpoint/)", out.display());
+    // What the run trained under, and what its policy is evaluated and run with by default.
+    let (training, deployment) = (cfg.training_guard(&out), GuardConfig::default());
+    println!("guard while training: {} (as the paper trains {}); in deployment: {}", training.describe(), cfg.algo, deployment.describe());
+    let guard = serde_json::json!({ "training": training, "deployment": deployment });
+    sa2co_store::atomic::write_bytes(&sa2co_store::RunFolder::new(&out).guard(), serde_json::to_string_pretty(&guard)?.as_bytes())?;
+    println!("run folder: {} (metrics.csv, guard.json, policy/, security/, checkpoint/)", out.display());
     Ok(())
 }

@@ -527,6 +527,58 @@ fn is_wake(name: &str) -> bool {
     name.rsplit('/').nth(1) == Some("wake")
 }
 
+impl Stats {
+    /// What a tunnel with these options reports before it has moved anything.
+    fn of(o: &Options, allowed: Vec<String>) -> Stats {
+        Stats {
+            carrier: "zenoh (iceoryx2-integrations-zenoh-link-carrier 0.10.0)".into(),
+            zenoh: "1.10, peer mode".into(),
+            listen: o.listen.clone(),
+            connect: o.connect.clone(),
+            authentication: if o.password_file.is_some() { "zenoh usrpwd".into() } else { "none".into() },
+            delay: o.delay.map(|d| format!("every frame sent {:?} ± {:?} late (a delay line in the tunnel, not netem)", d.delay, d.jitter)),
+            allowed,
+            ..Stats::default()
+        }
+    }
+
+    /// Records what this side bridges; whether every topic is bridged here and offered by a peer.
+    fn bridged_both_ways(&mut self, counts: &Counts, offered: &Mutex<std::collections::BTreeSet<String>>, topics: &[String], peers: &[zenoh::session::ZenohId]) -> bool {
+        self.bridged = counts.0.lock().expect("not poisoned").keys().cloned().collect();
+        let theirs = offered.lock().expect("not poisoned").clone();
+        !peers.is_empty() && topics.iter().all(|n| self.bridged.contains(n) && theirs.contains(n))
+    }
+
+    /// Rings the local wakes: the peer's samples were just published here.
+    fn ring(&mut self, doorbells: &[iceoryx2::port::notifier::Notifier<Ipc>]) {
+        for d in doorbells {
+            if let Err(e) = d.notify() {
+                self.error(format!("ringing a wake: {e:?}"));
+            }
+        }
+    }
+
+    /// An error the link reported; it stays usable.
+    fn error(&mut self, what: String) {
+        self.errors += 1;
+        self.last_error = Some(what);
+    }
+
+    /// The session's peers now, into `peers`; counts a disconnect when the last one went.
+    /// Whether they changed.
+    fn check_peers(&mut self, session: &zenoh::Session, peers: &mut Vec<zenoh::session::ZenohId>) -> bool {
+        let mut now: Vec<_> = session.info().peers_zid().wait().collect();
+        now.sort_unstable();
+        if !peers.is_empty() && now.is_empty() {
+            self.disconnects += 1;
+        }
+        self.peers = now.len();
+        let changed = *peers != now;
+        *peers = now;
+        changed
+    }
+}
+
 fn write_stats(path: &Option<PathBuf>, s: &Stats) {
     if let Some(p) = path {
         let tmp = p.with_extension("tmp");
@@ -576,43 +628,16 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
     let mut link = Link::new(node, Tunnel::new(Counted { inner: carrier, counts: counts.clone(), offered: offered.clone(), delay: line }, &iox))
         .with_filter(move |n: &ServiceName| admitted.iter().any(|a| a == n.as_str()));
     let wake = link.listener().map_err(|e| anyhow!("the link's wake: {e}"))?;
-    let mut fds: Vec<i32> = Vec::new();
     // SAFETY: the descriptors belong to listeners that outlive the loop.
-    unsafe {
-        fds.push(wake.file_descriptor().native_handle());
-        for l in &listeners {
-            fds.push(l.file_descriptor().native_handle());
-        }
-    }
-    let mut s = Stats {
-        carrier: "zenoh (iceoryx2-integrations-zenoh-link-carrier 0.10.0)".into(),
-        zenoh: "1.10, peer mode".into(),
-        listen: o.listen.clone(),
-        connect: o.connect.clone(),
-        authentication: if o.password_file.is_some() { "zenoh usrpwd".into() } else { "none".into() },
-        delay: o.delay.map(|d| format!("every frame sent {:?} ± {:?} late (a delay line in the tunnel, not netem)", d.delay, d.jitter)),
-        allowed: names.clone(),
-        ..Stats::default()
-    };
+    let fds: Vec<i32> = unsafe { std::iter::once(wake.file_descriptor().native_handle()).chain(listeners.iter().map(|l| l.file_descriptor().native_handle())).collect() };
+    let mut s = Stats::of(o, names.clone());
     let discover = Duration::from_millis(o.discover_ms.max(1));
     let mut last_discover = Instant::now() - discover;
     let mut last_write = Instant::now();
     let mut last_peer_check = Instant::now();
     let mut peers: Vec<zenoh::session::ZenohId> = Vec::new();
-    // The peers now; counts a disconnect when the last one went.
-    let check_peers = |s: &mut Stats, peers: &mut Vec<zenoh::session::ZenohId>| {
-        let mut now: Vec<_> = session.info().peers_zid().wait().collect();
-        now.sort_unstable();
-        if !peers.is_empty() && now.is_empty() {
-            s.disconnects += 1;
-        }
-        s.peers = now.len();
-        let changed = *peers != now;
-        *peers = now;
-        changed
-    };
-    let (mut woken, mut moved, mut received) = (false, 0, 0);
-    let mut settled = false;
+    let check_peers = |s: &mut Stats, peers: &mut Vec<zenoh::session::ZenohId>| s.check_peers(&session, peers);
+    let (mut woken, mut moved, mut received, mut settled) = (false, 0, 0, false);
     let period = |settled: bool| if settled { SETTLED_DISCOVERY } else { discover };
     // (A delay line's thread sends at its own times, which would count here.)
     let line_off = o.delay.is_none();
@@ -628,36 +653,25 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
         if now.duration_since(last_discover) >= period(settled) {
             last_discover = now;
             if let Err(e) = link.discover() {
-                s.errors += 1;
-                s.last_error = Some(format!("discovery: {e}"));
+                s.error(format!("discovery: {e}"));
             }
             s.discoveries += 1;
             s.discover_ms_max = s.discover_ms_max.max(now.elapsed().as_secs_f64() * 1e3);
             check_peers(&mut s, &mut peers);
-            s.bridged = counts.0.lock().expect("not poisoned").keys().cloned().collect();
-            let theirs = offered.lock().expect("not poisoned").clone();
-            settled = !peers.is_empty() && topics.iter().all(|n| s.bridged.contains(n) && theirs.contains(n));
+            settled = s.bridged_both_ways(&counts, &offered, &topics, &peers);
             if s.setup_ms.is_none() && settled {
                 s.setup_ms = Some(t0.elapsed().as_secs_f64() * 1e3);
                 write_stats(&o.stats, &s);
             }
         }
         if let Err(e) = link.propagate() {
-            s.errors += 1;
-            s.last_error = Some(format!("propagation: {e}"));
+            s.error(format!("propagation: {e}"));
         }
         let (sent, now_received) = counts.messages();
-        if !woken && sent + now_received != moved && line_off {
-            s.moved_without_wake += 1;
-        }
+        s.moved_without_wake += u64::from(!woken && sent + now_received != moved && line_off);
         moved = sent + now_received;
         if now_received != received {
-            for d in &doorbells {
-                if let Err(e) = d.notify() {
-                    s.errors += 1;
-                    s.last_error = Some(format!("ringing a wake: {e:?}"));
-                }
-            }
+            s.ring(&doorbells);
         }
         received = now_received;
         if last_write.elapsed() > Duration::from_millis(200) {
@@ -672,11 +686,8 @@ pub fn drive(o: &Options, stop: &AtomicBool) -> Result<Stats> {
         let pending = wake.try_wait(|_| {}).unwrap_or(0) + listeners.iter().map(|l| l.try_wait(|_| {}).unwrap_or(0)).sum::<u64>();
         woken = pending > 0;
         if !woken {
-            let mut left = period(settled).saturating_sub(last_discover.elapsed());
-            if settled {
-                left = left.min(PEER_CHECK.saturating_sub(last_peer_check.elapsed()));
-            }
-            woken = wait_fds(&fds, left.max(Duration::from_micros(100)));
+            let peer_check = if settled { PEER_CHECK.saturating_sub(last_peer_check.elapsed()) } else { Duration::MAX };
+            woken = wait_fds(&fds, period(settled).saturating_sub(last_discover.elapsed()).min(peer_check).max(Duration::from_micros(100)));
             s.wakeups += 1;
         }
     }

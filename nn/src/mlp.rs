@@ -32,34 +32,16 @@ impl Layer {
     }
 }
 
-/// Which weights an [`Mlp`] computes with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Precision {
-    /// f32 throughout: libtorch's forward pass to f32 rounding.
-    #[default]
-    F32,
-    /// Every layer with int8 weights and int8-coded inputs ([`crate::quant`]): a quarter of the
-    /// memory, off by the roundings' bound.
-    Int8,
-}
-
-impl std::fmt::Display for Precision {
-    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-        f.write_str(match self {
-            Precision::F32 => "f32",
-            Precision::Int8 => "int8",
-        })
-    }
-}
-
-impl std::str::FromStr for Precision {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "f32" => Ok(Precision::F32),
-            "int8" => Ok(Precision::Int8),
-            _ => Err(format!("'{s}': the precision is f32 or int8")),
-        }
+sa2co_core::choice! {
+    /// Which weights an [`Mlp`] computes with.
+    #[derive(Default)]
+    pub enum Precision, "precision" {
+        /// f32 throughout: libtorch's forward pass to f32 rounding.
+        #[default]
+        F32 => "f32",
+        /// Every layer with int8 weights and int8-coded inputs ([`crate::quant`]): a quarter of the
+        /// memory, off by the roundings' bound.
+        Int8 => "int8",
     }
 }
 

@@ -228,35 +228,7 @@ pub struct Unit {
     pub rating_mw: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum PeriodName {
-    Train,
-    Test,
-    /// Held out of both: hyper-parameters and the shipped model are chosen here, never on test.
-    Validation,
-}
-
-impl std::str::FromStr for PeriodName {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "train" => Ok(PeriodName::Train),
-            "test" => Ok(PeriodName::Test),
-            "validation" => Ok(PeriodName::Validation),
-            _ => Err(format!("unknown period '{s}' (train, validation or test)")),
-        }
-    }
-}
-
-impl std::fmt::Display for PeriodName {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            PeriodName::Train => "train",
-            PeriodName::Test => "test",
-            PeriodName::Validation => "validation",
-        })
-    }
-}
+pub use sa2co_core::PeriodName;
 
 /// Whole UTC days, first and last inclusive.
 #[derive(Debug, Clone, Copy, PartialEq)]

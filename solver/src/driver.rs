@@ -40,6 +40,19 @@ impl Status {
     }
 }
 
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Records hold the verdict by its [`name`](Status::name).
+impl serde::Serialize for Status {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
 /// The model's per-bus |V| limits of each hour (moved inward by AC checks) and the loss
 /// correction δ of its upper-voltage rows (see `distflow`).
 pub(crate) struct Bands {

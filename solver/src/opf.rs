@@ -1,7 +1,7 @@
 //! The single-period OPF behind `sa2co opf`: eq. 26 for one operating point, ESS free within
 //! ±Pmax (no energy limit), every voltage checked with the exact AC power flow.
 
-use crate::dispatch::{HourInput, Objective, SafeDispatch};
+use crate::dispatch::{HourInput, Objective, SafeDispatch, Status};
 use crate::error::{Result, SolverError};
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::Network;
@@ -12,7 +12,7 @@ use std::time::Instant;
 pub struct OpfReport {
     /// "optimal" (AC-verified safe), "infeasible" (no safe command; the least-violation one is
     /// reported) or "unverified" (the model found commands, the AC check rejected them all).
-    pub status: &'static str,
+    pub status: Status,
     /// C_R·P_slack + C_E·Σ P_ess with the AC slack power, £/h.
     pub objective: f64,
     pub ess_mw: Vec<EssPower>,
@@ -51,7 +51,7 @@ pub fn single_period_opf(net: &Network, inj: &Injections, ess: &[(usize, f64)], 
     let mut sd = SafeDispatch::new(net, &buses, vmin, vmax)?;
     let d = sd.solve(&HourInput { injections: inj, ess_lo_mw: &lo, ess_hi_mw: &hi, c_e, c_r }, Objective::Cost)?;
     Ok(OpfReport {
-        status: d.status.name(),
+        status: d.status,
         objective: d.cost_per_h,
         ess_mw: buses.iter().zip(&d.p_ess_mw).map(|(&bus, &p_mw)| EssPower { bus, p_mw }).collect(),
         slack_p_mw: d.slack_p_mw,

@@ -8,6 +8,7 @@
 //! [`DaySchedule::clamped_mw`]), so the environment executes them without clipping or refusal.
 
 use crate::dayahead::{DayAhead, DayInput, DaySchedule};
+use crate::driver::Status;
 use crate::error::{Result, SolverError};
 use sa2co_sim::env::RunSummary;
 use sa2co_sim::Env;
@@ -19,8 +20,8 @@ const HOURS_PER_DAY: usize = 24;
 /// One day of the period.
 #[derive(Debug, Clone, Serialize)]
 pub struct DayRecord {
-    /// "optimal", "infeasible" (least-violation schedule executed) or "unverified".
-    pub status: &'static str,
+    /// Infeasible: the least-violation schedule was executed.
+    pub status: Status,
     /// Eq. 1 over the day as the environment measured it, £.
     pub cost_gbp: f64,
     /// The same day with every ESS idle, £.
@@ -104,7 +105,7 @@ pub fn perfect_foresight(env: &mut Env, mut on_day: impl FnMut(usize, &DayRecord
             executed.record(&r);
         }
         let rec = DayRecord {
-            status: s.status.name(),
+            status: s.status,
             cost_gbp: cost,
             uncontrolled_cost_gbp: idle_cost[h].iter().sum(),
             unsafe_hours,

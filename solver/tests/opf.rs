@@ -48,7 +48,7 @@ fn overloaded_feeder_reports_infeasible_and_bad_ratings_are_refused() {
     let net = net("case33bw.m");
     let inj = Injections::from_loads(&net, 1.0);
     let r = single_period_opf(&net, &inj, &[(18, 0.2)], 40.0, 50.0, VMIN, VMAX).unwrap();
-    assert_eq!(r.status, "infeasible");
+    assert!(matches!(r.status, sa2co_solver::Status::Infeasible { .. }), "{:?}", r.status);
     assert!((r.ess_mw[0].p_mw + 0.2).abs() < 1e-6, "least violation discharges fully: {}", r.ess_mw[0].p_mw);
     let e = single_period_opf(&net, &inj, &[(18, -0.2)], 40.0, 50.0, VMIN, VMAX).err().unwrap();
     assert!(e.to_string().contains("bus 18") && e.to_string().contains("PMAX"), "{e}");

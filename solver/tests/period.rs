@@ -29,7 +29,7 @@ fn ieee33_training_period_executes_safely_and_beats_idle_every_day() {
     assert_eq!(run.executed.hours_outside_limits, 0);
     assert!(run.executed.min_vm_pu >= sc.limits.vmin_pu && run.executed.max_vm_pu <= sc.limits.vmax_pu);
     for (d, day) in run.days.iter().enumerate() {
-        assert_eq!(day.status, "optimal", "day {d}");
+        assert_eq!(day.status, sa2co_solver::Status::Optimal, "day {d}");
         assert_eq!(day.unsafe_hours, 0);
         assert!(day.clamped_mw < 1e-6, "day {d}: clamp {}", day.clamped_mw);
         assert!(day.relaxation_gap < 1e-6, "day {d}: gap {}", day.relaxation_gap);

@@ -42,6 +42,10 @@ impl RunFolder {
     pub fn security(&self) -> SecurityFolder {
         SecurityFolder(self.0.join("security"))
     }
+    /// The guard the run trained under and the one its policy deploys with.
+    pub fn guard(&self) -> PathBuf {
+        self.0.join("guard.json")
+    }
     pub fn checkpoint(&self) -> Checkpoint {
         Checkpoint(self.0.join("checkpoint"))
     }

@@ -33,26 +33,39 @@ pub enum Row {
     Rl(Algo),
 }
 
+impl Row {
+    pub const ALL: &'static [Row] = &[Row::Uncontrolled, Row::Optimization, Row::Mpc, Row::Rl(Algo::Sac), Row::Rl(Algo::AcpfSac), Row::Rl(Algo::Csac), Row::Rl(Algo::Sa2co)];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Row::Uncontrolled => "uncontrolled",
+            Row::Optimization => "optimization",
+            Row::Mpc => "mpc",
+            Row::Rl(a) => a.name(),
+        }
+    }
+}
+
 impl FromStr for Row {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "uncontrolled" => Ok(Row::Uncontrolled),
-            "optimization" => Ok(Row::Optimization),
-            "mpc" => Ok(Row::Mpc),
-            _ => s.parse::<Algo>().map(Row::Rl).map_err(|_| format!("unknown algorithm '{s}' (uncontrolled, optimization, mpc, sac, acpf-sac, csac, sa2co)")),
-        }
+        Row::ALL.iter().copied().find(|r| r.name() == s).ok_or_else(|| format!("unknown algorithm '{s}' ({})", Row::ALL.iter().map(|r| r.name()).collect::<Vec<_>>().join(", ")))
     }
 }
 
 impl std::fmt::Display for Row {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Row::Uncontrolled => f.write_str("uncontrolled"),
-            Row::Optimization => f.write_str("optimization"),
-            Row::Mpc => f.write_str("mpc"),
-            Row::Rl(a) => f.write_str(serde_json::to_value(a).ok().as_ref().and_then(|v| v.as_str()).unwrap_or("?")),
-        }
+        f.write_str(self.name())
+    }
+}
+
+/// So that `--algo` lists and checks the rows.
+impl clap::ValueEnum for Row {
+    fn value_variants<'a>() -> &'a [Self] {
+        Row::ALL
+    }
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.name()))
     }
 }
 
@@ -289,7 +302,7 @@ fn optimization(sc: &Scenario, period: PeriodName) -> Result<Decided> {
     let mut env = Env::new(sc, period)?;
     let run = perfect_foresight(&mut env, |_, _| {})?;
     let commands: Vec<Vec<f64>> = run.days.iter().flat_map(|d| d.p_ess_mw.iter().cloned()).collect();
-    let infeasible = run.days.iter().filter(|d| d.status != "optimal").map(|d| d.p_ess_mw.len()).sum();
+    let infeasible = run.days.iter().filter(|d| !d.status.is_safe()).map(|d| d.p_ess_mw.len()).sum();
     let decision_ns = run.days.iter().map(|d| d.solve_ms * 1e6).collect();
     Ok(Decided { sources: vec![None; commands.len()], commands, infeasible, decision_ns, ..Decided::default() })
 }
@@ -375,4 +388,24 @@ pub fn write_trace(path: &Path, sc: &Scenario, trace: &[TraceRow]) -> Result<()>
     }
     atomic::write_bytes(path, &w.into_inner()?)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every learner is a row, every row's name parses back to it, and clap offers exactly these.
+    #[test]
+    fn every_algorithm_is_a_row_by_its_name() {
+        use clap::ValueEnum;
+        for &a in Algo::ALL {
+            assert!(Row::ALL.contains(&Row::Rl(a)), "{a} is not a row");
+        }
+        assert_eq!(Row::ALL.len(), 3 + Algo::ALL.len());
+        for &r in Row::ALL {
+            assert_eq!(r.name().parse::<Row>(), Ok(r));
+            assert_eq!(<Row as ValueEnum>::from_str(r.name(), false), Ok(r));
+        }
+        assert!("sarsa".parse::<Row>().unwrap_err().contains("uncontrolled, optimization, mpc"));
+    }
 }

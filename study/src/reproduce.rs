@@ -318,27 +318,84 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
         }
     }
     std::fs::create_dir_all(out.join("eval"))?;
-    // (row, variant: "" or an ablation's name, report)
-    let mut reports: Vec<(String, &'static str, EvalReport)> = Vec::new();
-    let mut traces: Vec<(String, Vec<TraceRow>)> = Vec::new();
+    let scored = score_all(&a, &sc, &runs, &out, &trained)?;
+    let table = write_tables(&a, &out, &scored, &trained)?;
+
+    let runs_of = |algo: Algo| -> Vec<&TrainedRun> { trained.iter().filter(|t| t.algo == algo).collect() };
+    let curves: Vec<(String, Vec<Vec<EpisodeMetrics>>)> =
+        a.algos.iter().map(|&algo| (display_name(algo).to_string(), runs_of(algo).iter().map(|t| t.metrics.clone()).collect())).filter(|(_, v): &(String, Vec<_>)| !v.is_empty()).collect();
+    let unsafe_curves: Vec<(String, Vec<Vec<f64>>)> = a
+        .algos
+        .iter()
+        .map(|&algo| (display_name(algo).to_string(), runs_of(algo).iter().map(|t| t.metrics.iter().map(|m| TrainedRun::unsafe_proposals(m, algo) as f64).collect()).collect()))
+        .collect();
+    let pretty = |label: &str| -> String {
+        match label.parse::<Row>() {
+            Ok(Row::Rl(algo)) => display_name(algo).to_string(),
+            Ok(Row::Uncontrolled) => "Uncontrolled".into(),
+            Ok(Row::Optimization) => "Optimization".into(),
+            Ok(Row::Mpc) => "MPC".into(),
+            _ => label.to_string(),
+        }
+    };
+    let traces: Vec<(String, Vec<TraceRow>)> = scored.traces.iter().map(|(l, t)| (pretty(l), t.clone())).collect();
+    let dispatch = traces.iter().rev().find(|(l, _)| l == "SA2CO").or_else(|| traces.last()).map(|(l, t)| (l.clone(), t.clone()));
+    let figs = figures::draw_all(&sc, &out, &curves, &unsafe_curves, &traces, dispatch.as_ref())?;
+
+    write_manifest(&a, &out, &runs, &scored, &trained, figs)?;
+    println!("{}", sa2co_report::table_markdown(&table, false));
+    println!("results in {} (table3.md/.csv/.json, ablations, figures, eval/, manifest.json)", out.display());
+    Ok(())
+}
+
+/// Table III's name of a learner.
+fn display_name(algo: Algo) -> &'static str {
+    match algo {
+        Algo::Sac => "SAC",
+        Algo::AcpfSac => "ACPF-SAC",
+        Algo::Csac => "CSAC",
+        Algo::Sa2co => "SA2CO",
+    }
+}
+
+/// Every evaluation of a reproduction, each also written to `eval/<label>.json`.
+struct Scored {
+    /// (row, variant: "" or an ablation's name, report)
+    reports: Vec<(String, &'static str, EvalReport)>,
+    /// The traces of the rows the figures draw.
+    traces: Vec<(String, Vec<TraceRow>)>,
+    /// The shipped model's run folder, where the scenario has one.
+    shipped: Option<PathBuf>,
+}
+
+impl Scored {
+    fn variant(&self, row: &str, v: &str) -> Vec<&EvalReport> {
+        self.reports.iter().filter(|(r, x, _)| r == row && *x == v).map(|(_, _, r)| r).collect()
+    }
+}
+
+/// Scores the baselines and every trained run over the test period (SA2CO with its guard
+/// ablations too), SA2CO's seeds over the validation period, and the shipped model.
+fn score_all(a: &ReproduceArgs, sc: &Scenario, runs: &Path, out: &Path, trained: &[TrainedRun]) -> Result<Scored> {
+    let mut scored = Scored { reports: Vec::new(), traces: Vec::new(), shipped: None };
     let mut score = |row: String, seed: Option<u64>, variant: &'static str, args: EvalArgs, keep_trace: bool| -> Result<()> {
         let label = format!("{row}{}{}{variant}", seed.map(|s| format!("-s{s}")).unwrap_or_default(), if variant.is_empty() { "" } else { "-" });
-        let (r, t) = evaluate(&args, &sc).with_context(|| format!("evaluating {label}"))?;
+        let (r, t) = evaluate(&args, sc).with_context(|| format!("evaluating {label}"))?;
         eprintln!("  {label}: {:.2} £/day ({:+.2} %), {} unsafe executed", r.cost_per_day, r.improvement_pct, r.unsafe_executed);
         atomic::write_bytes(&out.join("eval").join(format!("{label}.json")), serde_json::to_string_pretty(&r)?.as_bytes())?;
         if keep_trace {
-            write_trace(&runs.join(format!("trace-{label}.csv")), &sc, &t)?;
-            traces.push((row.clone(), t));
+            write_trace(&runs.join(format!("trace-{label}.csv")), sc, &t)?;
+            scored.traces.push((row.clone(), t));
         }
-        reports.push((row, variant, r));
+        scored.reports.push((row, variant, r));
         Ok(())
     };
     eprintln!("sa2co reproduce: scoring over the test period");
-    score("uncontrolled".into(), None, "", eval_args(&a, Row::Uncontrolled, None), true)?;
-    score("optimization".into(), None, "", eval_args(&a, Row::Optimization, None), true)?;
-    score("mpc".into(), None, "", eval_args(&a, Row::Mpc, None), true)?;
-    for t in &trained {
-        let (row, base) = (Row::Rl(t.algo).to_string(), eval_args(&a, Row::Rl(t.algo), Some(t.dir.clone())));
+    score("uncontrolled".into(), None, "", eval_args(a, Row::Uncontrolled, None), true)?;
+    score("optimization".into(), None, "", eval_args(a, Row::Optimization, None), true)?;
+    score("mpc".into(), None, "", eval_args(a, Row::Mpc, None), true)?;
+    for t in trained {
+        let (row, base) = (Row::Rl(t.algo).to_string(), eval_args(a, Row::Rl(t.algo), Some(t.dir.clone())));
         score(row.clone(), Some(t.seed), "", base.clone(), t.seed == 0)?;
         if t.algo == Algo::Sa2co {
             let with = |g: GuardFlags| EvalArgs { guard: g, ..base.clone() };
@@ -353,24 +410,22 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
     if a.algos.contains(&Algo::Sa2co) && sc.validation.is_some() {
         eprintln!("sa2co reproduce: scoring SA2CO over the validation period");
         for t in trained.iter().filter(|t| t.algo == Algo::Sa2co) {
-            let args = EvalArgs { period: PeriodName::Validation, ..eval_args(&a, Row::Rl(Algo::Sa2co), Some(t.dir.clone())) };
+            let args = EvalArgs { period: PeriodName::Validation, ..eval_args(a, Row::Rl(Algo::Sa2co), Some(t.dir.clone())) };
             score("sa2co".into(), Some(t.seed), "validation", args, false)?;
         }
     }
-    let shipped = crate::eval::checkpoint_dir(&eval_args(&a, Row::Rl(Algo::Sa2co), None)).ok().flatten();
+    let shipped = crate::eval::checkpoint_dir(&eval_args(a, Row::Rl(Algo::Sa2co), None)).ok().flatten();
     if let Some(dir) = &shipped {
-        score("sa2co-shipped".into(), None, "", eval_args(&a, Row::Rl(Algo::Sa2co), Some(dir.clone())), false)?;
+        score("sa2co-shipped".into(), None, "", eval_args(a, Row::Rl(Algo::Sa2co), Some(dir.clone())), false)?;
     }
+    scored.shipped = shipped;
+    Ok(scored)
+}
 
-    let variant = |row: &str, v: &str| -> Vec<&EvalReport> { reports.iter().filter(|(r, x, _)| r == row && *x == v).map(|(_, _, r)| r).collect() };
-    let pick = |row: &str| variant(row, "");
+/// Table III (and SA2CO's guard ablations) from the scores; returns Table III's rows.
+fn write_tables(a: &ReproduceArgs, out: &Path, scored: &Scored, trained: &[TrainedRun]) -> Result<Vec<TableRow>> {
+    let pick = |row: &str| scored.variant(row, "");
     let runs_of = |algo: Algo| -> Vec<&TrainedRun> { trained.iter().filter(|t| t.algo == algo).collect() };
-    let name = |algo: Algo| match algo {
-        Algo::Sac => "SAC",
-        Algo::AcpfSac => "ACPF-SAC",
-        Algo::Csac => "CSAC",
-        Algo::Sa2co => "SA2CO",
-    };
     let mut table = vec![
         row("Uncontrolled", &pick("uncontrolled"), &[]),
         row("Optimization (perfect foresight)", &pick("optimization"), &[]),
@@ -378,19 +433,19 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
     ];
     for algo in [Algo::Sac, Algo::AcpfSac, Algo::Csac, Algo::Sa2co] {
         if a.algos.contains(&algo) {
-            table.push(row(name(algo), &pick(&Row::Rl(algo).to_string()), &runs_of(algo)));
+            table.push(row(display_name(algo), &pick(&Row::Rl(algo).to_string()), &runs_of(algo)));
         }
     }
-    if let Some(dir) = &shipped {
+    if let Some(dir) = &scored.shipped {
         let cfg = TrainConfig::load(dir)?;
         let metrics = read_metrics(dir, cfg.episodes)?;
         let t = TrainedRun { algo: Algo::Sa2co, seed: cfg.seed, dir: dir.clone(), metrics };
         table.push(row(&format!("SA2CO, shipped model ({})", dir.display()), &pick("sa2co-shipped"), &[&t]));
     }
-    write_table(&out, "table3", &table, false)?;
+    write_table(out, "table3", &table, false)?;
 
     if a.algos.contains(&Algo::Sa2co) {
-        let (sa, with) = (runs_of(Algo::Sa2co), |v: &str| variant("sa2co", v));
+        let (sa, with) = (runs_of(Algo::Sa2co), |v: &str| scored.variant("sa2co", v));
         let abl = vec![
             row("network guard alone, cost fallback (the paper's SA2CO)", &with(""), &sa),
             row("network guard, every command verified by the exact power flow (the default)", &with("verified"), &sa),
@@ -398,30 +453,16 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
             row("exact AC power flow guard", &with("exact"), &sa),
             row("network guard alone, project fallback", &with("project"), &sa),
         ];
-        write_table(&out, "ablations", &abl, true)?;
+        write_table(out, "ablations", &abl, true)?;
     }
+    Ok(table)
+}
 
-    let curves: Vec<(String, Vec<Vec<EpisodeMetrics>>)> =
-        a.algos.iter().map(|&algo| (name(algo).to_string(), runs_of(algo).iter().map(|t| t.metrics.clone()).collect())).filter(|(_, v): &(String, Vec<_>)| !v.is_empty()).collect();
-    let unsafe_curves: Vec<(String, Vec<Vec<f64>>)> = a
-        .algos
-        .iter()
-        .map(|&algo| (name(algo).to_string(), runs_of(algo).iter().map(|t| t.metrics.iter().map(|m| TrainedRun::unsafe_proposals(m, algo) as f64).collect()).collect()))
-        .collect();
-    let pretty = |label: &str| -> String {
-        match label.parse::<Row>() {
-            Ok(Row::Rl(algo)) => name(algo).to_string(),
-            Ok(Row::Uncontrolled) => "Uncontrolled".into(),
-            Ok(Row::Optimization) => "Optimization".into(),
-            Ok(Row::Mpc) => "MPC".into(),
-            _ => label.to_string(),
-        }
-    };
-    let traces: Vec<(String, Vec<TraceRow>)> = traces.into_iter().map(|(l, t)| (pretty(&l), t)).collect();
-    let dispatch = traces.iter().rev().find(|(l, _)| l == "SA2CO").or_else(|| traces.last()).map(|(l, t)| (l.clone(), t.clone()));
-    let figs = figures::draw_all(&sc, &out, &curves, &unsafe_curves, &traces, dispatch.as_ref())?;
-
-    let validation: Vec<SeedScore> = reports
+/// `manifest.json`: how the results were made (command, revision, machine) and the seed that
+/// validation picks to ship.
+fn write_manifest(a: &ReproduceArgs, out: &Path, runs: &Path, scored: &Scored, trained: &[TrainedRun], notes: Vec<String>) -> Result<()> {
+    let validation: Vec<SeedScore> = scored
+        .reports
         .iter()
         .filter(|(r, v, _)| r == "sa2co" && *v == "validation")
         .zip(trained.iter().filter(|t| t.algo == Algo::Sa2co))
@@ -448,11 +489,9 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
         episodes: a.episodes,
         algos: a.algos.iter().map(|&x| Row::Rl(x).to_string()).collect(),
         runs_folder: runs.display().to_string(),
-        notes: figs,
+        notes,
     };
     atomic::write_bytes(&out.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
-    println!("{}", sa2co_report::table_markdown(&table, false));
-    println!("results in {} (table3.md/.csv/.json, ablations, figures, eval/, manifest.json)", out.display());
     Ok(())
 }
 

@@ -361,6 +361,6 @@ pub fn write_untrained_policy(dir: &Path) {
     let layout = Env::new(&sc, PeriodName::Test).expect("an environment").layout();
     tch::manual_seed(4);
     let cfg = SacConfig { hidden: 32, ..SacConfig::default() };
-    let sac = Sac::new(layout.len(), layout.n_ess, cfg, tch::Device::Cpu).expect("a SAC agent");
+    let sac = Sac::new(layout.len(), layout.n_ess, cfg).expect("a SAC agent");
     sac.save_policy(dir).expect("writing the policy");
 }

@@ -1,6 +1,6 @@
 //! One guard configuration: every value `sa2co run` is given reaches the guard process (which
 //! reports what it runs when it is ready; the launcher refuses a run whose guard runs anything
-//! else) and comes back in the summary; and `run` and `eval` given no guard flags run the same one.
+//! else) and comes back in the summary; and `run`, `eval` and `train` given no guard flags report the same one.
 
 use sa2co_e2e::*;
 use serde_json::{json, Value};
@@ -34,9 +34,18 @@ fn every_guard_configuration_reaches_the_guard_process_and_the_summary() {
     }
 }
 
-/// With no guard flags, the co-simulation and the evaluation run the same guard: verified, exact, cost.
+/// `sa2co train --episodes 1` of `algo`: its run folder's guard.json.
+fn guard_of_training(algo: &str, dir: &std::path::Path) -> Value {
+    let o = Command::new(bin("sa2co")).args(["train", "--algo", algo, "--episodes", "1", "--scenario"]).arg(scenario_path()).arg("--out").arg(dir).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_str(&std::fs::read_to_string(dir.join("guard.json")).unwrap()).unwrap()
+}
+
+/// With no guard flags, the co-simulation, the evaluation and what training says its policy
+/// deploys with are the same guard: verified, exact, cost. Training itself names the paper's
+/// configuration: the exact power flow alone deciding for ACPF-SAC, nothing for SAC.
 #[test]
-fn run_and_eval_have_one_default_guard() {
+fn run_eval_and_train_have_one_default_guard() {
     let dir = tempfile::tempdir().unwrap();
     let j = dir.path().join("eval.json");
     let o = Command::new(bin("sa2co")).args(["eval", "--algo", "sa2co", "--period", "validation", "--scenario"]).arg(scenario_path()).arg("--json").arg(&j).output().unwrap();
@@ -45,4 +54,9 @@ fn run_and_eval_have_one_default_guard() {
     let run = guard_of_run(&[]);
     assert_eq!(eval["guard"], run);
     assert_eq!(run, json!({"assessor": {"kind": "exact"}, "mode": "verified", "fallback": "cost"}));
+    for (algo, mode) in [("acpf-sac", "paper"), ("sac", "unguarded")] {
+        let g = guard_of_training(algo, &dir.path().join(algo));
+        assert_eq!(g["deployment"], run, "train --algo {algo}");
+        assert_eq!(g["training"], json!({"assessor": {"kind": "exact"}, "mode": mode, "fallback": "cost"}), "train --algo {algo}");
+    }
 }

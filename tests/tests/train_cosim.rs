@@ -70,7 +70,7 @@ fn cosim_training_equals_in_process_training_and_resumes_across_modes() {
     // Stopped in one process after the first episode (as a Ctrl-C there leaves it), resumed through the processes.
     tch::set_num_threads(1);
     let sc = Scenario::load(&scenario_path()).unwrap();
-    let mut t = Trainer::new(&sc, config(), &mixed, false, tch::Device::Cpu).unwrap();
+    let mut t = Trainer::new(&sc, config(), &mixed, false).unwrap();
     t.run(|_| ControlFlow::Break(())).unwrap();
     drop(t);
     assert!(!mixed.join("policy").exists());

@@ -58,9 +58,9 @@ pub fn train(cfg: &TrainConfig, sc: &Scenario, out: &Path, resume: bool, mut on_
     let scenario = cfg.scenario.canonicalize().with_context(|| format!("scenario {}", cfg.scenario.display()))?;
     let learn = Some(out.to_path_buf());
     let first_episode = first as u64;
-    let sim = SimArgs { period: "train".into(), episodes: (cfg.episodes - first) as u64, first_episode, pause_every: 1, ..SimArgs::new(run, scenario.clone()) };
+    let sim = SimArgs { period: PeriodName::Train, episodes: (cfg.episodes - first) as u64, first_episode, pause_every: 1, ..SimArgs::new(run, scenario.clone()) };
     let guard = GuardArgs {
-        period: "train".into(),
+        period: PeriodName::Train,
         agent_deadline_us: AGENT_DEADLINE_US,
         solver_deadline_us: SOLVER_DEADLINE_US,
         learn: learn.clone(),

@@ -24,7 +24,7 @@ type Res<T> = Result<T, String>;
 /// The arguments, with the checks clap cannot make.
 fn parse_args() -> Res<(SimArgs, PeriodName)> {
     let a: SimArgs = sa2co_ipc::args::from_env("sa2co-sim", "The simulator process of a co-simulated run");
-    let period = a.period.parse::<PeriodName>().map_err(|e| format!("--period: {e}"))?;
+    let period = a.period;
     if a.episodes == 0 || (a.episodes > 1 && (a.steps != 0 || a.repeat)) {
         return Err("--episodes must be at least 1, and several episodes run whole periods (no --steps)".into());
     }
@@ -65,21 +65,68 @@ fn command_for(
     Ok(None)
 }
 
+/// (hours of an episode, steps in all) of the run the arguments ask for, in a period of `hours`.
+fn step_count(a: &SimArgs, hours: usize) -> Res<(usize, usize)> {
+    Ok(match (a.repeat, a.steps) {
+        (true, 0) => (hours, hours),
+        (true, n) => (hours, n),
+        (false, n) => {
+            let episode = if n == 0 { hours } else { n };
+            if episode > hours {
+                return Err(format!("--steps {episode}"));
+            }
+            (episode, episode * a.episodes as usize)
+        }
+    })
+}
+
+/// What the launcher records of an executed step: the grid's outcome and the command's provenance and latency.
+fn telemetry(run: RunId, t: u64, r: &sa2co_sim::env::StepResult, cmd: &Received, done: u32, refused: u32) -> TelemetryHeader {
+    let h = &cmd.header;
+    TelemetryHeader {
+        meta: Meta::new(run.0, t),
+        hour: r.hour as u64,
+        cost_gbp: r.cost_gbp,
+        reward: r.reward,
+        min_vm_pu: r.min_vm_pu,
+        max_vm_pu: r.max_vm_pu,
+        slack_p_mw: r.slack_p_mw,
+        below_pu: r.below_pu,
+        above_pu: r.above_pu,
+        violations: r.violations as u32,
+        generation: h.generation,
+        source: h.source,
+        reason: h.reason,
+        hold_reason: h.hold_reason,
+        exact_check: h.exact_check,
+        done,
+        flagged: h.flagged,
+        exact_checks: h.exact_checks,
+        _reserved: 0,
+        refused,
+        trace: Trace { command_sent_ns: h.meta.sent_ns, sim_recv_ns: cmd.recv_ns, ..h.trace },
+    }
+}
+
+/// Waits for the launcher's `kind` message (`None`: stopped first).
+fn wait_for(inbox: &Inbox, stop: &Shutdown, life_sub: &iceoryx2::port::subscriber::Subscriber<Ipc, Lifecycle, ()>, run: RunId, kind: LifeKind) -> Res<Option<()>> {
+    inbox
+        .until(None, stop, || {
+            while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
+                if m.is(run.0, kind) {
+                    return Ok(Some(()));
+                }
+            }
+            Ok(None)
+        })
+        .map_err(|x| x.to_string())
+}
+
 fn run((a, period): (SimArgs, PeriodName)) -> Res<()> {
     let stop = Shutdown::install().map_err(|e| e.to_string())?;
     let sc = Scenario::load_with(&a.scenario, &a.stress).map_err(|e| format!("loading scenario {}: {e}", a.scenario.display()))?;
     let mut env = Env::new(&sc, period).map_err(|e| e.to_string())?;
-    let (hours, steps) = match (a.repeat, a.steps) {
-        (true, 0) => (env.hours(), env.hours()),
-        (true, n) => (env.hours(), n),
-        (false, n) => {
-            let hours = if n == 0 { env.hours() } else { n };
-            if hours > env.hours() {
-                return Err(format!("--steps {hours}: the {} period of {} has {} hours (--repeat loops over it)", period, sc.name, env.hours()));
-            }
-            (hours, hours * a.episodes as usize)
-        }
-    };
+    let (hours, steps) = step_count(&a, env.hours()).map_err(|e| format!("{e}: the {period} period of {} has {} hours (--repeat loops over it)", sc.name, env.hours()))?;
     let layout = env.layout();
     let (n_obs, n_ess) = (layout.len(), layout.n_ess);
     let e = |x: service::Error| x.to_string();
@@ -96,18 +143,7 @@ fn run((a, period): (SimArgs, PeriodName)) -> Res<()> {
     let life_sub = life.subscriber_builder().create().map_err(|x| format!("subscribing to the lifecycle: {x:?}"))?;
     let ready = Lifecycle::new(a.run.0, 0, LifeKind::Ready, Role::Sim, 0);
     life_pub.send_copy(ready).map_err(|x| format!("announcing readiness: {x:?}"))?;
-    let launcher_says = |kind: LifeKind| {
-        inbox
-            .until(None, &stop, || {
-                while let Some(m) = life_sub.receive().map_err(service::context("receiving lifecycle messages"))? {
-                    if m.is(a.run.0, kind) {
-                        return Ok(Some(()));
-                    }
-                }
-                Ok(None)
-            })
-            .map_err(e)
-    };
+    let launcher_says = |kind: LifeKind| wait_for(&inbox, &stop, &life_sub, a.run, kind);
     if launcher_says(LifeKind::Start)?.is_none() {
         return Ok(());
     }
@@ -158,45 +194,19 @@ fn run((a, period): (SimArgs, PeriodName)) -> Res<()> {
         }
         env.observe(&mut next);
         let done = u32::from(t + 1 == steps as u64);
-        let source = cmd.header.source;
-        let flagged = cmd.header.flagged;
         let th = TransitionHeader {
             meta: Meta::new(a.run.0, t),
-            reward: env.reward(r.hour, r.cost_gbp, flagged as usize),
+            reward: env.reward(r.hour, r.cost_gbp, cmd.header.flagged as usize),
             cost_gbp: r.cost_gbp,
             n_obs: n_obs as u32,
             n_ess: n_ess as u32,
             done: u32::from(r.hour + 1 == hours),
-            source: u32::from(source),
-            flagged,
+            source: u32::from(cmd.header.source),
+            flagged: cmd.header.flagged,
             _reserved: 0,
         };
         service::send(&transition_pub, th, &[&obs, &cmd.p, &next]).map_err(e)?;
-        let trace = Trace { command_sent_ns: cmd.header.meta.sent_ns, sim_recv_ns: cmd.recv_ns, ..cmd.header.trace };
-        let tel = TelemetryHeader {
-            meta: Meta::new(a.run.0, t),
-            hour: r.hour as u64,
-            cost_gbp: r.cost_gbp,
-            reward: r.reward,
-            min_vm_pu: r.min_vm_pu,
-            max_vm_pu: r.max_vm_pu,
-            slack_p_mw: r.slack_p_mw,
-            below_pu: r.below_pu,
-            above_pu: r.above_pu,
-            violations: r.violations as u32,
-            generation: cmd.header.generation,
-            source,
-            reason: cmd.header.reason,
-            hold_reason: cmd.header.hold_reason,
-            exact_check: cmd.header.exact_check,
-            done,
-            flagged,
-            exact_checks: cmd.header.exact_checks,
-            _reserved: 0,
-            refused,
-            trace,
-        };
-        service::send(&telemetry_pub, tel, &[&cmd.p, env.soe()]).map_err(e)?;
+        service::send(&telemetry_pub, telemetry(a.run, t, &r, &cmd, done, refused), &[&cmd.p, env.soe()]).map_err(e)?;
         std::mem::swap(&mut obs, &mut next);
         if !a.repeat && r.hour + 1 == hours && done == 0 {
             let episode = a.first_episode + (t + 1) / hours as u64;

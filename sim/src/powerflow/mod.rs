@@ -94,35 +94,15 @@ fn extreme(v: &[f64], better: impl Fn(f64, f64) -> bool) -> (usize, f64) {
     best
 }
 
-/// Which solver to use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Method {
-    Newton,
-    #[default]
-    Sweep,
-    /// The sweep where it applies (single-source radial feeder, no transformer), else Newton.
-    Auto,
-}
-
-impl Method {
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Newton => "newton",
-            Method::Sweep => "sweep",
-            Method::Auto => "auto",
-        }
-    }
-}
-
-impl std::str::FromStr for Method {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "newton" | "nr" => Ok(Method::Newton),
-            "sweep" | "bfs" => Ok(Method::Sweep),
-            "auto" => Ok(Method::Auto),
-            _ => Err(format!("unknown power-flow method '{s}' (newton, sweep or auto)")),
-        }
+sa2co_core::choice! {
+    /// Which solver to use.
+    #[derive(Default)]
+    pub enum Method, "power-flow method" {
+        Newton => "newton" | "nr",
+        #[default]
+        Sweep => "sweep" | "bfs",
+        /// The sweep where it applies (single-source radial feeder, no transformer), else Newton.
+        Auto => "auto",
     }
 }
 

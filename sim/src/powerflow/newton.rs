@@ -35,37 +35,17 @@ pub const ROUNDOFF_FACTOR: f64 = 1e3;
 
 const NONE: usize = usize::MAX;
 
-/// Where Newton starts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Start {
-    /// MATPOWER's: the case's Vm∠Va at every bus, generator set-points at PV and reference buses.
-    Case,
-    /// Angles of a DC power flow through the transformers' phase shifts, the case's magnitudes.
-    Dc,
-    /// The case's start; where Newton fails from it, the DC start.
-    #[default]
-    Auto,
-}
-
-impl Start {
-    pub fn name(self) -> &'static str {
-        match self {
-            Start::Case => "case",
-            Start::Dc => "dc",
-            Start::Auto => "auto",
-        }
-    }
-}
-
-impl std::str::FromStr for Start {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "case" | "file" => Ok(Start::Case),
-            "dc" => Ok(Start::Dc),
-            "auto" => Ok(Start::Auto),
-            _ => Err(format!("unknown start '{s}' (case, dc or auto)")),
-        }
+sa2co_core::choice! {
+    /// Where Newton starts.
+    #[derive(Default)]
+    pub enum Start, "start" {
+        /// MATPOWER's: the case's Vm∠Va at every bus, generator set-points at PV and reference buses.
+        Case => "case" | "file",
+        /// Angles of a DC power flow through the transformers' phase shifts, the case's magnitudes.
+        Dc => "dc",
+        /// The case's start; where Newton fails from it, the DC start.
+        #[default]
+        Auto => "auto",
     }
 }
 
