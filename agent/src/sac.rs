@@ -256,7 +256,8 @@ impl Sac {
         let alpha = self.log_alpha.exp().double_value(&[0]) as f32;
         let scale = self.cfg.reward_scale as f32;
         // (r − λ·c)·scale, rounded in f32 as libtorch's tensor ops round it.
-        let rew: Vec<f32> = b.rew.iter().zip(&b.cost).map(|(&r, &c)| if penalty == 0.0 { r } else { r - penalty as f32 * c }).map(|r| if scale == 1.0 { r } else { r * scale }).collect();
+        let rew: Vec<f32> =
+            b.rew.iter().zip(&b.cost).map(|(&r, &c)| if penalty == 0.0 { r } else { r - penalty as f32 * c }).map(|r| if scale == 1.0 { r } else { r * scale }).collect();
         let inputs = Inputs { obs: &b.obs, act: &b.act, next: &b.next_obs, rew: &rew, done: &b.done, w: &b.weight };
         let (critic_loss, td) = self.hand.critic_grads(&inputs, self.cfg.gamma as f32, alpha);
         self.critic_opt.step_keep_grads_polyak(&self.target_vs.variables(), self.cfg.tau);
@@ -511,7 +512,12 @@ mod tests {
     /// `value` of every tensor of the named var stores, by store/name, for those under `only`.
     fn named(sac: &Sac, only: &str, value: impl Fn(&Tensor) -> Tensor) -> Vec<(String, Tensor)> {
         let stores = [("critic", &sac.critic_vs), ("target", &sac.target_vs), ("actor", &sac.actor_vs), ("alpha", &sac.alpha_vs)];
-        let mut out: Vec<(String, Tensor)> = stores.iter().flat_map(|(prefix, vs)| vs.variables().into_iter().map(move |(k, t)| (format!("{prefix}/{k}"), t))).filter(|(k, _)| k.starts_with(only)).map(|(k, t)| (k, value(&t))).collect();
+        let mut out: Vec<(String, Tensor)> = stores
+            .iter()
+            .flat_map(|(prefix, vs)| vs.variables().into_iter().map(move |(k, t)| (format!("{prefix}/{k}"), t)))
+            .filter(|(k, _)| k.starts_with(only))
+            .map(|(k, t)| (k, value(&t)))
+            .collect();
         out.sort_by(|x, y| x.0.cmp(&y.0));
         out
     }

@@ -223,6 +223,7 @@ mod tests {
         let band = parse(&["--exact-band".into(), "0.01".into()]).unwrap();
         assert!(band.config(None).unwrap_err().contains("--exact-band needs a security network"));
         assert!(parse(&["--guard-mode".into(), "trusting".into()]).is_err());
-        assert!(parse(&["--fallback".into(), "nearest".into()]).unwrap_err().to_string().contains("unknown fallback objective 'nearest'"));
+        let e = parse(&["--fallback".into(), "nearest".into()]).unwrap_err().to_string();
+        assert!(e.contains("'nearest'") && e.contains("[possible values: cost, project]"), "{e}");
     }
 }

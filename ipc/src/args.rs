@@ -459,6 +459,6 @@ mod tests {
         assert_eq!(parse::<SimArgs>(&minimal("x.toml")).unwrap(), SimArgs::new(run, "x.toml".into()));
         assert_eq!(parse::<GuardArgs>(&minimal("x.toml")).unwrap(), GuardArgs::new(run, "x.toml".into()));
         let e = parse::<GuardArgs>(&[minimal("x.toml"), vec!["--fallback".into(), "nearest".into()]].concat()).unwrap_err().to_string();
-        assert!(e.contains("unknown fallback objective 'nearest'"), "{e}");
+        assert!(e.contains("'nearest'") && e.contains("[possible values: cost, project]"), "{e}");
     }
 }

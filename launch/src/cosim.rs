@@ -245,7 +245,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         run_id: out.run.to_string(),
         scenario: sc.name.clone(),
         period: a.period.to_string(),
-        agent: agent.name(),
+        agent: agent.shown(),
         guard_mode: guard.mode.name(),
         guard,
         mode: if a.realtime.is_some() { "realtime" } else { "lockstep" },

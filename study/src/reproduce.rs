@@ -322,8 +322,12 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
     let table = write_tables(&a, &out, &scored, &trained)?;
 
     let runs_of = |algo: Algo| -> Vec<&TrainedRun> { trained.iter().filter(|t| t.algo == algo).collect() };
-    let curves: Vec<(String, Vec<Vec<EpisodeMetrics>>)> =
-        a.algos.iter().map(|&algo| (display_name(algo).to_string(), runs_of(algo).iter().map(|t| t.metrics.clone()).collect())).filter(|(_, v): &(String, Vec<_>)| !v.is_empty()).collect();
+    let curves: Vec<(String, Vec<Vec<EpisodeMetrics>>)> = a
+        .algos
+        .iter()
+        .map(|&algo| (display_name(algo).to_string(), runs_of(algo).iter().map(|t| t.metrics.clone()).collect()))
+        .filter(|(_, v): &(String, Vec<_>)| !v.is_empty())
+        .collect();
     let unsafe_curves: Vec<(String, Vec<Vec<f64>>)> = a
         .algos
         .iter()

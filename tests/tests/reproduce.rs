@@ -184,7 +184,7 @@ fn eval_refuses_what_it_cannot_score() {
     assert!(run(&["--algo", "sac"]).contains("--checkpoint DIR"));
     assert!(run(&["--algo", "csac", "--checkpoint", "/nonexistent/run"]).contains("/nonexistent/run"));
     assert!(run(&["--algo", "uncontrolled", "--checkpoint", "/tmp"]).contains("nothing trained"));
-    assert!(run(&["--algo", "ppo"]).contains("unknown algorithm 'ppo'"));
+    assert!(run(&["--algo", "ppo"]).contains("invalid value 'ppo' for '--algo"));
     assert!(run(&["--algo", "sa2co", "--guard-mode", "maybe"]).contains("invalid value 'maybe' for '--guard-mode"));
     assert!(run(&["--algo", "uncontrolled", "--guard-mode", "paper"]).contains("no guard stands behind it"));
     assert!(run(&["--algo", "sa2co", "--exact-band", "0.01"]).contains("--exact-band needs a security network"));

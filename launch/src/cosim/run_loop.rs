@@ -10,10 +10,10 @@ use super::spec::AgentSpec;
 use super::supervise::{self, ProcArgs};
 use super::swap::{respond, PendingSwap};
 use anyhow::{bail, ensure, Result};
+use iceoryx2::prelude::*;
 use sa2co_core::guard::GuardFlags;
 use sa2co_core::GuardConfig;
 use sa2co_ipc::args::{GuardArgs, SimArgs, SolverArgs};
-use iceoryx2::prelude::*;
 use sa2co_ipc::msg::{SwapRequest, SwapResponse};
 use sa2co_ipc::service::{self, Ipc};
 use sa2co_ipc::wait::Doorbell;
@@ -253,7 +253,13 @@ impl Running<'_> {
                         self.bar.println(format!("swap: starting {} as agent generation {}", agent.name(), self.generation));
                         self.sup.agent = agent.clone();
                         self.procs.0.push(p);
-                        let record = SwapRecord { agent: agent.name(), to_generation: self.generation, requested_at_step: self.out.steps.len(), first_step_of_new_agent: None, fallback_steps: 0 };
+                        let record = SwapRecord {
+                            agent: agent.name(),
+                            to_generation: self.generation,
+                            requested_at_step: self.out.steps.len(),
+                            first_step_of_new_agent: None,
+                            fallback_steps: 0,
+                        };
                         self.pending = Some(PendingSwap { request: req, record, since: Instant::now() });
                     }
                 },

@@ -72,6 +72,16 @@ impl AgentSpec {
         }
     }
 
+    /// How a user reads it: a policy folder as [`crate::args::shown`] shows it.
+    pub fn shown(&self) -> String {
+        match self {
+            AgentSpec::Policy(Spec::Checkpoint(..), s) => {
+                s.strip_prefix(INT8_PREFIX).map_or_else(|| crate::args::shown(Path::new(s)), |d| format!("{INT8_PREFIX}{}", crate::args::shown(Path::new(d))))
+            }
+            _ => self.name(),
+        }
+    }
+
     /// Starts it as agent `generation` of `run`: sa2co-agent with the policy, or the binary
     /// with [`AgentArgs`] alone.
     pub fn spawn(&self, run: RunId, generation: u32, spin: bool, core: Option<usize>) -> Result<Proc> {
