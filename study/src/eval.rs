@@ -31,10 +31,12 @@ pub enum Row {
     /// Model-predictive control on persistence forecasts (`sa2co_solver::mpc`).
     Mpc,
     Rl(Algo),
+    /// The actor taught by the MPC (`sa2co teach`, DAgger on the training days).
+    Taught,
 }
 
 impl Row {
-    pub const ALL: &'static [Row] = &[Row::Uncontrolled, Row::Optimization, Row::Mpc, Row::Rl(Algo::Sac), Row::Rl(Algo::AcpfSac), Row::Rl(Algo::Csac), Row::Rl(Algo::Sa2co)];
+    pub const ALL: &'static [Row] = &[Row::Uncontrolled, Row::Optimization, Row::Mpc, Row::Rl(Algo::Sac), Row::Rl(Algo::AcpfSac), Row::Rl(Algo::Csac), Row::Rl(Algo::Sa2co), Row::Taught];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -42,6 +44,7 @@ impl Row {
             Row::Optimization => "optimization",
             Row::Mpc => "mpc",
             Row::Rl(a) => a.name(),
+            Row::Taught => "taught",
         }
     }
 }
@@ -80,11 +83,11 @@ pub struct EvalArgs {
     pub scenario: PathBuf,
     #[command(flatten)]
     pub stress: sa2co_core::StressArgs,
-    /// uncontrolled, optimization, mpc, sac, acpf-sac, csac or sa2co.
     #[arg(long)]
     pub algo: Row,
-    /// A run folder of `sa2co train` (its policy/ and, for SA2CO, security/). Default for sa2co:
-    /// the model shipped for the scenario, models/<scenario file stem>-sa2co.
+    /// A run folder of `sa2co train` (its policy/ and, for SA2CO, security/), or of `sa2co teach`
+    /// for taught. Default for sa2co: the model shipped for the scenario, models/<scenario file
+    /// stem>-sa2co.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
     /// train, validation or test.
@@ -205,13 +208,14 @@ struct Decided {
 
 /// The run folder's policy, or the shipped model for SA2CO.
 pub fn checkpoint_dir(a: &EvalArgs) -> Result<Option<PathBuf>> {
-    let Row::Rl(algo) = a.algo else {
-        ensure!(a.checkpoint.is_none(), "--checkpoint: {} has nothing trained to load", a.algo);
-        return Ok(None);
-    };
-    let dir = match (&a.checkpoint, algo) {
+    let dir = match (&a.checkpoint, a.algo) {
+        (c, Row::Uncontrolled | Row::Optimization | Row::Mpc) => {
+            ensure!(c.is_none(), "--checkpoint: {} has nothing trained to load", a.algo);
+            return Ok(None);
+        }
         (Some(d), _) => d.clone(),
-        (None, Algo::Sa2co) => shipped_model(&a.scenario).root().to_owned(),
+        (None, Row::Rl(Algo::Sa2co)) => shipped_model(&a.scenario).root().to_owned(),
+        (None, Row::Taught) => bail!("--algo taught: give the run folder of `sa2co teach` with --checkpoint DIR"),
         (None, _) => bail!("--algo {}: give the run folder of `sa2co train --algo {}` with --checkpoint DIR", a.algo, a.algo),
     };
     let policy = RunFolder::new(&dir).policy();
@@ -239,13 +243,13 @@ pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow
             let d = decide_all(Guard::configured(sc, a.period, g)?, &mut mpc, &mut opt)?;
             Decided { infeasible: mpc.not_optimal + mpc.failed, ..d }
         }
-        (Row::Rl(_), Some(dir)) => {
+        (Row::Rl(_) | Row::Taught, Some(dir)) => {
             let g = guard.as_ref().expect("a policy row has a guard");
             let policy = Trained::load(RunFolder::new(dir).policy().dir(), a.actor)?;
             let mut opt = LocalSolver::with_fallback(sc, g.fallback).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
             decide_all(Guard::configured(sc, a.period, g)?, &mut { policy }, &mut opt)?
         }
-        (Row::Rl(_), None) => unreachable!("checkpoint_dir gives every RL row a folder"),
+        (Row::Rl(_) | Row::Taught, None) => unreachable!("checkpoint_dir gives every policy row a folder"),
     };
     let (sum, trace) = replay(sc, a.period, &d)?;
     let mut idle_env = Env::new(sc, a.period)?;
@@ -401,7 +405,7 @@ mod tests {
         for &a in Algo::ALL {
             assert!(Row::ALL.contains(&Row::Rl(a)), "{a} is not a row");
         }
-        assert_eq!(Row::ALL.len(), 3 + Algo::ALL.len());
+        assert_eq!(Row::ALL.len(), 4 + Algo::ALL.len());
         for &r in Row::ALL {
             assert_eq!(r.name().parse::<Row>(), Ok(r));
             assert_eq!(<Row as ValueEnum>::from_str(r.name(), false), Ok(r));

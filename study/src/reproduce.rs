@@ -36,7 +36,17 @@ pub struct ReproduceArgs {
     /// Learning algorithms to train and score; uncontrolled and optimization always run.
     #[arg(long, value_delimiter = ',', default_value = "sac,csac,acpf-sac,sa2co")]
     algos: Vec<Algo>,
-    /// SAC's settings, passed to `sa2co train` (defaults: Table II's).
+    /// Seeds 0..N of the actor taught by the MPC (`sa2co teach` with its defaults and the SAC
+    /// flags given here; one labelling thread each), scored as the row "taught".
+    #[arg(long, default_value_t = 0)]
+    taught_seeds: u64,
+    /// `sa2co teach --rounds` of the taught runs (default: teach's).
+    #[arg(long)]
+    teach_rounds: Option<usize>,
+    /// `sa2co teach --situations` of the taught runs (default: teach's).
+    #[arg(long)]
+    teach_situations: Option<usize>,
+    /// SAC's settings, passed to `sa2co train` and `sa2co teach` (defaults: Table II's).
     #[command(flatten)]
     learner: LearnerArgs,
     /// Training runs at once (each takes one core).
@@ -169,22 +179,54 @@ fn run_state(dir: &Path, algo: Algo, seed: u64, episodes: usize, learner: &Learn
     })
 }
 
-/// Trains every missing run, `jobs` at once, each logging to `<run folder>.log`.
+/// A taught run folder is complete when `sa2co teach` wrote its rounds and policy (a stopped
+/// one starts again: teaching has no checkpoint).
+fn taught_complete(dir: &Path) -> bool {
+    dir.join("rounds.json").is_file() && RunFolder::new(dir).policy().exists()
+}
+
+/// A taught run's folder.
+fn taught_dir(runs: &Path, seed: u64) -> PathBuf {
+    runs.join(format!("taught-s{seed}"))
+}
+
+/// Trains and teaches every missing run, `jobs` at once, each logging to `<run folder>.log`.
 fn train_all(a: &ReproduceArgs, runs: &Path) -> Result<()> {
     let me = std::env::current_exe().context("locating the sa2co binary")?;
-    let mut todo = Vec::new();
+    // (the child's arguments, its run folder)
+    let mut todo: Vec<(Vec<std::ffi::OsString>, PathBuf)> = Vec::new();
+    let os = |v: &[&str]| v.iter().map(std::ffi::OsString::from).collect::<Vec<_>>();
     for seed in 0..a.seeds {
         for &algo in &a.algos {
             let dir = runs.join(format!("{}-s{seed}", Row::Rl(algo)));
-            match run_state(&dir, algo, seed, a.episodes, &a.learner)? {
-                RunState::Complete => {}
-                s => todo.push((algo, seed, dir, matches!(s, RunState::Resume))),
+            let resume = match run_state(&dir, algo, seed, a.episodes, &a.learner)? {
+                RunState::Complete => continue,
+                s => matches!(s, RunState::Resume),
+            };
+            let mut args = os(&["train", "--algo", &Row::Rl(algo).to_string(), "--episodes", &a.episodes.to_string(), "--seed", &seed.to_string()]);
+            args.extend(resume.then(|| "--resume".into()));
+            todo.push((args, dir));
+        }
+    }
+    let trains = todo.len();
+    for seed in 0..a.taught_seeds {
+        let dir = taught_dir(runs, seed);
+        if !taught_complete(&dir) {
+            let mut args = os(&["teach", "--threads", "1", "--seed", &seed.to_string()]);
+            for (flag, v) in [("--rounds", a.teach_rounds), ("--situations", a.teach_situations)] {
+                if let Some(v) = v {
+                    args.extend(os(&[flag, &v.to_string()]));
+                }
             }
+            todo.push((args, dir));
         }
     }
     let total = todo.len();
-    if total > 0 {
-        eprintln!("sa2co reproduce: {total} training runs of {} episodes, {} at once (logs beside each run folder)", a.episodes, a.jobs.max(1));
+    if trains > 0 {
+        eprintln!("sa2co reproduce: {trains} training runs of {} episodes, {} at once (logs beside each run folder)", a.episodes, a.jobs.max(1));
+    }
+    if total > trains {
+        eprintln!("sa2co reproduce: {} taught runs (sa2co teach), beside them", total - trains);
     }
     let mut running: Vec<(Child, String, Instant)> = Vec::new();
     let mut failed = Vec::new();
@@ -192,16 +234,12 @@ fn train_all(a: &ReproduceArgs, runs: &Path) -> Result<()> {
     let mut queue = todo.into_iter();
     loop {
         while running.len() < a.jobs.max(1) {
-            let Some((algo, seed, dir, resume)) = queue.next() else { break };
+            let Some((args, dir)) = queue.next() else { break };
             std::fs::create_dir_all(runs)?;
             let log = std::fs::File::create(dir.with_extension("log")).with_context(|| format!("creating {}.log", dir.display()))?;
             let mut cmd = Command::new(&me);
-            cmd.arg("train").arg("--scenario").arg(&a.scenario).args(["--algo", &Row::Rl(algo).to_string(), "--episodes", &a.episodes.to_string(), "--seed", &seed.to_string()]);
-            cmd.arg("--out").arg(&dir).args(a.learner.to_args());
-            if resume {
-                cmd.arg("--resume");
-            }
-            let child = cmd.stdout(log.try_clone()?).stderr(log).stdin(Stdio::null()).spawn().context("starting sa2co train")?;
+            cmd.args(&args).arg("--scenario").arg(&a.scenario).arg("--out").arg(&dir).args(a.learner.to_args());
+            let child = cmd.stdout(log.try_clone()?).stderr(log).stdin(Stdio::null()).spawn().context("starting sa2co")?;
             running.push((child, dir.display().to_string(), Instant::now()));
         }
         if running.is_empty() {
@@ -253,6 +291,11 @@ struct Manifest {
     /// Each SA2CO seed over the validation period, and the best: the one to ship.
     sa2co_validation: Vec<SeedScore>,
     sa2co_best_seed_on_validation: Option<u64>,
+    /// The same for the taught actor's seeds.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    taught_validation: Vec<SeedScore>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    taught_best_seed_on_validation: Option<u64>,
 }
 
 #[derive(Serialize)]
@@ -274,11 +317,11 @@ fn machine() -> String {
 }
 
 /// Table III's guard for each row, named: the paper's SA2CO judges by its network alone, ACPF-SAC
-/// by the exact power flow, SAC, CSAC and MPC execute their own commands.
+/// and the taught actor by the exact power flow, SAC, CSAC and MPC execute their own commands.
 fn table3_guard(algo: Row) -> GuardFlags {
     let mode = match algo {
         Row::Rl(Algo::Sa2co) => Mode::Paper,
-        Row::Rl(Algo::AcpfSac) => Mode::Verified,
+        Row::Rl(Algo::AcpfSac) | Row::Taught => Mode::Verified,
         _ => Mode::Unguarded,
     };
     let assessor = if algo == Row::Rl(Algo::Sa2co) { "network" } else { "exact" };
@@ -319,7 +362,7 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
     }
     std::fs::create_dir_all(out.join("eval"))?;
     let scored = score_all(&a, &sc, &runs, &out, &trained)?;
-    let table = write_tables(&a, &out, &scored, &trained)?;
+    let table = write_tables(&a, &runs, &out, &scored, &trained)?;
 
     let runs_of = |algo: Algo| -> Vec<&TrainedRun> { trained.iter().filter(|t| t.algo == algo).collect() };
     let curves: Vec<(String, Vec<Vec<EpisodeMetrics>>)> = a
@@ -418,6 +461,13 @@ fn score_all(a: &ReproduceArgs, sc: &Scenario, runs: &Path, out: &Path, trained:
             score("sa2co".into(), Some(t.seed), "validation", args, false)?;
         }
     }
+    for seed in 0..a.taught_seeds {
+        let dir = taught_dir(runs, seed);
+        score("taught".into(), Some(seed), "", eval_args(a, Row::Taught, Some(dir.clone())), false)?;
+        if sc.validation.is_some() {
+            score("taught".into(), Some(seed), "validation", EvalArgs { period: PeriodName::Validation, ..eval_args(a, Row::Taught, Some(dir)) }, false)?;
+        }
+    }
     let shipped = crate::eval::checkpoint_dir(&eval_args(a, Row::Rl(Algo::Sa2co), None)).ok().flatten();
     if let Some(dir) = &shipped {
         score("sa2co-shipped".into(), None, "", eval_args(a, Row::Rl(Algo::Sa2co), Some(dir.clone())), false)?;
@@ -427,7 +477,7 @@ fn score_all(a: &ReproduceArgs, sc: &Scenario, runs: &Path, out: &Path, trained:
 }
 
 /// Table III (and SA2CO's guard ablations) from the scores; returns Table III's rows.
-fn write_tables(a: &ReproduceArgs, out: &Path, scored: &Scored, trained: &[TrainedRun]) -> Result<Vec<TableRow>> {
+fn write_tables(a: &ReproduceArgs, runs: &Path, out: &Path, scored: &Scored, trained: &[TrainedRun]) -> Result<Vec<TableRow>> {
     let pick = |row: &str| scored.variant(row, "");
     let runs_of = |algo: Algo| -> Vec<&TrainedRun> { trained.iter().filter(|t| t.algo == algo).collect() };
     let mut table = vec![
@@ -439,6 +489,11 @@ fn write_tables(a: &ReproduceArgs, out: &Path, scored: &Scored, trained: &[Train
         if a.algos.contains(&algo) {
             table.push(row(display_name(algo), &pick(&Row::Rl(algo).to_string()), &runs_of(algo)));
         }
+    }
+    if a.taught_seeds > 0 {
+        // Teaching's time: the teacher's solves (labelling) and the fits, per seed.
+        let minutes = (0..a.taught_seeds).map(|seed| taught_minutes(&taught_dir(runs, seed))).collect::<Result<Vec<_>>>()?;
+        table.push(TableRow { training_min: Stat::of(&minutes), ..row("SA2CO + MPC teacher (DAgger)", &pick("taught"), &[]) });
     }
     if let Some(dir) = &scored.shipped {
         let cfg = TrainConfig::load(dir)?;
@@ -462,6 +517,14 @@ fn write_tables(a: &ReproduceArgs, out: &Path, scored: &Scored, trained: &[Train
     Ok(table)
 }
 
+/// Minutes a taught run spent labelling and fitting (its `rounds.json`).
+fn taught_minutes(dir: &Path) -> Result<f64> {
+    let path = dir.join("rounds.json");
+    let rounds: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?).with_context(|| format!("parsing {}", path.display()))?;
+    let secs = |r: &serde_json::Value, k: &str| r[k].as_f64().with_context(|| format!("{}: a round without {k}", path.display()));
+    Ok(rounds.iter().map(|r| Ok(secs(r, "label_s")? + secs(r, "fit_s")?)).sum::<Result<f64>>()? / 60.0)
+}
+
 /// `manifest.json`: how the results were made (command, revision, machine) and the seed that
 /// validation picks to ship.
 fn write_manifest(a: &ReproduceArgs, out: &Path, runs: &Path, scored: &Scored, trained: &[TrainedRun], notes: Vec<String>) -> Result<()> {
@@ -473,10 +536,13 @@ fn write_manifest(a: &ReproduceArgs, out: &Path, runs: &Path, scored: &Scored, t
         .map(|((_, _, r), t)| SeedScore { seed: t.seed, improvement_pct: r.improvement_pct })
         .collect();
     let best_on_validation = validation.iter().max_by(|x, y| x.improvement_pct.total_cmp(&y.improvement_pct)).map(|s| s.seed);
+    let taught_validation: Vec<SeedScore> = (0..a.taught_seeds).zip(scored.variant("taught", "validation")).map(|(seed, r)| SeedScore { seed, improvement_pct: r.improvement_pct }).collect();
     let manifest = Manifest {
         learner: a.learner.to_args().join(" "),
         sa2co_validation: validation,
         sa2co_best_seed_on_validation: best_on_validation,
+        taught_best_seed_on_validation: taught_validation.iter().max_by(|x, y| x.improvement_pct.total_cmp(&y.improvement_pct)).map(|s| s.seed),
+        taught_validation,
         command: std::env::args().collect::<Vec<_>>().join(" "),
         build_revision: env!("SA2CO_BUILD_REVISION").into(),
         git_revision: git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into()),

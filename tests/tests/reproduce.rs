@@ -20,7 +20,7 @@ fn json(p: &Path) -> Value {
 
 fn reproduce(runs: &Path, out: &Path) -> std::process::Output {
     let o = Command::new(bin("sa2co"))
-        .args(["reproduce", "--seeds", "2", "--episodes", "2", "--hidden", "32", "--warmup", "200", "--scenario"])
+        .args(["reproduce", "--seeds", "2", "--episodes", "2", "--hidden", "32", "--warmup", "200", "--taught-seeds", "1", "--teach-rounds", "0", "--teach-situations", "1", "--scenario"])
         .arg(scenario())
         .arg("--runs")
         .arg(runs)
@@ -69,6 +69,7 @@ fn reproduce_writes_table3_from_its_runs_and_reuses_them() {
     let (runs, out) = (tmp.path().join("runs"), tmp.path().join("results"));
     let first = reproduce(&runs, &out);
     assert!(String::from_utf8_lossy(&first.stderr).contains("8 training runs of 2 episodes"));
+    assert!(String::from_utf8_lossy(&first.stderr).contains("1 taught runs"));
     let sc = Scenario::load(&scenario()).unwrap();
 
     let table = json(&out.join("table3.json"));
@@ -100,6 +101,17 @@ fn reproduce_writes_table3_from_its_runs_and_reuses_them() {
         }
         check_trace(&runs.join(format!("trace-{prefix}-s0.csv")), &reports[0], &sc);
     }
+    // The taught row: its one seed's report, behind the exact verified guard, and the minutes its
+    // rounds took.
+    let taught = rows.iter().find(|r| r["algorithm"] == "SA2CO + MPC teacher (DAgger)").expect("a taught row");
+    let t = json(&out.join("eval/taught-s0.json"));
+    assert_eq!(taught["cost_per_day"]["mean"], t["cost_per_day"]);
+    assert_eq!((&t["guard"]["mode"], &t["guard"]["assessor"]["kind"]), (&serde_json::json!("verified"), &serde_json::json!("exact")));
+    assert!(t["unsafe_executed"].as_u64() <= t["infeasible"].as_u64(), "{t}");
+    let rounds = json(&runs.join("taught-s0/rounds.json"));
+    let minutes: f64 = rounds.as_array().unwrap().iter().map(|r| r["label_s"].as_f64().unwrap() + r["fit_s"].as_f64().unwrap()).sum::<f64>() / 60.0;
+    assert!((taught["training_min"]["mean"].as_f64().unwrap() - minutes).abs() < 1e-9);
+    assert_eq!(json(&out.join("eval/taught-s0-validation.json"))["period"], "validation");
     check_trace(&runs.join("trace-uncontrolled.csv"), &uncontrolled, &sc);
     check_trace(&runs.join("trace-optimization.csv"), &json(&out.join("eval/optimization.json")), &sc);
     // Perfect foresight over the same days can only beat doing nothing.
@@ -143,6 +155,7 @@ fn reproduce_writes_table3_from_its_runs_and_reuses_them() {
     let before = mtime(runs.join("sa2co-s1/metrics.csv"));
     let second = reproduce(&runs, &out);
     assert!(!String::from_utf8_lossy(&second.stderr).contains("training runs"), "{}", String::from_utf8_lossy(&second.stderr));
+    assert!(!String::from_utf8_lossy(&second.stderr).contains("taught runs"), "{}", String::from_utf8_lossy(&second.stderr));
     assert_eq!(mtime(runs.join("sa2co-s1/metrics.csv")), before);
     let again = json(&out.join("table3.json"));
     for (a, b) in rows.iter().zip(again.as_array().unwrap()) {
