@@ -58,6 +58,11 @@ pub struct ReproduceArgs {
     /// Tables, figures and per-run reports (default results/<scenario>).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Add the learners' and taught rows this call scores to the table3 already in --out (a row
+    /// of the same name is replaced, the others kept, the baselines not scored again) and leave
+    /// its ablations and figures as they are: for adding a row beside runs made elsewhere.
+    #[arg(long)]
+    merge: bool,
 }
 
 /// One training run: its folder and what its metrics say.
@@ -85,6 +90,7 @@ impl TrainedRun {
 /// A row of Table III (or of the ablation table): the report crate's, so that what is written
 /// here and what the README and the book render from it are one type and one format.
 pub use sa2co_report::{Row as TableRow, Stat};
+use sa2co_report::read_rows;
 
 fn row(algorithm: &str, reports: &[&EvalReport], trained: &[&TrainedRun]) -> TableRow {
     let st = |f: &dyn Fn(&EvalReport) -> Option<f64>| Stat::of(&reports.iter().filter_map(|r| f(r)).collect::<Vec<_>>());
@@ -363,6 +369,12 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
     std::fs::create_dir_all(out.join("eval"))?;
     let scored = score_all(&a, &sc, &runs, &out, &trained)?;
     let table = write_tables(&a, &runs, &out, &scored, &trained)?;
+    if a.merge {
+        merge_manifest(&a, &out, &scored)?;
+        println!("{}", sa2co_report::table_markdown(&table, false));
+        println!("rows added to {} (table3.md/.csv/.json, eval/, manifest.json's merges)", out.display());
+        return Ok(());
+    }
 
     let runs_of = |algo: Algo| -> Vec<&TrainedRun> { trained.iter().filter(|t| t.algo == algo).collect() };
     let curves: Vec<(String, Vec<Vec<EpisodeMetrics>>)> = a
@@ -438,9 +450,11 @@ fn score_all(a: &ReproduceArgs, sc: &Scenario, runs: &Path, out: &Path, trained:
         Ok(())
     };
     eprintln!("sa2co reproduce: scoring over the test period");
-    score("uncontrolled".into(), None, "", eval_args(a, Row::Uncontrolled, None), true)?;
-    score("optimization".into(), None, "", eval_args(a, Row::Optimization, None), true)?;
-    score("mpc".into(), None, "", eval_args(a, Row::Mpc, None), true)?;
+    if !a.merge {
+        score("uncontrolled".into(), None, "", eval_args(a, Row::Uncontrolled, None), true)?;
+        score("optimization".into(), None, "", eval_args(a, Row::Optimization, None), true)?;
+        score("mpc".into(), None, "", eval_args(a, Row::Mpc, None), true)?;
+    }
     for t in trained {
         let (row, base) = (Row::Rl(t.algo).to_string(), eval_args(a, Row::Rl(t.algo), Some(t.dir.clone())));
         score(row.clone(), Some(t.seed), "", base.clone(), t.seed == 0)?;
@@ -468,7 +482,7 @@ fn score_all(a: &ReproduceArgs, sc: &Scenario, runs: &Path, out: &Path, trained:
             score("taught".into(), Some(seed), "validation", EvalArgs { period: PeriodName::Validation, ..eval_args(a, Row::Taught, Some(dir)) }, false)?;
         }
     }
-    let shipped = crate::eval::checkpoint_dir(&eval_args(a, Row::Rl(Algo::Sa2co), None)).ok().flatten();
+    let shipped = crate::eval::checkpoint_dir(&eval_args(a, Row::Rl(Algo::Sa2co), None)).ok().flatten().filter(|_| !a.merge);
     if let Some(dir) = &shipped {
         score("sa2co-shipped".into(), None, "", eval_args(a, Row::Rl(Algo::Sa2co), Some(dir.clone())), false)?;
     }
@@ -480,11 +494,15 @@ fn score_all(a: &ReproduceArgs, sc: &Scenario, runs: &Path, out: &Path, trained:
 fn write_tables(a: &ReproduceArgs, runs: &Path, out: &Path, scored: &Scored, trained: &[TrainedRun]) -> Result<Vec<TableRow>> {
     let pick = |row: &str| scored.variant(row, "");
     let runs_of = |algo: Algo| -> Vec<&TrainedRun> { trained.iter().filter(|t| t.algo == algo).collect() };
-    let mut table = vec![
-        row("Uncontrolled", &pick("uncontrolled"), &[]),
-        row("Optimization (perfect foresight)", &pick("optimization"), &[]),
-        row("MPC (persistence forecasts)", &pick("mpc"), &[]),
-    ];
+    let mut table = if a.merge {
+        Vec::new()
+    } else {
+        vec![
+            row("Uncontrolled", &pick("uncontrolled"), &[]),
+            row("Optimization (perfect foresight)", &pick("optimization"), &[]),
+            row("MPC (persistence forecasts)", &pick("mpc"), &[]),
+        ]
+    };
     for algo in [Algo::Sac, Algo::AcpfSac, Algo::Csac, Algo::Sa2co] {
         if a.algos.contains(&algo) {
             table.push(row(display_name(algo), &pick(&Row::Rl(algo).to_string()), &runs_of(algo)));
@@ -501,9 +519,12 @@ fn write_tables(a: &ReproduceArgs, runs: &Path, out: &Path, scored: &Scored, tra
         let t = TrainedRun { algo: Algo::Sa2co, seed: cfg.seed, dir: dir.clone(), metrics };
         table.push(row(&format!("SA2CO, shipped model ({})", dir.display()), &pick("sa2co-shipped"), &[&t]));
     }
+    if a.merge {
+        table = merged(read_rows(&out.join("table3.json"))?, table.into_iter().filter(|r| r.runs > 0).collect());
+    }
     write_table(out, "table3", &table, false)?;
 
-    if a.algos.contains(&Algo::Sa2co) {
+    if a.algos.contains(&Algo::Sa2co) && !a.merge {
         let (sa, with) = (runs_of(Algo::Sa2co), |v: &str| scored.variant("sa2co", v));
         let abl = vec![
             row("network guard alone, cost fallback (the paper's SA2CO)", &with(""), &sa),
@@ -517,12 +538,68 @@ fn write_tables(a: &ReproduceArgs, runs: &Path, out: &Path, scored: &Scored, tra
     Ok(table)
 }
 
+/// `old` with each row of `new` in place of the row of the same name, or, when there is none,
+/// before the shipped model's row (at the end without one).
+fn merged(mut old: Vec<TableRow>, new: Vec<TableRow>) -> Vec<TableRow> {
+    for r in new {
+        match old.iter().position(|o| o.algorithm == r.algorithm) {
+            Some(i) => old[i] = r,
+            None => {
+                let at = old.iter().position(|o| o.algorithm.starts_with("SA2CO, shipped model")).unwrap_or(old.len());
+                old.insert(at, r);
+            }
+        }
+    }
+    old
+}
+
 /// Minutes a taught run spent labelling and fitting (its `rounds.json`).
 fn taught_minutes(dir: &Path) -> Result<f64> {
     let path = dir.join("rounds.json");
     let rounds: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?).with_context(|| format!("parsing {}", path.display()))?;
     let secs = |r: &serde_json::Value, k: &str| r[k].as_f64().with_context(|| format!("{}: a round without {k}", path.display()));
     Ok(rounds.iter().map(|r| Ok(secs(r, "label_s")? + secs(r, "fit_s")?)).sum::<Result<f64>>()? / 60.0)
+}
+
+/// What a merge adds to `manifest.json`: the taught seeds' validation scores and best seed, and
+/// a record of the call among the manifest's `merges`.
+fn merge_manifest(a: &ReproduceArgs, out: &Path, scored: &Scored) -> Result<()> {
+    let path = out.join("manifest.json");
+    let mut m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?).with_context(|| format!("parsing {}", path.display()))?;
+    let obj = m.as_object_mut().with_context(|| format!("{}: not a JSON object", path.display()))?;
+    let taught = taught_scores(a, scored);
+    if !taught.is_empty() {
+        obj.insert("taught_best_seed_on_validation".into(), serde_json::json!(best_seed(&taught)));
+        obj.insert("taught_validation".into(), serde_json::to_value(&taught)?);
+    }
+    let call = serde_json::json!({
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "build_revision": env!("SA2CO_BUILD_REVISION"),
+        "machine": machine(),
+        "finished_utc": now_utc(),
+    });
+    obj.entry("merges").or_insert_with(|| serde_json::json!([])).as_array_mut().with_context(|| format!("{}: merges is not a list", path.display()))?.push(call);
+    atomic::write_bytes(&path, serde_json::to_string_pretty(&m)?.as_bytes())?;
+    Ok(())
+}
+
+/// The taught seeds' savings over the validation period.
+fn taught_scores(a: &ReproduceArgs, scored: &Scored) -> Vec<SeedScore> {
+    (0..a.taught_seeds).zip(scored.variant("taught", "validation")).map(|(seed, r)| SeedScore { seed, improvement_pct: r.improvement_pct }).collect()
+}
+
+/// The seed that saves most: the one to ship.
+fn best_seed(scores: &[SeedScore]) -> Option<u64> {
+    scores.iter().max_by(|x, y| x.improvement_pct.total_cmp(&y.improvement_pct)).map(|s| s.seed)
+}
+
+/// Now, to the second, in UTC.
+fn now_utc() -> String {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .ok()
+        .and_then(|d| chrono::DateTime::from_timestamp(d.as_secs() as i64, 0))
+        .map_or_else(|| "unknown".into(), |t| t.format("%Y-%m-%dT%H:%M:%SZ").to_string())
 }
 
 /// `manifest.json`: how the results were made (command, revision, machine) and the seed that
@@ -535,13 +612,13 @@ fn write_manifest(a: &ReproduceArgs, out: &Path, runs: &Path, scored: &Scored, t
         .zip(trained.iter().filter(|t| t.algo == Algo::Sa2co))
         .map(|((_, _, r), t)| SeedScore { seed: t.seed, improvement_pct: r.improvement_pct })
         .collect();
-    let best_on_validation = validation.iter().max_by(|x, y| x.improvement_pct.total_cmp(&y.improvement_pct)).map(|s| s.seed);
-    let taught_validation: Vec<SeedScore> = (0..a.taught_seeds).zip(scored.variant("taught", "validation")).map(|(seed, r)| SeedScore { seed, improvement_pct: r.improvement_pct }).collect();
+    let best_on_validation = best_seed(&validation);
+    let taught_validation = taught_scores(a, scored);
     let manifest = Manifest {
         learner: a.learner.to_args().join(" "),
         sa2co_validation: validation,
         sa2co_best_seed_on_validation: best_on_validation,
-        taught_best_seed_on_validation: taught_validation.iter().max_by(|x, y| x.improvement_pct.total_cmp(&y.improvement_pct)).map(|s| s.seed),
+        taught_best_seed_on_validation: best_seed(&taught_validation),
         taught_validation,
         command: std::env::args().collect::<Vec<_>>().join(" "),
         build_revision: env!("SA2CO_BUILD_REVISION").into(),
@@ -549,11 +626,7 @@ fn write_manifest(a: &ReproduceArgs, out: &Path, runs: &Path, scored: &Scored, t
         git_dirty: git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty()),
         machine: machine(),
         cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
-        finished_utc: std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .ok()
-            .and_then(|d| chrono::DateTime::from_timestamp(d.as_secs() as i64, 0))
-            .map_or_else(|| "unknown".into(), |t| t.format("%Y-%m-%dT%H:%M:%SZ").to_string()),
+        finished_utc: now_utc(),
         scenario: a.scenario.display().to_string(),
         seeds: a.seeds,
         episodes: a.episodes,

@@ -19,8 +19,15 @@ fn json(p: &Path) -> Value {
 }
 
 fn reproduce(runs: &Path, out: &Path) -> std::process::Output {
+    reproduce_with(runs, out, &["--seeds", "2"])
+}
+
+/// The small reproduction with `flags` (the seeds among them).
+fn reproduce_with(runs: &Path, out: &Path, flags: &[&str]) -> std::process::Output {
     let o = Command::new(bin("sa2co"))
-        .args(["reproduce", "--seeds", "2", "--episodes", "2", "--hidden", "32", "--warmup", "200", "--taught-seeds", "1", "--teach-rounds", "0", "--teach-situations", "1", "--scenario"])
+        .arg("reproduce")
+        .args(flags)
+        .args(["--episodes", "2", "--hidden", "32", "--warmup", "200", "--taught-seeds", "1", "--teach-rounds", "0", "--teach-situations", "1", "--scenario"])
         .arg(scenario())
         .arg("--runs")
         .arg(runs)
@@ -161,6 +168,24 @@ fn reproduce_writes_table3_from_its_runs_and_reuses_them() {
     for (a, b) in rows.iter().zip(again.as_array().unwrap()) {
         assert_eq!(a["cost_per_day"], b["cost_per_day"], "{}", a["algorithm"]);
     }
+
+    // Merging the taught row alone into the table: the other rows, the ablations and the
+    // figures stay as they are, the taught row is scored again to the same value, and the
+    // manifest records the call.
+    let (abl_before, fig_before) = (mtime(out.join("ablations.json")), mtime(out.join("fig4_reward.png")));
+    let merge = reproduce_with(&runs, &out, &["--seeds", "0", "--merge"]);
+    assert!(!String::from_utf8_lossy(&merge.stderr).contains("uncontrolled:"), "a merge scores no baseline: {}", String::from_utf8_lossy(&merge.stderr));
+    let merged = json(&out.join("table3.json"));
+    let merged = merged.as_array().unwrap();
+    assert_eq!(merged.len(), rows.len());
+    for (a, b) in rows.iter().zip(merged) {
+        assert_eq!((&a["algorithm"], &a["cost_per_day"], &a["runs"]), (&b["algorithm"], &b["cost_per_day"], &b["runs"]));
+    }
+    assert_eq!((mtime(out.join("ablations.json")), mtime(out.join("fig4_reward.png"))), (abl_before, fig_before));
+    let manifest = json(&out.join("manifest.json"));
+    assert_eq!(manifest["merges"].as_array().unwrap().len(), 1);
+    assert_eq!(manifest["taught_best_seed_on_validation"], 0);
+    assert_eq!(manifest["episodes"], 2, "the reproduction's own record is kept");
 }
 
 /// The acceptance of the evaluation: the shipped SA2CO model, its frozen network judging,
