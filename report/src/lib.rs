@@ -147,18 +147,29 @@ fn time_us(s: Option<Stat>) -> String {
     }
 }
 
-/// The README's headline table: every row of ieee33's Table III (cost, saving, unsafe hours in
-/// the test period, decision time), and beside it the same algorithm's saving on the calibrated
-/// scenario ieee33-paper. Read from `results/ieee33/table3.json` and
-/// `results/ieee33-paper/table3.json` under `repo_root`.
+/// The README's headline table: every row of ieee33's Table III (cost, saving and its share of
+/// MPC's, unsafe hours in the test period, decision time and how many times faster than MPC's it
+/// is, at the medians), and beside it the same algorithm's saving on the calibrated scenario
+/// ieee33-paper. Read from `results/ieee33/table3.json` and `results/ieee33-paper/table3.json`
+/// under `repo_root`.
 pub fn headline(repo_root: &Path) -> Result<String> {
     let ieee33 = read_rows(&repo_root.join("results/ieee33/table3.json"))?;
     let paper = read_rows(&repo_root.join("results/ieee33-paper/table3.json"))?;
     let paper: BTreeMap<&str, &Row> = paper.iter().map(|r| (r.algorithm.as_str(), r)).collect();
+    let mpc = ieee33.iter().find(|r| r.algorithm.starts_with("MPC"));
+    let mean = |s: Option<Stat>| s.map(|s| s.mean);
     let mut s = String::from(
-        "| ieee33, test period (140 days) | Runs | Cost (£/day) | Saving (%) | Unsafe executed (h) | Decision p50 / p99 | Saving on ieee33-paper (%) |\n|---|---|---|---|---|---|---|\n",
+        "| ieee33, test period (140 days) | Runs | Cost (£/day) | Saving (%) | Share of MPC's saving (%) | Unsafe executed (h) | Decision p50 / p99 | MPC's p50 / this p50 | Saving on ieee33-paper (%) |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in &ieee33 {
+        let share = match (mean(r.improvement_pct), mpc.and_then(|m| mean(m.improvement_pct))) {
+            (Some(x), Some(m)) if m != 0.0 => format!("{:.0}", 100.0 * x / m),
+            _ => "–".into(),
+        };
+        let faster = match (mean(r.decision_us_p50), mpc.and_then(|m| mean(m.decision_us_p50))) {
+            (Some(x), Some(m)) if x > 0.0 => format!("{:.0}×", m / x),
+            _ => "–".into(),
+        };
         let on_paper = paper.get(r.algorithm.as_str()).map_or_else(|| "–".to_string(), |p| show(p.improvement_pct, 2));
         let decision = match (r.decision_us_p50, r.decision_us_p99) {
             (None, None) => "–".to_string(),
@@ -166,14 +177,12 @@ pub fn headline(repo_root: &Path) -> Result<String> {
         };
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {share} | {} | {decision} | {faster} | {on_paper} |",
             r.algorithm,
             runs(r),
             show(r.cost_per_day, 2),
             show(r.improvement_pct, 2),
             show(r.unsafe_executed_test, 1),
-            decision,
-            on_paper
         );
     }
     Ok(s)

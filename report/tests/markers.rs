@@ -57,6 +57,16 @@ fn the_headline_has_every_table3_row_with_decision_times() {
     assert!(mpc.contains(" ms / ") && mpc.ends_with("| 27.34 |"), "{mpc}");
     let sa2co = h.lines().find(|l| l.starts_with("| SA2CO |")).unwrap();
     assert!(sa2co.contains(" µs / "), "{sa2co}");
+    // The share of MPC's saving and the decision-time ratio, recomputed from the table's JSON.
+    let table: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root.join("results/ieee33/table3.json")).unwrap()).unwrap();
+    let row = |name: &str| table.as_array().unwrap().iter().find(|r| r["algorithm"].as_str().unwrap().starts_with(name)).unwrap().clone();
+    let (m, a) = (row("MPC"), row("SA2CO"));
+    let f = |r: &serde_json::Value, k: &str| r[k]["mean"].as_f64().unwrap();
+    let cells: Vec<&str> = sa2co.split('|').map(str::trim).collect();
+    assert_eq!(cells[5], format!("{:.0}", 100.0 * f(&a, "improvement_pct") / f(&m, "improvement_pct")), "{sa2co}");
+    assert_eq!(cells[8], format!("{:.0}×", f(&m, "decision_us_p50") / f(&a, "decision_us_p50")), "{sa2co}");
+    let mpc_cells: Vec<&str> = mpc.split('|').map(str::trim).collect();
+    assert_eq!((mpc_cells[5], mpc_cells[8]), ("100", "1×"));
 }
 
 #[test]
