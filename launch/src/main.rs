@@ -19,6 +19,17 @@ struct Cli {
     cmd: Cmd,
 }
 
+/// `sa2co report`: the generated tables of README.md and docs/.
+#[derive(clap::Args)]
+struct ReportArgs {
+    /// Only list the stale files, and fail when there are any.
+    #[arg(long)]
+    check: bool,
+    /// The repository's root.
+    #[arg(long, default_value = ".")]
+    root: std::path::PathBuf,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// AC power flow of a MATPOWER case, like MATPOWER's runpf.
@@ -57,6 +68,8 @@ enum Cmd {
     /// The launcher's stand-in for a process on another host's `sa2co node` (started by `sa2co run --remote`).
     #[command(hide = true)]
     RemoteExec(sa2co_ipc::args::RemoteExecArgs),
+    /// Rewrite the result tables of README.md and docs/ from results/ (`--check`: fail if any is stale).
+    Report(ReportArgs),
     /// Scenarios: `new` writes one for any MATPOWER feeder.
     #[command(subcommand)]
     Scenario(scenario_new::ScenarioCmd),
@@ -78,6 +91,11 @@ fn main() -> anyhow::Result<()> {
         Cmd::GuardEval(a) => guard_eval::guard_eval(a),
         Cmd::Eval(a) => eval::eval(a),
         Cmd::Reproduce(a) => sa2co_study::reproduce::reproduce(a),
+        Cmd::Report(a) => {
+            let stale = sa2co_report::report(&a.root, a.check)?;
+            anyhow::ensure!(!a.check || stale.is_empty(), "{} stale: `sa2co report` rewrites them", stale.len());
+            Ok(())
+        }
         Cmd::Scenario(c) => scenario_new::run(c),
         Cmd::Tunnel(a) => sa2co_link::main(a),
         Cmd::Node(a) => sa2co_link::node::serve(a.listen, a.password_file),

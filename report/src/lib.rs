@@ -26,7 +26,7 @@
 //! committed results must not hold absolute paths ([`absolute_paths`] finds any).
 //!
 //! To rewrite every marked region of `README.md` and `docs/src/**/*.md` after new results:
-//! `cargo run -p sa2co-report --example update` (or [`update_all`] with `write = true`).
+//! `sa2co report` ([`report`]; `--check` lists the stale files and fails instead).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -347,6 +347,19 @@ pub fn update_all(repo_root: &Path, write: bool) -> Result<Vec<PathBuf>> {
         if update_markers(&f, repo_root, write)? {
             stale.push(f);
         }
+    }
+    Ok(stale)
+}
+
+/// `sa2co report`: rewrites every stale marked region under `repo_root` (with `check`, only
+/// lists the stale files) and says which; returns the stale files, relative to the root.
+pub fn report(repo_root: &Path, check: bool) -> Result<Vec<PathBuf>> {
+    let stale: Vec<PathBuf> = update_all(repo_root, !check)?.into_iter().map(|f| f.strip_prefix(repo_root).map(Path::to_path_buf).unwrap_or(f)).collect();
+    for f in &stale {
+        println!("{} {}", if check { "stale:" } else { "rewrote" }, f.display());
+    }
+    if stale.is_empty() {
+        println!("every marked region is up to date");
     }
     Ok(stale)
 }

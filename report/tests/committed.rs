@@ -13,7 +13,7 @@ fn root() -> PathBuf {
 fn marked_regions_are_what_the_results_render() {
     let root = root();
     let stale = sa2co_report::update_all(&root, false).unwrap();
-    assert!(stale.is_empty(), "stale report regions in {stale:?}: run `cargo run -p sa2co-report --example update`");
+    assert!(stale.is_empty(), "stale report regions in {stale:?}: run `sa2co report`");
 }
 
 /// The README has its headline, and the book its result tables, as markers (not as copies).
