@@ -36,7 +36,8 @@ pub enum Row {
 }
 
 impl Row {
-    pub const ALL: &'static [Row] = &[Row::Uncontrolled, Row::Optimization, Row::Mpc, Row::Rl(Algo::Sac), Row::Rl(Algo::AcpfSac), Row::Rl(Algo::Csac), Row::Rl(Algo::Sa2co), Row::Taught];
+    pub const ALL: &'static [Row] =
+        &[Row::Uncontrolled, Row::Optimization, Row::Mpc, Row::Rl(Algo::Sac), Row::Rl(Algo::AcpfSac), Row::Rl(Algo::Csac), Row::Rl(Algo::Sa2co), Row::Taught];
 
     pub fn name(self) -> &'static str {
         match self {

@@ -87,10 +87,10 @@ impl TrainedRun {
     }
 }
 
+use sa2co_report::read_rows;
 /// A row of Table III (or of the ablation table): the report crate's, so that what is written
 /// here and what the README and the book render from it are one type and one format.
 pub use sa2co_report::{Row as TableRow, Stat};
-use sa2co_report::read_rows;
 
 fn row(algorithm: &str, reports: &[&EvalReport], trained: &[&TrainedRun]) -> TableRow {
     let st = |f: &dyn Fn(&EvalReport) -> Option<f64>| Stat::of(&reports.iter().filter_map(|r| f(r)).collect::<Vec<_>>());
@@ -556,7 +556,8 @@ fn merged(mut old: Vec<TableRow>, new: Vec<TableRow>) -> Vec<TableRow> {
 /// Minutes a taught run spent labelling and fitting (its `rounds.json`).
 fn taught_minutes(dir: &Path) -> Result<f64> {
     let path = dir.join("rounds.json");
-    let rounds: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?).with_context(|| format!("parsing {}", path.display()))?;
+    let rounds: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?).with_context(|| format!("parsing {}", path.display()))?;
     let secs = |r: &serde_json::Value, k: &str| r[k].as_f64().with_context(|| format!("{}: a round without {k}", path.display()));
     Ok(rounds.iter().map(|r| Ok(secs(r, "label_s")? + secs(r, "fit_s")?)).sum::<Result<f64>>()? / 60.0)
 }
@@ -565,7 +566,8 @@ fn taught_minutes(dir: &Path) -> Result<f64> {
 /// a record of the call among the manifest's `merges`.
 fn merge_manifest(a: &ReproduceArgs, out: &Path, scored: &Scored) -> Result<()> {
     let path = out.join("manifest.json");
-    let mut m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?).with_context(|| format!("parsing {}", path.display()))?;
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?).with_context(|| format!("parsing {}", path.display()))?;
     let obj = m.as_object_mut().with_context(|| format!("{}: not a JSON object", path.display()))?;
     let taught = taught_scores(a, scored);
     if !taught.is_empty() {
