@@ -7,7 +7,8 @@
 //! through memory: for SAC's 0.9 M parameters that was a quarter of the update. The pass does
 //! the same f32 operations as libtorch's CPU kernels, fused multiply-adds where they use them
 //! (lerp, addcmul), so it gives their result bit for bit but for a rare element one rounding
-//! apart, whichever SIMD width it is compiled for at run time; other devices keep the tensor ops.
+//! apart, whichever SIMD width it is compiled for at run time; a tensor not laid out for it (not
+//! contiguous f32 on the CPU) takes the tensor ops.
 
 use std::collections::HashMap;
 use tch::{nn, Tensor};
@@ -20,7 +21,7 @@ pub struct AdamW {
     params: Vec<(String, Tensor)>,
     m: Vec<Tensor>,
     v: Vec<Tensor>,
-    /// Scratch for the denominator of the tensor path (off the CPU), made at its first step, so
+    /// Scratch for the denominator of the tensor path, made at its first step, so
     /// later steps allocate nothing.
     denom: Vec<Option<Tensor>>,
     step: i64,
@@ -53,8 +54,8 @@ impl AdamW {
     }
 
     /// One step that leaves the gradients as they are, for a caller that overwrites every one
-    /// before the next step (a hand-written backward): on the CPU that saves a write of each.
-    /// Off the CPU they are zeroed all the same.
+    /// before the next step (a hand-written backward): that saves a write of each. The tensor
+    /// path zeroes them all the same.
     pub fn step_keep_grads(&mut self) {
         self.step_with(false, None);
     }
@@ -135,7 +136,7 @@ impl AdamW {
     }
 }
 
-/// The same step as libtorch element-wise ops, for tensors off the CPU; `k` = (a, b, lr·wd).
+/// The same step as libtorch element-wise ops, for tensors the fused pass cannot take; `k` = (a, b, lr·wd).
 fn tensor_step(p: &mut Tensor, g: &mut Tensor, m: &mut Tensor, v: &mut Tensor, d: &mut Tensor, k: (f64, f64, f64)) {
     let _ = m.lerp_(g, 1.0 - AdamW::B1);
     let _ = v.g_mul_scalar_(AdamW::B2).addcmul_(g, g);
