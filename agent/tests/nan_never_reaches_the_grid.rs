@@ -32,10 +32,9 @@ fn a_broken_actor_is_caught_by_the_guard() {
         policy.act(&Observation { step: 0, obs: &obs, layout }, &mut p);
         assert!(p.iter().any(|x| !x.is_finite()), "{bad}: the broken actor should propose non-finite powers, got {p:?}");
         assert_eq!(guard.replica().admissible(&p), Err(Reason::NotFinite));
-        let d = guard.decide(Some(&p), &mut opt);
-        assert_ne!(d.source, Source::Agent);
-        assert!(d.p_ess_mw.iter().all(|x| x.is_finite()));
-        let r = guard.commit(&d.p_ess_mw).unwrap();
-        assert_eq!(r.violations, 0, "the fallback command is safe by the exact power flow");
+        let t = guard.step(Some(&p), &mut opt).unwrap();
+        assert_ne!(t.decision.source, Source::Agent);
+        assert!(t.decision.p_ess_mw.iter().all(|x| x.is_finite()));
+        assert_eq!(t.outcome.violations, 0, "the fallback command is safe by the exact power flow");
     }
 }

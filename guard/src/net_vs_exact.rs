@@ -95,8 +95,7 @@ pub fn judge(
             }
         }
         if let (Some((guard, opt)), true) = (follow.as_mut(), agent.is_some()) {
-            next = guard.decide(Some(&cands[0]), *opt).p_ess_mw;
-            guard.commit(&next)?;
+            next = guard.step(Some(&cands[0]), *opt)?.decision.p_ess_mw;
         }
         env.step(&next)?;
     }
