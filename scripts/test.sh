@@ -3,12 +3,15 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/env.sh
-cargo test --workspace --release "$@"
-# The Python package's tests (python/tests), against the wheel env.sh installed. They start
-# co-simulated runs with target/release/sa2co, which the Rust suite above has built.
-cargo build --release --quiet --workspace --bins
+source scripts/python.sh
+# The binaries first, with the tests' feature set: the end-to-end tests and the Python tests run
+# these (SA2CO_BIN), so the workspace is built once.
+cargo build --release --workspace --bins --features train
+export SA2CO_BIN="$(pwd)/target/release"
+cargo test --workspace --release --features train "$@"
+# The Python package's tests (python/tests), against the wheel python.sh installed.
 root="$(pwd)"
 rc=0
-(cd / && SA2CO_BIN="$root/target/release" python3 -m pytest -q -p no:cacheprovider "$root/python/tests") || rc=$?
+(cd / && python3 -m pytest -q -p no:cacheprovider "$root/python/tests") || rc=$?
 # pytest's exit 5 is "no tests collected": a suite that ran nothing has failed too.
 [ "$rc" -eq 0 ] || { echo "python tests: pytest exited $rc" >&2; exit "$rc"; }

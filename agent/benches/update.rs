@@ -11,7 +11,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
 use sa2co_agent::policy::{Precision, Trained};
 use sa2co_agent::replay::{Batch, PrioritizedReplay};
-use sa2co_agent::sac::{Sac, SacConfig};
+use sa2co_agent::sac::Sac;
+use sa2co_agent::train::SacConfig;
 
 /// ieee33: 33 bus loads + P_r + 4 × (P, SoE, P_min, P_max) + 24 prices + 3 WT + 3 PV.
 const OBS: usize = 80;

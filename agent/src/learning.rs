@@ -3,7 +3,8 @@
 //! same network the same way. It lives on the training side: the deployed guard only runs the
 //! network once frozen.
 
-use crate::security::{SecurityConfig, SecurityTrainer};
+use crate::security::SecurityTrainer;
+use crate::train::SecurityConfig;
 use anyhow::Result;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -77,7 +78,7 @@ impl Learner for Learning {
             replica.env().injections_into(p, &mut self.inj);
             self.trainer.observe(&self.inj, &replica.env().solution().vm_pu);
             self.trainer.train_step(&mut self.rng);
-            if at % FREEZE_CHECK_STEPS == 0 && self.trainer.converged() {
+            if at.is_multiple_of(FREEZE_CHECK_STEPS) && self.trainer.converged() {
                 let limits = replica.env().scenario().limits;
                 self.frozen = Some(self.trainer.save_frozen(&self.dir, &limits).expect("writing the frozen security network"));
             }

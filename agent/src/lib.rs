@@ -1,19 +1,33 @@
-//! sa2co-agent: what proposes ESS powers. SAC with prioritised replay ([`sac`], [`replay`]).
+//! sa2co-agent: what proposes ESS powers. Deployed policies ([`policy`]) run in plain Rust;
+//! learning them, SAC with prioritised replay ([`sac`], [`replay`]), the security network
+//! ([`security`]) and the MPC teacher ([`teacher`]), needs libtorch and the `train` feature.
 
+pub mod features;
+#[cfg(feature = "train")]
 pub mod learning;
+#[cfg(feature = "train")]
 pub mod optim;
 pub mod policy;
 #[cfg(feature = "process")]
 pub mod process;
+#[cfg(feature = "train")]
 pub mod replay;
+#[cfg(feature = "train")]
 pub mod sac;
+#[cfg(feature = "train")]
 mod sac_backward;
+#[cfg(feature = "train")]
 pub mod security;
+#[cfg(feature = "train")]
 pub mod teacher;
 pub mod train;
+#[cfg(feature = "train")]
+pub mod trainer;
+
+use sa2co_guard::{Guard, Transition};
 
 /// libtorch's generator is global: the tests that seed it or draw from it take turns.
-#[cfg(test)]
+#[cfg(all(test, feature = "train"))]
 pub(crate) static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Maps an action in [−1, 1] onto an ESS's power bounds [lo, hi] of eq. 5–6 (MW), affinely:
@@ -33,6 +47,15 @@ pub fn power_to_action(p: f64, lo: f64, hi: f64) -> f64 {
     } else {
         (2.0 * (p - lo) / (hi - lo) - 1.0).clamp(-1.0, 1.0)
     }
+}
+
+/// One step of a learner, after its action: the action `a` in [−1, 1]^K mapped onto the present
+/// bounds ([`action_to_power`], into `p`), then [`Guard::step`]. The trainer and the Python
+/// environment (`python/`) both step this way.
+pub fn guarded_step(guard: &mut Guard, opt: &mut dyn sa2co_guard::Optimiser, a: &[f64], bounds: &[(f64, f64)], p: &mut Vec<f64>) -> anyhow::Result<Transition> {
+    p.clear();
+    p.extend(a.iter().zip(bounds).map(|(&x, &(lo, hi))| action_to_power(x, lo, hi)));
+    Ok(guard.step(Some(p), opt)?)
 }
 
 #[cfg(test)]

@@ -3,7 +3,9 @@
 //! this same code, so both give the same commands for the same observations.
 
 use crate::action_to_power;
-use crate::sac::{ObsNorm, Sac};
+use crate::features::ObsNorm;
+use crate::train::SacConfig;
+use anyhow::Context;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sa2co_nn::mlp::Mlp;
@@ -11,6 +13,8 @@ pub use sa2co_nn::mlp::Precision;
 use sa2co_sim::env::ObsLayout;
 use sa2co_sim::Scenario;
 use sa2co_solver::mpc::Mpc;
+use sa2co_store::PolicyFolder;
+use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
@@ -147,14 +151,47 @@ pub struct Trained {
     x: Vec<f32>,
 }
 
+/// A policy folder's `sac.json`: the sizes, the settings it was trained with and the
+/// observation normalisation ([`PolicyFolder`]).
+#[derive(Serialize, Deserialize)]
+pub(crate) struct PolicyMeta {
+    pub(crate) obs_dim: usize,
+    pub(crate) act_dim: usize,
+    pub(crate) cfg: SacConfig,
+    pub(crate) norm: ObsNorm,
+    pub(crate) updates: u64,
+}
+
+impl PolicyMeta {
+    pub(crate) fn load(files: &PolicyFolder) -> anyhow::Result<Self> {
+        let path = files.meta();
+        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+    }
+}
+
 impl Trained {
+    /// Reads a policy folder written by training (`sac.json` and the actor's weights) without libtorch.
     pub fn load(dir: &Path, precision: Precision) -> anyhow::Result<Self> {
-        let sac = Sac::load(dir)?;
-        Ok(Trained { actor: sac.actor_mlp()?.with_precision(precision), norm: sac.norm, x: Vec::new() })
+        let files = PolicyFolder::new(dir);
+        let meta = PolicyMeta::load(&files)?;
+        let actor = Mlp::from_tensors("actor.", 3, &Mlp::read_safetensors(&files.actor())?).with_context(|| format!("{}", files.actor().display()))?;
+        anyhow::ensure!(
+            actor.n_in() == meta.obs_dim && actor.n_out() == 2 * meta.act_dim,
+            "{}: an actor of {} inputs and {} outputs, but {} says {} observations and {} actions",
+            files.actor().display(),
+            actor.n_in(),
+            actor.n_out(),
+            files.meta().display(),
+            meta.obs_dim,
+            meta.act_dim
+        );
+        Ok(Trained { actor: actor.with_precision(precision), norm: meta.norm, x: Vec::new() })
     }
 
     /// The actor of `sac` as it stands (f32).
-    pub fn from_sac(sac: &Sac) -> anyhow::Result<Self> {
+    #[cfg(feature = "train")]
+    pub fn from_sac(sac: &crate::sac::Sac) -> anyhow::Result<Self> {
         Ok(Trained { actor: sac.actor_mlp()?, norm: sac.norm.clone(), x: Vec::new() })
     }
 

@@ -6,126 +6,16 @@
 //! stored in checkpoints); actions live in [−1, 1]^K and are mapped onto ESS powers by
 //! [`crate::action_to_power`].
 
+use crate::features::ObsNorm;
 use crate::optim::AdamW;
+use crate::policy::PolicyMeta;
 use crate::replay::{Batch, PrioritizedReplay};
 use crate::sac_backward::{Hand, Inputs};
+use crate::train::{SacConfig, UpdateStats};
 use sa2co_nn::mlp::Mlp;
 use sa2co_store::{atomic, PolicyFolder};
-use serde::{Deserialize, Serialize};
 use std::path::Path;
 use tch::{nn, Device, Kind, Tensor};
-
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct SacConfig {
-    pub hidden: i64,
-    pub gamma: f64,
-    pub lr_actor: f64,
-    pub lr_critic: f64,
-    pub tau: f64,
-    pub batch: usize,
-    pub buffer: usize,
-    /// Decoupled weight decay (AdamW) on actor and critics.
-    pub weight_decay: f64,
-    /// PER exponent α and the initial IS exponent β (annealed to 1 over training).
-    pub per_alpha: f64,
-    pub per_beta0: f64,
-    /// Uniform-random steps before the first update.
-    pub warmup: usize,
-    /// The critics learn `reward_scale` × eq. 14's reward. With C_W = 100 GBP an hour's cost
-    /// signal is about 0.05, small beside the entropy bonus the temperature starts from: scaling
-    /// it is the usual remedy (Haarnoja et al. 2018, §5). 1 is the paper's setting.
-    #[serde(default = "one")]
-    pub reward_scale: f64,
-    /// The entropy temperature α before its first update (the paper's setting: 1).
-    #[serde(default = "one")]
-    pub alpha_init: f64,
-    /// Where the look-ahead prices start in the observation, when the networks see them relative
-    /// to their own window ([`ObsNorm`]); `None`: as they are (the paper).
-    #[serde(default)]
-    pub relative_prices: Option<usize>,
-}
-
-/// Configurations written before a setting existed held its paper value.
-fn one() -> f64 {
-    1.0
-}
-
-impl Default for SacConfig {
-    fn default() -> Self {
-        SacConfig {
-            hidden: 512,
-            gamma: 0.99,
-            lr_actor: 2e-4,
-            lr_critic: 2e-4,
-            tau: 1e-2,
-            batch: 64,
-            buffer: 200_000,
-            weight_decay: 1e-2,
-            per_alpha: 0.6,
-            per_beta0: 0.4,
-            warmup: 1_000,
-            reward_scale: 1.0,
-            alpha_init: 1.0,
-            relative_prices: None,
-        }
-    }
-}
-
-/// What the networks see of an observation: running mean and variance (Welford), so inputs reach
-/// them near unit scale, after, when `relative_prices` says where they start, the look-ahead
-/// prices as z-scores within their own window, (C_e(t+h) − mean) / (std + 1 £/MWh). That is what
-/// a price rule looks at, and it does not move when a whole season's prices are higher or lower
-/// than the training days' (the test period's are). One place for both, so training, the
-/// replay's batches and the deployed actor see the same inputs.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ObsNorm {
-    pub count: f64,
-    pub mean: Vec<f64>,
-    pub m2: Vec<f64>,
-    #[serde(default)]
-    pub relative_prices: Option<usize>,
-}
-
-impl ObsNorm {
-    pub fn new(dim: usize, relative_prices: Option<usize>) -> Self {
-        ObsNorm { count: 0.0, mean: vec![0.0; dim], m2: vec![0.0; dim], relative_prices }
-    }
-
-    /// The observation with its prices made relative (a copy only when they are).
-    fn features<'a>(&self, x: &'a [f64]) -> std::borrow::Cow<'a, [f64]> {
-        let Some(at) = self.relative_prices else { return x.into() };
-        let mut f = x.to_vec();
-        let w = &mut f[at..at + sa2co_sim::scenario::PRICE_HORIZON];
-        let n = w.len() as f64;
-        let mean = w.iter().sum::<f64>() / n;
-        let std = (w.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / n).sqrt();
-        for p in w.iter_mut() {
-            *p = (*p - mean) / (std + 1.0);
-        }
-        f.into()
-    }
-
-    pub fn update(&mut self, x: &[f64]) {
-        let x = self.features(x);
-        self.count += 1.0;
-        for ((m, s), &v) in self.mean.iter_mut().zip(&mut self.m2).zip(x.iter()) {
-            let d = v - *m;
-            *m += d / self.count;
-            *s += d * (v - *m);
-        }
-    }
-
-    /// Normalised copy, clipped to ±10 standard deviations; features that never varied pass through centred.
-    pub fn apply(&self, x: &[f64], out: &mut Vec<f32>) {
-        out.clear();
-        let x = self.features(x);
-        for ((&v, &m), &s) in x.iter().zip(&self.mean).zip(&self.m2) {
-            let var = if self.count > 1.0 { s / (self.count - 1.0) } else { 0.0 };
-            let sd = if var > 1e-12 { var.sqrt() } else { 1.0 };
-            out.push((((v - m) / sd).clamp(-10.0, 10.0)) as f32);
-        }
-    }
-}
 
 /// Makes `mlp`'s three linear layers (l1, l2, l3: input → hidden → hidden → output, ReLU
 /// between) as variables of a var store; [`crate::sac_backward`] runs them.
@@ -135,17 +25,8 @@ fn mlp(p: nn::Path, input: i64, hidden: i64, output: i64) {
     }
 }
 
-/// What one update reports.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct UpdateStats {
-    pub critic_loss: f64,
-    pub actor_loss: f64,
-    pub alpha: f64,
-    pub entropy: f64,
-}
-
 /// The networks live in libtorch var stores (their initialisation, checkpoints and GEMMs); the
-/// losses and their gradients are written out in [`crate::sac_backward`], which this drives.
+/// losses and their gradients are written out in `sac_backward.rs`, which this drives.
 pub struct Sac {
     pub cfg: SacConfig,
     pub obs_dim: usize,
@@ -293,7 +174,7 @@ impl Sac {
         std::fs::create_dir_all(dir)?;
         let files = PolicyFolder::new(dir);
         atomic::write_with(&files.actor(), |tmp| self.actor_vs.save(tmp))?;
-        let meta = Checkpoint { obs_dim: self.obs_dim, act_dim: self.act_dim, cfg: self.cfg, norm: self.norm.clone(), updates: self.updates };
+        let meta = PolicyMeta { obs_dim: self.obs_dim, act_dim: self.act_dim, cfg: self.cfg, norm: self.norm.clone(), updates: self.updates };
         atomic::write_bytes(&files.meta(), serde_json::to_string_pretty(&meta)?.as_bytes())?;
         Ok(())
     }
@@ -318,9 +199,7 @@ impl Sac {
     /// and, when the training state is there, the rest of it.
     pub fn load(dir: &Path) -> anyhow::Result<Self> {
         let files = PolicyFolder::new(dir);
-        let path = files.meta();
-        let text = std::fs::read_to_string(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        let meta: Checkpoint = serde_json::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let meta = PolicyMeta::load(&files)?;
         let mut sac = Sac::new(meta.obs_dim, meta.act_dim, meta.cfg)?;
         let p = files.actor();
         sac.actor_vs.load(&p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
@@ -346,15 +225,6 @@ impl Sac {
         sac.hand = Self::hand(&sac.actor_vs, &sac.critic_vs, &sac.target_vs, &sac.alpha_vs, &sac.log_alpha);
         Ok(sac)
     }
-}
-
-#[derive(Serialize, Deserialize)]
-struct Checkpoint {
-    obs_dim: usize,
-    act_dim: usize,
-    cfg: SacConfig,
-    norm: ObsNorm,
-    updates: u64,
 }
 
 /// libtorch's autograd on the same losses, written as tensor expressions: the oracle the
@@ -454,7 +324,7 @@ mod autograd {
         tch::no_grad(|| {
             for (name, g) in g {
                 let (prefix, vs) = stores.iter().find(|(p, _)| name.starts_with(p)).unwrap();
-                let _ = vs.variables()[&name[prefix.len()..]].grad().copy_(g);
+                vs.variables()[&name[prefix.len()..]].grad().copy_(g);
             }
         });
     }
@@ -478,7 +348,6 @@ mod autograd {
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
-    use sa2co_sim::scenario::PRICE_HORIZON;
 
     use crate::TORCH_RNG;
 
@@ -695,35 +564,5 @@ mod tests {
             assert!(d <= 1e-3, "{name}: the hand-written updates moved it {d:e} (relative) away from autograd's");
         }
         eprintln!("after {} updates every tensor's move is within {worst:e} (relative, in norm) of autograd's", batches.len());
-    }
-
-    /// Relative prices: a window shifted by a constant looks the same to the networks, the other
-    /// features are untouched, and the z-scores of a window sum to zero.
-    #[test]
-    fn relative_prices_do_not_see_a_shift_of_the_whole_window() {
-        let at = 3;
-        let dim = at + PRICE_HORIZON + 2;
-        let obs = |shift: f64| -> Vec<f64> {
-            let mut o = vec![0.5, -1.0, 2.0];
-            o.extend((0..PRICE_HORIZON).map(|h| 30.0 + shift + 10.0 * ((h as f64) * 0.7).sin()));
-            o.extend([4.0, 5.0]);
-            o
-        };
-        let (a, b) = (obs(0.0), obs(-45.0));
-        let rel = ObsNorm::new(dim, Some(at));
-        let fa = rel.features(&a);
-        assert_eq!(&fa[..at], &a[..at]);
-        assert_eq!(&fa[at + PRICE_HORIZON..], &a[at + PRICE_HORIZON..]);
-        let fb = rel.features(&b);
-        for (x, y) in fa.iter().zip(fb.iter()) {
-            assert!((x - y).abs() < 1e-12, "{x} vs {y}");
-        }
-        assert!(fa[at..at + PRICE_HORIZON].iter().sum::<f64>().abs() < 1e-9);
-        // The cheapest hour of the window is the most negative feature.
-        let cheapest = (0..PRICE_HORIZON).min_by(|&i, &j| a[at + i].total_cmp(&a[at + j])).unwrap();
-        let lowest = (0..PRICE_HORIZON).min_by(|&i, &j| fa[at + i].total_cmp(&fa[at + j])).unwrap();
-        assert_eq!(cheapest, lowest);
-        let raw = ObsNorm::new(dim, None);
-        assert_eq!(&*raw.features(&b), &b[..], "the paper's setting leaves the observation as it is");
     }
 }

@@ -311,6 +311,8 @@ pub(crate) struct Hand {
     obs_dim: usize,
     act_dim: usize,
     /// The buffers of the two batch sizes used last (an update's and a single action's).
+    // Taken out and put back at every update: boxed, each moves as a pointer.
+    #[allow(clippy::vec_box)]
     bufs: Vec<Box<Bufs>>,
 }
 

@@ -12,34 +12,15 @@
 //! widen it; when the held-out set has no unsafe sample, the largest held-out error is used.
 
 use crate::optim::AdamW;
+use crate::train::SecurityConfig;
 use rand::Rng;
 use sa2co_guard::security_net::{SecurityMeta, SecurityNet};
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::scenario::Limits;
 use sa2co_store::{atomic, SecurityFolder};
-use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::path::Path;
 use tch::{nn, nn::Module, Device, Kind, Tensor};
-
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct SecurityConfig {
-    pub hidden: i64,
-    pub lr: f64,
-    pub batch: usize,
-    pub freeze_rmse_pu: f64,
-    /// Samples before the first update (the input scaler is fitted on them).
-    pub warmup: usize,
-    /// Updates averaged for the running training RMSE.
-    pub window: usize,
-    pub buffer: usize,
-}
-
-impl Default for SecurityConfig {
-    fn default() -> Self {
-        SecurityConfig { hidden: 128, lr: 2e-4, batch: 64, freeze_rmse_pu: 1e-3, warmup: 512, window: 480, buffer: 100_000 }
-    }
-}
 
 /// Held-out samples needed before the network may freeze: 2000 samples × the high-risk buses.
 pub const MIN_HOLDOUT: usize = 2000;
@@ -87,7 +68,7 @@ impl SecurityTrainer {
         let x: Vec<f64> = inj.p_mw.iter().chain(&inj.q_mvar).copied().collect();
         let y: Vec<f64> = self.risk_bus.iter().map(|&i| vm_pu[i]).collect();
         self.seen += 1;
-        let buf = if self.seen % 5 == 0 { &mut self.holdout } else { &mut self.train };
+        let buf = if self.seen.is_multiple_of(5) { &mut self.holdout } else { &mut self.train };
         if buf.len() < self.cfg.buffer {
             buf.push((x, y));
         } else {

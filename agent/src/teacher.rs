@@ -11,7 +11,8 @@
 //! training period is read; the seeded draws make a run repeatable.
 
 use crate::policy::Trained;
-use crate::sac::{Sac, SacConfig};
+use crate::sac::Sac;
+use crate::train::SacConfig;
 use crate::{action_to_power, power_to_action};
 use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};

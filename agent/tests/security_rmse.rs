@@ -4,7 +4,8 @@
 //! seen in training) stay within the freeze threshold, and it lets no unsafe one of them pass.
 
 use rand::{Rng, SeedableRng};
-use sa2co_agent::security::{SecurityConfig, SecurityTrainer};
+use sa2co_agent::security::SecurityTrainer;
+use sa2co_agent::train::SecurityConfig;
 use sa2co_guard::net_vs_exact::judge;
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::{Env, PeriodName, Scenario};
@@ -39,7 +40,7 @@ fn frozen_network_predicts_fresh_power_flows_within_its_threshold() {
                 sec.train_step(&mut rng);
                 sec.train_step(&mut rng);
             }
-            if env.hour() % 48 == 0 && sec.converged() {
+            if env.hour().is_multiple_of(48) && sec.converged() {
                 break 'train;
             }
             env.step(&vec![0.0; sc.ess.len()]).unwrap();

@@ -4,9 +4,10 @@
 //! (exact power-flow judge, security-network training, optimiser overrides), and CSAC's (whose
 //! multiplier must come back from the checkpoint too).
 
-use sa2co_agent::sac::SacConfig;
-use sa2co_agent::security::SecurityConfig;
-use sa2co_agent::train::{Algo, CsacConfig, EpisodeMetrics, TrainConfig, Trainer};
+use sa2co_agent::train::SacConfig;
+use sa2co_agent::train::SecurityConfig;
+use sa2co_agent::train::{Algo, CsacConfig, EpisodeMetrics, TrainConfig};
+use sa2co_agent::trainer::Trainer;
 use sa2co_sim::Scenario;
 use std::ops::ControlFlow;
 use std::path::Path;

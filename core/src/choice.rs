@@ -1,4 +1,4 @@
-//! A closed set of named values with each name written once: [`choice!`] makes the enum, its
+//! A closed set of named values with each name written once: [`choice!`](crate::choice!) makes the enum, its
 //! `ALL` and `name`, `Display`, `FromStr`, serde by name and clap's `ValueEnum` (so a flag lists
 //! and checks its values) from one list.
 

@@ -88,6 +88,8 @@ pub struct GuardConfig {
     pub fallback: Fallback,
 }
 
+// `wire_enum!` makes the enum and derives no `Default`, so the default is written here.
+#[allow(clippy::derivable_impls)]
 impl Default for Fallback {
     fn default() -> Self {
         Fallback::Cost

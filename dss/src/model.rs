@@ -579,7 +579,7 @@ impl Line {
         self.units = Units::None;
     }
 
-    fn to_sym(&mut self) {
+    fn make_symmetrical(&mut self) {
         self.linecode = None;
         self.reset_units();
         self.sym_changed = true;
@@ -635,7 +635,7 @@ impl Line {
                     "c1" => (self.c1, self.cap_specified) = (v * 1e-9, true),
                     _ => (self.c0, self.cap_specified) = (v * 1e-9, true),
                 }
-                self.to_sym();
+                self.make_symmetrical();
             }
             "rmatrix" | "xmatrix" | "cmatrix" => {
                 let n = self.nphases;
@@ -664,7 +664,7 @@ impl Line {
                     (self.r1, self.x1, self.r0, self.x0) = (1.0, 1.0, 1.0, 1.0);
                     (self.c1, self.c0) = (1.1e-9, 1e-9);
                     self.len = 0.001;
-                    self.to_sym();
+                    self.make_symmetrical();
                 }
             }
             "units" => {

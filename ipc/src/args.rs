@@ -77,7 +77,7 @@ impl AgentArgs {
 pub struct PolicyAgentArgs {
     #[command(flatten)]
     pub agent: AgentArgs,
-    /// idle, rule[:MARGIN_GBP_PER_MWH], random[:SEED] or a trained policy folder.
+    /// `idle`, `rule[:MARGIN_GBP_PER_MWH]`, `random[:SEED]` or a trained policy folder.
     #[arg(long, default_value = "rule")]
     pub policy: String,
     /// Training (`sa2co train --cosim`): learn with SAC in the run folder DIR (its config.json)
@@ -165,7 +165,7 @@ impl SimArgs {
         Argv::default()
             .val("--run", self.run)
             .path("--scenario", &self.scenario)
-            .val("--period", &self.period)
+            .val("--period", self.period)
             .val("--steps", self.steps)
             .val("--realtime-ms", self.realtime_ms)
             .val("--command-timeout-ms", self.command_timeout_ms)
@@ -264,7 +264,7 @@ impl GuardArgs {
         Argv::default()
             .val("--run", self.run)
             .path("--scenario", &self.scenario)
-            .val("--period", &self.period)
+            .val("--period", self.period)
             .val("--agent-deadline-us", self.agent_deadline_us)
             .val("--solver-deadline-us", self.solver_deadline_us)
             .extend(self.guard.to_args())
@@ -284,7 +284,7 @@ impl GuardArgs {
 pub struct TunnelArgs {
     #[arg(long)]
     pub run: RunId,
-    /// A leaf under sa2co/<run>/ to carry (repeatable); nothing else crosses.
+    /// A leaf under `sa2co/<run>/` to carry (repeatable); nothing else crosses.
     #[arg(long = "allow", required = true)]
     pub allow: Vec<String>,
     /// Zenoh endpoint to listen on, e.g. tcp/10.77.0.2:7447 (repeatable).

@@ -119,13 +119,13 @@ pub struct CommandHeader {
     pub assessed: u32,
     /// Generation of the agent whose proposal was assessed, or [`NO_GENERATION`].
     pub generation: u32,
-    /// [`Source`].
+    /// [`Source`](crate::codes::Source).
     pub source: u8,
-    /// [`Reason`]: why the agent's proposal was or was not executed.
+    /// [`Reason`](crate::codes::Reason): why the agent's proposal was or was not executed.
     pub reason: u8,
-    /// [`Reason`]: for a hold command, why the optimiser's answer was not executed.
+    /// [`Reason`](crate::codes::Reason): for a hold command, why the optimiser's answer was not executed.
     pub hold_reason: u8,
-    /// [`ExactCheck`]: the assessor's verdict on the proposal against the exact power flow.
+    /// [`ExactCheck`](crate::codes::ExactCheck): the assessor's verdict on the proposal against the exact power flow.
     pub exact_check: u8,
     /// Buses the assessor found (or, with the network, predicted) outside the limits for the
     /// agent's proposal: δ's count in the training reward (every bus for an inadmissible proposal).
@@ -151,7 +151,7 @@ pub struct TransitionHeader {
     pub n_ess: u32,
     /// 1 on the last step of an episode (the end of the period).
     pub done: u32,
-    /// [`Source`] of the executed action.
+    /// [`Source`](crate::codes::Source) of the executed action.
     pub source: u32,
     pub flagged: u32,
     pub _reserved: u32,

@@ -6,13 +6,14 @@
 //! - [`procs`]: the child processes (found, pinned, stopped in order);
 //! - [`services`]: the run's shared memory, held by the launcher, and the start-up handshake;
 //! - [`run_loop`]: the run loop (telemetry, swaps, supervision);
-//! - [`supervise`]: restarting what dies or hangs; [`swap`]: replacing the agent;
+//! - [`supervise`]: restarting what dies or hangs; [`mod@swap`]: replacing the agent;
 //! - [`record`]: what is kept of each step, and latencies; [`summary`]: the run's summary;
-//! - [`baseline`]: the idle grid and the in-process loop; [`soak`]: memory and latency drift;
-//! - [`learn`]: `sa2co train --cosim`.
+//! - [`baseline`]: the idle grid and the in-process loop; [`mod@soak`]: memory and latency drift;
+//! - `learn`: `sa2co train --cosim` (with the `train` feature).
 
 mod baseline;
 mod hosts;
+#[cfg(feature = "train")]
 pub mod learn;
 mod procs;
 mod record;
@@ -71,8 +72,8 @@ pub struct RunArgs {
     /// train, validation or test.
     #[arg(long, default_value = "test")]
     period: PeriodName,
-    /// A policy (idle, rule[:MARGIN], random[:SEED]), a trained policy folder (`sa2co train`'s
-    /// <out>/policy), an agent binary speaking sa2co-ipc, or python:FILE.py (a Python agent, the
+    /// A policy (`idle`, `rule[:MARGIN]`, `random[:SEED]`), a trained policy folder (`sa2co train`'s
+    /// `<out>/policy`), an agent binary speaking sa2co-ipc, or python:FILE.py (a Python agent, the
     /// `sa2co` package's `sa2co.agent`). Default: the trained SA2CO policy
     /// shipped for the scenario (`models/<scenario file stem>-sa2co/policy`), else `rule`.
     #[arg(long)]
@@ -153,7 +154,7 @@ pub struct SwapArgs {
     /// The run id `sa2co run` printed.
     #[arg(long)]
     run: RunId,
-    /// A policy (idle, rule[:MARGIN], random[:SEED]), a trained policy folder, an agent binary speaking sa2co-ipc, or python:FILE.py.
+    /// A policy (`idle`, `rule[:MARGIN]`, `random[:SEED]`), a trained policy folder, an agent binary speaking sa2co-ipc, or python:FILE.py.
     #[arg(long)]
     agent: AgentSpec,
     /// Give up after this many seconds.

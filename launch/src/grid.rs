@@ -16,7 +16,7 @@ pub struct PfArgs {
     /// Multiplies every bus load.
     #[arg(long, default_value_t = 1.0)]
     load_scale: f64,
-    /// Generation added at a bus: BUS=P_MW[,Q_MVAR] (repeatable).
+    /// Generation added at a bus: `BUS=P_MW[,Q_MVAR]` (repeatable).
     #[arg(long = "inject")]
     inject: Vec<Inject>,
     /// newton (any network), sweep (single-source radial feeders) or auto (sweep where it applies).

@@ -7,8 +7,16 @@ mod grid;
 mod guard_eval;
 mod opt;
 mod scenario_new;
+#[cfg(feature = "train")]
 mod teach;
+#[cfg(feature = "train")]
 mod train;
+#[cfg(not(feature = "train"))]
+mod untrained;
+#[cfg(not(feature = "train"))]
+use untrained as teach;
+#[cfg(not(feature = "train"))]
+use untrained as train;
 
 use clap::{Parser, Subcommand};
 
@@ -50,9 +58,9 @@ enum Cmd {
     Profile(cosim::RunArgs),
     /// A long lockstep run (the period looped): resident sets and latency drift.
     Soak(cosim::SoakArgs),
-    /// Train an agent in one process (SA2CO: Algorithm 1).
+    /// Train an agent in one process (SA2CO: Algorithm 1). Needs the `train` feature (libtorch).
     Train(train::TrainArgs),
-    /// Teach the actor from the MPC teacher (DAgger on the training days), then score it with `eval`.
+    /// Teach the actor from the MPC teacher (DAgger on the training days), then score it with `eval`. Needs the `train` feature.
     Teach(teach::TeachArgs),
     /// One row of Table III over a period: cost, safety by the exact AC power flow, decision time.
     Eval(sa2co_study::eval::EvalArgs),

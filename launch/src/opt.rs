@@ -20,7 +20,7 @@ pub struct OpfArgs {
     /// Multiplies every bus load.
     #[arg(long, default_value_t = 1.0)]
     load_scale: f64,
-    /// Generation added at a bus: BUS=P_MW[,Q_MVAR] (repeatable).
+    /// Generation added at a bus: `BUS=P_MW[,Q_MVAR]` (repeatable).
     #[arg(long = "inject")]
     inject: Vec<Inject>,
     /// An ESS at a bus, free within ±PMAX: BUS=PMAX_MW (repeatable).

@@ -49,7 +49,7 @@ struct TeachConfig<'a> {
     scenario: &'a std::path::Path,
     seed: u64,
     teacher: TeacherConfig,
-    sac: sa2co_agent::sac::SacConfig,
+    sac: sa2co_agent::train::SacConfig,
 }
 
 pub fn teach(a: TeachArgs) -> Result<()> {

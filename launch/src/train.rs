@@ -3,8 +3,9 @@
 use crate::cosim;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use sa2co_agent::security::SecurityConfig;
-use sa2co_agent::train::{CsacConfig, EpisodeMetrics, TrainConfig, Trainer};
+use sa2co_agent::train::SecurityConfig;
+use sa2co_agent::train::{CsacConfig, EpisodeMetrics, TrainConfig};
+use sa2co_agent::trainer::Trainer;
 use sa2co_core::GuardConfig;
 use sa2co_sim::Scenario;
 use sa2co_study::eval::Row;
@@ -26,7 +27,7 @@ pub struct TrainArgs {
     episodes: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Run folder (default runs/<scenario>-<algo>-s<seed>).
+    /// Run folder (default `runs/<scenario>-<algo>-s<seed>`).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue the run in --out from its last checkpoint.

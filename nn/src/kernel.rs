@@ -60,7 +60,7 @@ impl Aligned {
     }
 }
 
-/// A dense layer's weights and bias, packed for the kernels ([`panel_cell`], a column per
+/// A dense layer's weights and bias, packed for the kernels (`panel_cell`, a column per
 /// input). Rows are padded to whole blocks with zero weights and bias.
 #[derive(Debug, Clone)]
 pub struct Packed {

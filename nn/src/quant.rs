@@ -1,5 +1,5 @@
-//! Dense layers with int8 weights and int8-coded inputs: y = b + s_w[o] · s_x · Σ q_w[o,i] ·
-//! q_x[i], with one scale per weight row (s_w = max |w| / 127) and one per input vector (see
+//! Dense layers with int8 weights and int8-coded inputs: `y = b + s_w[o] · s_x · Σ q_w[o,i] ·
+//! q_x[i]`, with one scale per weight row (s_w = max |w| / 127) and one per input vector (see
 //! [`Input`]: 0–255 after a ReLU, −127…127 for an input of either sign).
 //!
 //! Why: the deployed actor's 1.23 MB of f32 weights do not stay in a 1.25 MB L2 beside the rest

@@ -1,8 +1,8 @@
 //! Run-time SIMD dispatch for element-wise loops (the `simd!` macro): the binaries are built
 //! for any x86-64, and only these functions are compiled for the wider instruction sets.
 
-/// A function over slices compiled for the widest SIMD this CPU has, picked at run time: AVX-512F
-/// + FMA, else AVX2 + FMA, else the baseline target (which has neither AVX nor FMA: `mul_add`
+/// A function over slices compiled for the widest SIMD this CPU has, picked at run time:
+/// AVX-512F with FMA, else AVX2 with FMA, else the baseline target (which has neither AVX nor FMA: `mul_add`
 /// would be a library call there). No fast-math: every variant gives the same result. The body
 /// must be plain Rust the compiler can vectorise; it returns nothing.
 #[macro_export]

@@ -2,7 +2,7 @@
 //!
 //! - [`Grid`]: the dispatch MDP of the Rust learner, in process: the guard's replica is the grid
 //!   ([`Guard::commit`]), each step is [`Guard::step`] (switching rule and eq. 14 reward; through
-//!   [`sa2co_agent::train::guarded_step`], the learner's own action map, for normalised actions),
+//!   [`sa2co_agent::guarded_step`], the learner's own action map, for normalised actions),
 //!   configured by one [`GuardConfig`] with `sa2co run`'s default (verified, exact). The Gymnasium
 //!   classes (`sa2co/env.py`) wrap it.
 //! - [`AgentSession`]: the agent SDK ([`sa2co_ipc::agent::AgentSession`]) for a Python agent of
@@ -17,7 +17,7 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList};
 use sa2co_agent::policy::{Observation, Spec};
-use sa2co_agent::train::guarded_step;
+use sa2co_agent::guarded_step;
 use sa2co_core::guard::GuardFlags;
 use sa2co_guard::{Assessor, Fallback, Guard, GuardConfig, LocalSolver, Mode, Transition};
 use sa2co_sim::{Env, PeriodName, Scenario};

@@ -74,7 +74,7 @@ def test_a_file_without_act_is_told(tmp_path):
 
 
 def test_swapping_from_the_rust_agent_to_a_python_agent_loses_no_step(cosim):
-    # Real time with slack: the Python agent imports numpy and the native core (libtorch) on a
+    # Real time with slack: the Python agent imports numpy and the native core on a
     # loaded 2-core machine before it is ready; the Rust agent serves until then.
     steps = 96
     r = cosim(["--days", "4", "--realtime", "100", "--agent", "rule"])

@@ -2,7 +2,7 @@
 //!
 //! MATPOWER cases ([`matpower`], [`network`]), scenarios ([`scenario`]), the GB hourly series
 //! ([`timeseries`]), the ESS model ([`ess`]), the exact AC power flow ([`powerflow`]) and the
-//! dispatch MDP of Section II.B ([`env`]). Everything else in the workspace calls these; none of
+//! dispatch MDP of Section II.B ([`mod@env`]). Everything else in the workspace calls these; none of
 //! the models is re-derived elsewhere.
 
 pub mod env;

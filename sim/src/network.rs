@@ -77,7 +77,7 @@ impl Branch {
 /// The spanning tree of a radial feeder rooted at the slack bus.
 #[derive(Debug, Clone)]
 pub struct Radial {
-    /// Buses in breadth-first order from the slack (order[0] is the slack).
+    /// Buses in breadth-first order from the slack (`order[0]` is the slack).
     pub order: Vec<usize>,
     /// Parent bus of each bus (the slack is its own parent).
     pub parent: Vec<usize>,

@@ -121,7 +121,7 @@ fn violations_are_counted_and_penalised() {
     let idle_cost = sc.tariff.grid_price_gbp_per_mwh * env.power_flow(&idle).unwrap().slack_p_mw;
     let full: Vec<f64> = sc.ess.iter().map(|e| e.p_max_mw).collect();
     let s = env.step(&full).unwrap();
-    let by_hand = env.voltages().iter().filter(|&&v| v < 0.95 || v > 1.05).count();
+    let by_hand = env.voltages().iter().filter(|&&v| !(0.95..=1.05).contains(&v)).count();
     assert!(by_hand > 0, "full charge at 18:00 should break V_min on the second training day");
     assert_eq!(s.violations, by_hand);
     let expect = -((s.cost_gbp - idle_cost) / sc.reward.cost_scale_gbp + sc.reward.violation_penalty * by_hand as f64);

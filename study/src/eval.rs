@@ -87,8 +87,8 @@ pub struct EvalArgs {
     #[arg(long)]
     pub algo: Row,
     /// A run folder of `sa2co train` (its policy/ and, for SA2CO, security/), or of `sa2co teach`
-    /// for taught. Default for sa2co: the model shipped for the scenario, models/<scenario file
-    /// stem>-sa2co.
+    /// for taught. Default for sa2co: the model shipped for the scenario,
+    /// `models/<scenario file stem>-sa2co`.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
     /// train, validation or test.

@@ -52,10 +52,10 @@ pub struct ReproduceArgs {
     /// Training runs at once (each takes one core).
     #[arg(long, default_value_t = 2)]
     jobs: usize,
-    /// Training run folders (default runs/reproduce/<scenario>): complete ones are reused, stopped ones resumed.
+    /// Training run folders (default `runs/reproduce/<scenario>`): complete ones are reused, stopped ones resumed.
     #[arg(long)]
     runs: Option<PathBuf>,
-    /// Tables, figures and per-run reports (default results/<scenario>).
+    /// Tables, figures and per-run reports (default `results/<scenario>`).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Add the learners' and taught rows this call scores to the table3 already in --out (a row

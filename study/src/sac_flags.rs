@@ -2,7 +2,7 @@
 //! reproduce run trains exactly what `train` with the same flags would, and refuses a run
 //! folder made with other settings.
 
-use sa2co_agent::sac::SacConfig;
+use sa2co_agent::train::SacConfig;
 use sa2co_sim::env::ObsLayout;
 
 #[derive(clap::Args, Debug, Clone, Copy, PartialEq)]

@@ -54,8 +54,8 @@ fn the_teachers_labels_are_mpcs_commands() {
 /// training days, two situations, one DAgger round) gives the same actor, bit for bit.
 #[test]
 fn the_test_period_does_not_enter_teaching() {
-    use sa2co_agent::sac::SacConfig;
     use sa2co_agent::teacher::{imitate, TeacherConfig};
+    use sa2co_agent::train::SacConfig;
     let data = sa2co_sim::data_dir();
     let original = std::fs::read_to_string(data.join("gb_2019_2020_hourly.csv")).unwrap();
     let test_start = "2020-04-13T00:00:00Z";

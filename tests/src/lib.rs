@@ -2,20 +2,23 @@
 //! and the same policy run in one process through the libraries.
 //!
 //! How the binaries are found: `env!("CARGO_BIN_EXE_…")` exists only for a package's own
-//! binaries, and these belong to five other packages. So the first test to need them runs
-//! `cargo build --bins` for those packages, once per test binary, with this test's profile (read
-//! off the test executable's path, `<target>/<profile>/deps/…`) into its own target directory,
-//! `<target>/e2e/`. Its own, because a build with another feature set rebuilds shared library
-//! artifacts in place, under the feet of the `cargo test` that is running (its doctests then fail
-//! to link). Cargo has released its build lock by the time tests run. The first run pays for
-//! one more build of the workspace; later ones are incremental, and always fresh.
+//! binaries, and these belong to five other packages. `scripts/test.sh` builds them before the
+//! tests, with the tests' feature set, and names their folder in `SA2CO_BIN`. Without it, the
+//! first test to need them runs `cargo build --bins` for those packages, once per test binary,
+//! with this test's profile (read off the test executable's path, `<target>/<profile>/deps/…`)
+//! into its own target directory, `<target>/e2e/`. Its own, because a build with another feature
+//! set rebuilds shared library artifacts in place, under the feet of the `cargo test` that is
+//! running (its doctests then fail to link). Cargo has released its build lock by the time tests
+//! run.
 
+use sa2co_agent::features::ObsNorm;
 use sa2co_agent::policy::{Observation, Spec};
-use sa2co_agent::sac::{Sac, SacConfig};
+use sa2co_agent::train::SacConfig;
 use sa2co_guard::in_process;
 use sa2co_guard::security_net::SecurityMeta;
 use sa2co_guard::{Assessor, Guard, LocalSolver, Mode};
 use sa2co_sim::{Env, PeriodName, Scenario};
+use sa2co_store::PolicyFolder;
 use safetensors::tensor::{Dtype, TensorView};
 use serde_json::Value;
 use std::collections::HashMap;
@@ -33,10 +36,14 @@ fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ sits in the workspace").to_path_buf()
 }
 
-/// `<target>/e2e/<profile>/`, with every process binary built and fresh.
+/// `SA2CO_BIN`, or `<target>/e2e/<profile>/`, with every process binary built and fresh.
 pub fn bin_dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
+        if let Some(dir) = std::env::var_os("SA2CO_BIN").map(PathBuf::from) {
+            assert!(dir.join("sa2co").is_file(), "SA2CO_BIN={}: no sa2co binary there", dir.display());
+            return dir;
+        }
         let exe = std::env::current_exe().expect("the test executable's path");
         let own = exe.parent().and_then(Path::parent).expect("tests run from <target>/<profile>/deps");
         let dir_name = own.file_name().and_then(|n| n.to_str()).unwrap_or_else(|| panic!("cannot tell the profile from {}", own.display()));
@@ -47,6 +54,9 @@ pub fn bin_dir() -> &'static Path {
         cmd.current_dir(workspace()).args(["build", "--bins", "--profile", profile, "--target-dir"]).arg(&target);
         for p in PACKAGES {
             cmd.args(["-p", p]);
+        }
+        if cfg!(feature = "train") {
+            cmd.args(["--features", "sa2co-launch/train"]);
         }
         let status = cmd.status().expect("running cargo build");
         assert!(status.success(), "cargo build of the process binaries failed");
@@ -263,7 +273,7 @@ pub fn in_process(policy: &str, steps: usize, security: Option<&Path>) -> Vec<St
     in_process_with(steps, security, &mut |step, obs, p| policy.act(&Observation { step, obs, layout }, p))
 }
 
-/// [`in_process`] with the agent as a function `propose(step, obs, out)`.
+/// [`in_process()`] with the agent as a function `propose(step, obs, out)`.
 pub fn in_process_with(steps: usize, security: Option<&Path>, propose: &mut dyn FnMut(u64, &[f64], &mut [f64])) -> Vec<Step> {
     let sc = Scenario::load(&scenario_path()).expect("the scenario");
     let assessor = Assessor::load(security, &sc).expect("the assessor");
@@ -354,13 +364,35 @@ pub fn idle_net_load_mw(steps: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Writes an untrained SAC policy (small, fixed seed) into `dir`, as `sa2co train` writes
-/// `<out>/policy/`: a checkpoint folder whose verdicts nobody tuned.
+/// Writes an untrained SAC policy into `dir`, in the layout `sa2co train` writes `<out>/policy/`
+/// (`sac.json` and the actor's three layers in safetensors): weights drawn as PyTorch initialises
+/// a linear layer, uniform in ±1/√fan-in, from a fixed seed. A policy whose verdicts nobody tuned.
 pub fn write_untrained_policy(dir: &Path) {
     let sc = Scenario::load(&scenario_path()).expect("the scenario");
     let layout = Env::new(&sc, PeriodName::Test).expect("an environment").layout();
-    tch::manual_seed(4);
     let cfg = SacConfig { hidden: 32, ..SacConfig::default() };
-    let sac = Sac::new(layout.len(), layout.n_ess, cfg).expect("a SAC agent");
-    sac.save_policy(dir).expect("writing the policy");
+    let (obs, act, hidden) = (layout.len(), layout.n_ess, cfg.hidden as usize);
+    // SplitMix64: a few lines of a fixed, well-mixed stream, so no RNG crate is needed here.
+    let mut state = 4u64;
+    let mut uniform = move || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let mut named: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    for (k, n_in, n_out) in [(1, obs, hidden), (2, hidden, hidden), (3, hidden, 2 * act)] {
+        let bound = 1.0 / (n_in as f64).sqrt();
+        for (what, shape) in [("weight", vec![n_out, n_in]), ("bias", vec![n_out])] {
+            let bytes = (0..shape.iter().product::<usize>()).flat_map(|_| ((bound * uniform()) as f32).to_le_bytes()).collect();
+            named.push((format!("actor.l{k}.{what}"), shape, bytes));
+        }
+    }
+    let views: Vec<(&str, TensorView)> = named.iter().map(|(n, shape, b)| (n.as_str(), TensorView::new(Dtype::F32, shape.clone(), b).expect("a tensor view"))).collect();
+    let files = PolicyFolder::new(dir);
+    std::fs::create_dir_all(dir).expect("the policy folder");
+    safetensors::serialize_to_file(views, &None, &files.actor()).expect("writing the actor");
+    let meta = serde_json::json!({ "obs_dim": obs, "act_dim": act, "cfg": cfg, "norm": ObsNorm::new(obs, None), "updates": 0 });
+    std::fs::write(files.meta(), serde_json::to_string_pretty(&meta).expect("sac.json")).expect("writing sac.json");
 }

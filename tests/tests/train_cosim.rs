@@ -2,9 +2,10 @@
 //! same seed, give the same metrics and byte-identical checkpoints and policy; and a run stopped
 //! in one mode resumes in the other to the same end.
 
-use sa2co_agent::sac::SacConfig;
-use sa2co_agent::security::SecurityConfig;
-use sa2co_agent::train::{Algo, TrainConfig, Trainer};
+use sa2co_agent::train::SacConfig;
+use sa2co_agent::train::SecurityConfig;
+use sa2co_agent::train::{Algo, TrainConfig};
+use sa2co_agent::trainer::Trainer;
 use sa2co_e2e::*;
 use sa2co_sim::Scenario;
 use std::ops::ControlFlow;

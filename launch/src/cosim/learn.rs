@@ -9,8 +9,7 @@
 use super::procs::{describe, sibling, spawn, Procs};
 use super::services::{launcher_node, start, wait_ready, Held, POLL};
 use anyhow::{bail, ensure, Context, Result};
-use sa2co_agent::sac::UpdateStats;
-use sa2co_agent::train::{latest_checkpoint, read_metrics, swap_in_checkpoint, write_metrics, EpisodeMetrics, Progress, TrainConfig};
+use sa2co_agent::train::{latest_checkpoint, read_metrics, swap_in_checkpoint, write_metrics, EpisodeMetrics, Progress, TrainConfig, UpdateStats};
 use sa2co_ipc::args::{AgentArgs, GuardArgs, PolicyAgentArgs, SimArgs, SolverArgs};
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, Role, RunId};

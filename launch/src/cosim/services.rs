@@ -25,7 +25,10 @@ pub struct Held {
     _transition: service::TopicFactory<TransitionHeader>,
     pub telemetry: service::TopicFactory<TelemetryHeader>,
     pub sim_wake: service::EventFactory,
+    /// Rung by the training launcher (`learn`), which steps the agent and the guard itself.
+    #[cfg_attr(not(feature = "train"), allow(dead_code))]
     pub agent_wake: service::EventFactory,
+    #[cfg_attr(not(feature = "train"), allow(dead_code))]
     pub guard_wake: service::EventFactory,
     _solver_wake: service::EventFactory,
     pub lifecycle: service::LifecycleFactory,

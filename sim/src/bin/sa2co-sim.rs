@@ -210,7 +210,7 @@ fn run((a, period): (SimArgs, PeriodName)) -> Res<()> {
         std::mem::swap(&mut obs, &mut next);
         if !a.repeat && r.hour + 1 == hours && done == 0 {
             let episode = a.first_episode + (t + 1) / hours as u64;
-            if a.pause_every > 0 && episode % a.pause_every == 0 && launcher_says(LifeKind::Continue)?.is_none() {
+            if a.pause_every > 0 && episode.is_multiple_of(a.pause_every) && launcher_says(LifeKind::Continue)?.is_none() {
                 return Ok(());
             }
             env.reset().map_err(|x| x.to_string())?;

@@ -118,6 +118,8 @@ pub trait PowerFlowSolver {
 }
 
 /// The radial sweep where it applies, else Newton–Raphson: the solver for a network of any shape.
+// One per network, made once: the Newton variant's size costs nothing a Box would save.
+#[allow(clippy::large_enum_variant)]
 pub enum AutoSolver {
     Sweep(RadialSweep),
     Newton(NewtonRaphson),
