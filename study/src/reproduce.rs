@@ -562,6 +562,12 @@ fn taught_minutes(dir: &Path) -> Result<f64> {
     Ok(rounds.iter().map(|r| Ok(secs(r, "label_s")? + secs(r, "fit_s")?)).sum::<Result<f64>>()? / 60.0)
 }
 
+/// The call as a user would type it: `sa2co` and its arguments. The binary's own path says
+/// nothing of the run (its build is `build_revision`) and would be a path of this machine.
+fn command_line() -> String {
+    std::iter::once("sa2co".to_owned()).chain(std::env::args().skip(1)).collect::<Vec<_>>().join(" ")
+}
+
 /// What a merge adds to `manifest.json`: the taught seeds' validation scores and best seed, and
 /// a record of the call among the manifest's `merges`.
 fn merge_manifest(a: &ReproduceArgs, out: &Path, scored: &Scored) -> Result<()> {
@@ -575,7 +581,7 @@ fn merge_manifest(a: &ReproduceArgs, out: &Path, scored: &Scored) -> Result<()> 
         obj.insert("taught_validation".into(), serde_json::to_value(&taught)?);
     }
     let call = serde_json::json!({
-        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "command": command_line(),
         "build_revision": env!("SA2CO_BUILD_REVISION"),
         "machine": machine(),
         "finished_utc": now_utc(),
@@ -622,7 +628,7 @@ fn write_manifest(a: &ReproduceArgs, out: &Path, runs: &Path, scored: &Scored, t
         sa2co_best_seed_on_validation: best_on_validation,
         taught_best_seed_on_validation: best_seed(&taught_validation),
         taught_validation,
-        command: std::env::args().collect::<Vec<_>>().join(" "),
+        command: command_line(),
         build_revision: env!("SA2CO_BUILD_REVISION").into(),
         git_revision: git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into()),
         git_dirty: git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty()),
