@@ -88,9 +88,9 @@ pub struct EvalArgs {
     pub algo: Row,
     /// A run folder of `sa2co train` (its policy/ and, for SA2CO, security/), or of `sa2co teach`
     /// for taught. Default for sa2co: the model shipped for the scenario,
-    /// `models/<scenario file stem>-sa2co`.
-    #[arg(long)]
-    pub checkpoint: Option<PathBuf>,
+    /// `models/<scenario file stem>-sa2co`. (`--checkpoint`, its former name, still works.)
+    #[arg(long, alias = "checkpoint", value_name = "DIR")]
+    pub run_folder: Option<PathBuf>,
     /// train, validation or test.
     #[arg(long, default_value = "test")]
     pub period: PeriodName,
@@ -209,15 +209,15 @@ struct Decided {
 
 /// The run folder's policy, or the shipped model for SA2CO.
 pub fn checkpoint_dir(a: &EvalArgs) -> Result<Option<PathBuf>> {
-    let dir = match (&a.checkpoint, a.algo) {
+    let dir = match (&a.run_folder, a.algo) {
         (c, Row::Uncontrolled | Row::Optimization | Row::Mpc) => {
-            ensure!(c.is_none(), "--checkpoint: {} has nothing trained to load", a.algo);
+            ensure!(c.is_none(), "--run-folder: {} has nothing trained to load", a.algo);
             return Ok(None);
         }
         (Some(d), _) => d.clone(),
         (None, Row::Rl(Algo::Sa2co)) => shipped_model(&a.scenario).root().to_owned(),
-        (None, Row::Taught) => bail!("--algo taught: give the run folder of `sa2co teach` with --checkpoint DIR"),
-        (None, _) => bail!("--algo {}: give the run folder of `sa2co train --algo {}` with --checkpoint DIR", a.algo, a.algo),
+        (None, Row::Taught) => bail!("--algo taught: give the run folder of `sa2co teach` with --run-folder DIR"),
+        (None, _) => bail!("--algo {}: give the run folder of `sa2co train --algo {}` with --run-folder DIR", a.algo, a.algo),
     };
     let policy = RunFolder::new(&dir).policy();
     ensure!(policy.exists(), "{}: no trained policy in it ({})", dir.display(), policy.meta().display());

@@ -343,7 +343,7 @@ fn eval_args(a: &ReproduceArgs, algo: Row, checkpoint: Option<PathBuf>) -> EvalA
         scenario: a.scenario.clone(),
         stress: Default::default(),
         algo,
-        checkpoint,
+        run_folder: checkpoint,
         period: PeriodName::Test,
         // Table III is the paper's algorithm; the verified guard is an ablation row beside it.
         guard,

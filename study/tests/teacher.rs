@@ -20,7 +20,7 @@ fn the_teachers_labels_are_mpcs_commands() {
         scenario: file.clone(),
         stress: Default::default(),
         algo: Row::Mpc,
-        checkpoint: None,
+        run_folder: None,
         period: PeriodName::Train,
         guard: GuardFlags { guard_mode: Mode::Unguarded, ..GuardFlags::default() },
         actor: Precision::F32,

@@ -219,7 +219,7 @@ fn eval_refuses_what_it_cannot_score() {
         assert!(!o.status.success(), "{args:?} succeeded");
         String::from_utf8_lossy(&o.stderr).to_string()
     };
-    assert!(run(&["--algo", "sac"]).contains("--checkpoint DIR"));
+    assert!(run(&["--algo", "sac"]).contains("--run-folder DIR"));
     assert!(run(&["--algo", "csac", "--checkpoint", "/nonexistent/run"]).contains("/nonexistent/run"));
     assert!(run(&["--algo", "uncontrolled", "--checkpoint", "/tmp"]).contains("nothing trained"));
     assert!(run(&["--algo", "ppo"]).contains("invalid value 'ppo' for '--algo"));
