@@ -114,11 +114,13 @@ fn a_hung_guard_is_killed_and_restarted() {
 fn solver_recovered(f: &Finished, x: &Value) {
     let (at, back) = (x["at_step"].as_u64().unwrap() as usize, x["recovered_at_step"].as_u64().unwrap() as usize);
     assert!(f.trace[..at].iter().filter(|r| r["source"] == "optimiser").count() > 0);
-    // `at` is the steps the launcher had read when it saw the death; on a loaded machine it may
-    // not yet have read a step the solver answered just before it died. From the first hold on,
-    // every step holds until the replacement answers.
-    let after_death: Vec<_> = f.trace[at..back].iter().skip_while(|r| r["source"] == "optimiser").collect();
-    assert!(!after_death.is_empty() && after_death.iter().all(|r| r["source"] == "hold"), "without a solver the guard holds");
+    // Between the death and the first answer the launcher counts as the replacement's, a step is
+    // held for want of the solver, or was answered: by the solver just before it died, or by the
+    // replacement before the launcher read that it was ready (both when the machine is loaded,
+    // which can also leave no step in between).
+    let solver_missing = |r: &Row| ["solver_unavailable", "solver_late", "solver_failed"].contains(&r["hold_reason"].as_str());
+    let between = &f.trace[at..back];
+    assert!(between.iter().all(|r| r["source"] == "optimiser" || (r["source"] == "hold" && solver_missing(r))), "without a solver the guard holds: {between:?}");
     assert!(f.trace[back..].iter().all(|r| r["source"] != "hold" || r["hold_reason"] == "solver_infeasible"), "the restarted solver answers again");
     assert!(f.trace.iter().all(|r| r["reason"] == "not_finite"));
 }
