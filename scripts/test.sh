@@ -2,13 +2,12 @@
 # The whole test suite, from a fresh clone: installs what the build needs, then runs every test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-source scripts/env.sh
 source scripts/python.sh
-# The binaries first, with the tests' feature set: the end-to-end tests and the Python tests run
-# these (SA2CO_BIN), so the workspace is built once.
-cargo build --release --workspace --bins --features train
+# The binaries first, with every feature: the end-to-end tests and the Python tests run these
+# (SA2CO_BIN), so the workspace is built once.
+source scripts/build.sh train hosts
 export SA2CO_BIN="$(pwd)/target/release"
-cargo test --workspace --release --features train "$@"
+cargo test --workspace --release --features train,hosts "$@"
 # The Python package's tests (python/tests), against the wheel python.sh installed.
 root="$(pwd)"
 rc=0

@@ -12,7 +12,7 @@
 //! - `learn`: `sa2co train --cosim` (with the `train` feature).
 
 mod baseline;
-mod hosts;
+pub mod hosts;
 #[cfg(feature = "train")]
 pub mod learn;
 mod procs;
@@ -174,6 +174,9 @@ fn planned_steps(a: &RunArgs, sc: &Scenario) -> Result<usize> {
 }
 
 pub fn run(a: RunArgs) -> Result<()> {
+    if (a.netns_demo.is_some() || a.remote.is_some()) && !cfg!(feature = "hosts") {
+        return Err(hosts::needs_carrier());
+    }
     let sc = Scenario::load_with(&a.scenario, &a.stress).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let agent = &match &a.agent {
         Some(spec) => spec.clone().for_scenario(&a.scenario).map_err(anyhow::Error::msg)?,

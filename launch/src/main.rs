@@ -105,8 +105,13 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Cmd::Scenario(c) => scenario_new::run(c),
+        #[cfg(feature = "hosts")]
         Cmd::Tunnel(a) => sa2co_link::main(a),
+        #[cfg(feature = "hosts")]
         Cmd::Node(a) => sa2co_link::node::serve(a.listen, a.password_file),
+        #[cfg(feature = "hosts")]
         Cmd::RemoteExec(a) => sa2co_link::node::remote_exec(a.connect, a.password_file, a.argv),
+        #[cfg(not(feature = "hosts"))]
+        Cmd::Tunnel(_) | Cmd::Node(_) | Cmd::RemoteExec(_) => Err(cosim::hosts::needs_carrier()),
     }
 }

@@ -55,8 +55,9 @@ pub fn bin_dir() -> &'static Path {
         for p in PACKAGES {
             cmd.args(["-p", p]);
         }
-        if cfg!(feature = "train") {
-            cmd.args(["--features", "sa2co-launch/train"]);
+        let features: Vec<&str> = [(cfg!(feature = "train"), "sa2co-launch/train"), (cfg!(feature = "hosts"), "sa2co-launch/hosts")].into_iter().filter(|f| f.0).map(|f| f.1).collect();
+        if !features.is_empty() {
+            cmd.args(["--features", &features.join(",")]);
         }
         let status = cmd.status().expect("running cargo build");
         assert!(status.success(), "cargo build of the process binaries failed");

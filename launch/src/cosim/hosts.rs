@@ -129,6 +129,15 @@ fn tunnel_endpoint(node: &str) -> Result<String, String> {
     Ok(format!("{head}:{}", port + 1))
 }
 
+/// A run across hosts, `sa2co tunnel` or `sa2co node` in a build without the Zenoh carrier.
+pub fn needs_carrier() -> anyhow::Error {
+    anyhow::anyhow!(
+        "several hosts need the Zenoh carrier, and this sa2co was built without it. `scripts/sa2co` \
+         builds it for `tunnel`, `node` and `run --netns-demo`/`--remote`; by hand: `cargo build --release \
+         --features hosts`"
+    )
+}
+
 /// Why this machine cannot run the demo, if it cannot: it needs root and `ip`.
 pub fn unavailable() -> Option<String> {
     // SAFETY: geteuid cannot fail.

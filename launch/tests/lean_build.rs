@@ -1,6 +1,7 @@
-//! Without cargo's `train` feature nothing in the workspace, nor the Python package's native
-//! core, depends on libtorch: the main job, `eval`, `pf`, `opf`, `opt`, MPC, `scenario new` and
-//! Python build from crates.io alone. With it, the learning side does (or the check proves nothing).
+//! Without cargo's `train` and `hosts` features nothing in the workspace, nor the Python package's
+//! native core, depends on libtorch or on Zenoh: the main job, `eval`, `pf`, `opf`, `opt`, MPC,
+//! `scenario new` and Python build without either. With each feature, its side does (or the check
+//! proves nothing).
 
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -19,19 +20,24 @@ fn packages(manifest: &Path, extra: &[&str]) -> Vec<String> {
     String::from_utf8_lossy(&out.stdout).lines().filter_map(|l| l.split_whitespace().next().map(str::to_owned)).collect()
 }
 
-fn libtorch(pkgs: &[String]) -> BTreeSet<&str> {
-    pkgs.iter().map(String::as_str).filter(|p| matches!(*p, "tch" | "torch-sys")).collect()
+/// What each optional feature brings in, and only it.
+const HEAVY: [(&str, &[&str]); 2] = [("train", &["tch", "torch-sys"]), ("hosts", &["zenoh", "iceoryx2-integrations-zenoh-link-carrier"])];
+
+fn heavy<'a>(pkgs: &'a [String], names: &[&str]) -> BTreeSet<&'a str> {
+    pkgs.iter().map(String::as_str).filter(|p| names.contains(p)).collect()
 }
 
 #[test]
-fn only_training_links_libtorch() {
+fn only_training_links_libtorch_and_only_hosts_link_zenoh() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("launch/ sits in the workspace");
     let lean = packages(&root.join("Cargo.toml"), &["--workspace"]);
     assert!(lean.iter().any(|p| p == "sa2co-launch") && lean.iter().any(|p| p == "clarabel"), "cargo tree listed the workspace: {lean:?}");
-    assert!(libtorch(&lean).is_empty(), "the workspace without `train` depends on {:?}", libtorch(&lean));
     let python = packages(&root.join("python/Cargo.toml"), &[]);
     assert!(python.iter().any(|p| p == "pyo3"), "cargo tree listed the Python package: {python:?}");
-    assert!(libtorch(&python).is_empty(), "the Python package depends on {:?}", libtorch(&python));
-    let full = packages(&root.join("Cargo.toml"), &["--workspace", "--features", "train"]);
-    assert_eq!(libtorch(&full).len(), 2, "with `train`, tch and torch-sys are in the tree: {:?}", libtorch(&full));
+    for (feature, names) in HEAVY {
+        assert!(heavy(&lean, names).is_empty(), "the workspace without features depends on {:?}", heavy(&lean, names));
+        assert!(heavy(&python, names).is_empty(), "the Python package depends on {:?}", heavy(&python, names));
+        let full = packages(&root.join("Cargo.toml"), &["--workspace", "--features", feature]);
+        assert_eq!(heavy(&full, names).len(), names.len(), "with `{feature}`, {names:?} are in the tree: {:?}", heavy(&full, names));
+    }
 }

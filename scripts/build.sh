@@ -1,0 +1,19 @@
+# Sourced with the cargo features a command needs (`source scripts/build.sh train hosts`): builds
+# the workspace's binaries (release) with those and every feature an earlier build of this checkout
+# had, so that commands with different needs never rebuild each other's binaries. `train` makes
+# sure libtorch is there first (scripts/env.sh). What was built is recorded in target/features.
+_sa2co_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+_sa2co_record="$_sa2co_root/target/features"
+_sa2co_features=("$@")
+if [ -f "$_sa2co_record" ]; then
+    read -ra _sa2co_had < "$_sa2co_record"
+    _sa2co_features+=("${_sa2co_had[@]}")
+fi
+_sa2co_features=($(printf '%s\n' "${_sa2co_features[@]}" | sort -u))
+if [[ " ${_sa2co_features[*]} " == *" train "* ]]; then
+    source "$_sa2co_root/scripts/env.sh"
+fi
+cargo build --release --quiet --manifest-path "$_sa2co_root/Cargo.toml" --workspace --bins \
+    --features "$(IFS=,; echo "${_sa2co_features[*]}")"
+mkdir -p "$_sa2co_root/target"
+echo "${_sa2co_features[*]}" > "$_sa2co_record"
