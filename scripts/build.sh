@@ -1,9 +1,12 @@
-# Sourced with the cargo features a command needs (`source scripts/build.sh train hosts`): builds
+# Sourced with the cargo features a command needs (`source scripts/build.sh -- train hosts`; the
+# `--` keeps an empty list from meaning the caller's own arguments): builds
 # the workspace's binaries (release) with those and every feature an earlier build of this checkout
 # had, so that commands with different needs never rebuild each other's binaries. `train` makes
 # sure libtorch is there first (scripts/env.sh). What was built is recorded in target/features.
 _sa2co_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 _sa2co_record="$_sa2co_root/target/features"
+[ "${1:-}" = "--" ] || { echo "usage: source scripts/build.sh -- [FEATURE]..." >&2; return 2; }
+shift
 _sa2co_features=("$@")
 if [ -f "$_sa2co_record" ]; then
     read -ra _sa2co_had < "$_sa2co_record"

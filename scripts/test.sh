@@ -5,7 +5,7 @@ cd "$(dirname "$0")/.."
 source scripts/python.sh
 # The binaries first, with every feature: the end-to-end tests and the Python tests run these
 # (SA2CO_BIN), so the workspace is built once.
-source scripts/build.sh train hosts
+source scripts/build.sh -- train hosts
 export SA2CO_BIN="$(pwd)/target/release"
 cargo test --workspace --release --features train,hosts "$@"
 # The Python package's tests (python/tests), against the wheel python.sh installed.
