@@ -47,12 +47,9 @@ pub enum DssError {
     /// Bad input: where it is and what is wrong (element and property named).
     #[error("{file}:{line}: {msg}")]
     Input { file: String, line: usize, msg: String },
-    #[error("cannot read {file}: {source}")]
-    Io {
-        file: String,
-        #[source]
-        source: std::io::Error,
-    },
+    /// The OS's reason is in the message, and not also a source, so a chain says it once.
+    #[error("cannot read {file}: {err}")]
+    Io { file: String, err: std::io::Error },
     /// The circuit is inconsistent as a whole (element named).
     #[error("{0}")]
     Model(String),

@@ -169,7 +169,7 @@ impl Circuit {
     }
 
     fn run_file(&mut self, path: &Path, st: &mut State, depth: usize) -> Result<(), DssError> {
-        let text = std::fs::read_to_string(path).map_err(|e| DssError::Io { file: path.display().to_string(), source: e })?;
+        let text = std::fs::read_to_string(path).map_err(|e| DssError::Io { file: path.display().to_string(), err: e })?;
         let dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         let name = path.file_name().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
         self.run_text(&text, &name, &dir, st, depth)
@@ -236,7 +236,7 @@ impl Circuit {
                     let f = p.first().ok_or_else(|| ctx.err(format!("{cmd} needs a file name")))?;
                     let path: PathBuf = dir.join(f.value.replace('\\', "/"));
                     self.run_file(&path, st, depth + 1).map_err(|e| match e {
-                        DssError::Io { file, source } => ctx.err(format!("{cmd} {file}: {source}")),
+                        DssError::Io { file, err } => ctx.err(format!("{cmd} {file}: {err}")),
                         e => e,
                     })?;
                 }
@@ -257,7 +257,7 @@ impl Circuit {
                     let f = p.first().ok_or_else(|| ctx.err("BusCoords needs a file name"))?;
                     let path = dir.join(f.value.replace('\\', "/"));
                     self.read_coords(&path).map_err(|e| match e {
-                        DssError::Io { file, source } => ctx.err(format!("BusCoords {file}: {source}")),
+                        DssError::Io { file, err } => ctx.err(format!("BusCoords {file}: {err}")),
                         e => e,
                     })?;
                 }
@@ -486,7 +486,7 @@ impl Circuit {
     }
 
     fn read_coords(&mut self, path: &Path) -> Result<(), DssError> {
-        let text = std::fs::read_to_string(path).map_err(|e| DssError::Io { file: path.display().to_string(), source: e })?;
+        let text = std::fs::read_to_string(path).map_err(|e| DssError::Io { file: path.display().to_string(), err: e })?;
         let file = path.file_name().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
         for (ln, line) in text.lines().enumerate() {
             let ctx = Ctx { file: &file, line: ln + 1 };

@@ -33,6 +33,7 @@ use sa2co_core::AssessorConfig;
 use sa2co_guard::Assessor;
 use sa2co_ipc::{RunId, StressArgs};
 use sa2co_sim::{Env, PeriodName, Scenario};
+use sa2co_store::JsonOut;
 use spec::{policy_network, shipped_agent, AgentSpec};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -105,9 +106,9 @@ pub struct RunArgs {
     /// No solver answer this long after the state → hold (default 1000 ms, real time 80 % of the period).
     #[arg(long)]
     solver_deadline_ms: Option<f64>,
-    /// Write the summary as JSON to FILE (atomically).
+    /// Write the summary as JSON to FILE (atomically); `-`: on stdout, in place of the text.
     #[arg(long, value_name = "FILE")]
-    json: Option<PathBuf>,
+    json: Option<JsonOut>,
     /// Write every step (provenance, cost, powers, SoE) as CSV to FILE.
     #[arg(long, value_name = "FILE")]
     trace: Option<PathBuf>,
@@ -289,17 +290,14 @@ pub fn run(a: RunArgs) -> Result<()> {
         tunnel: out.hosts.map(|h| h.1),
         interrupted: out.interrupted,
     };
-    summary::print(&s);
-    if a.profile {
-        println!("{}", summary::latency_table(&s.latency_us, s.in_process_us.as_ref()));
-    }
-    if let Some(path) = &a.json {
-        let mut text = serde_json::to_string_pretty(&s)?;
-        text.push('\n');
-        sa2co_store::atomic::write_bytes(path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
-    }
     if let Some(path) = &a.trace {
         sa2co_store::atomic::write_bytes(path, summary::trace_csv(&out.steps).as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+    }
+    if !JsonOut::emit(a.json.as_ref(), &s)? {
+        summary::print(&s);
+        if a.profile {
+            println!("{}", summary::latency_table(&s.latency_us, s.in_process_us.as_ref()));
+        }
     }
     ensure!(!s.interrupted, "interrupted after {} of {} steps", s.steps, s.steps_planned);
     Ok(())
@@ -332,9 +330,9 @@ pub struct SoakArgs {
     /// Resident set samples over the run (at the first step, then evenly spread).
     #[arg(long, default_value_t = 10)]
     rss_samples: usize,
-    /// Write the run's summary, with the soak figures, as JSON to FILE (atomically).
+    /// Write the run's summary, with the soak figures, as JSON to FILE (atomically); `-`: on stdout, in place of the text.
     #[arg(long, value_name = "FILE")]
-    json: Option<PathBuf>,
+    json: Option<JsonOut>,
 }
 
 pub fn soak(a: SoakArgs) -> anyhow::Result<()> {

@@ -2,17 +2,17 @@
 
 use anyhow::{Context, Result};
 use sa2co_sim::Scenario;
-use sa2co_store::atomic;
+use sa2co_store::JsonOut;
 use sa2co_study::eval::{evaluate, write_trace, EvalArgs, Row};
 
 pub fn eval(a: EvalArgs) -> Result<()> {
     let sc = Scenario::load_with(&a.scenario, &a.stress).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let (r, trace) = evaluate(&a, &sc)?;
-    if let Some(f) = &a.json {
-        atomic::write_bytes(f, serde_json::to_string_pretty(&r)?.as_bytes())?;
-    }
     if let Some(f) = &a.trace {
         write_trace(f, &sc, &trace)?;
+    }
+    if JsonOut::emit(a.json.as_ref(), &r)? {
+        return Ok(());
     }
     let mode = r.guard.as_ref().map(|g| format!(", guard {}", g.describe())).unwrap_or_default();
     println!("{} / {} period, {} ({} hours){mode}", r.scenario, r.period, r.algo, r.hours);

@@ -5,6 +5,7 @@ use anyhow::{Context, Result};
 use sa2co_sim::env::{full_charge_stress, rollout, RunSummary, StressTest};
 use sa2co_sim::powerflow::{self, Injections, Method, NewtonOptions, Start};
 use sa2co_sim::{Env, Network, PeriodName, Scenario};
+use sa2co_store::JsonOut;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -32,9 +33,9 @@ pub struct PfArgs {
     /// warm-started from the previous one; prints one line per hour.
     #[arg(long, value_delimiter = ',')]
     series: Vec<f64>,
-    /// Print JSON instead of a table.
-    #[arg(long)]
-    json: bool,
+    /// Write the report as JSON to FILE (atomically); `-`: on stdout, in place of the text.
+    #[arg(long, value_name = "FILE")]
+    json: Option<JsonOut>,
 }
 
 #[derive(Serialize)]
@@ -106,8 +107,7 @@ pub fn pf(a: PfArgs) -> Result<()> {
         q_limit_violations: net.q_limit_violations(&s.source_q_mvar),
         solve_us,
     };
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&rep)?);
+    if JsonOut::emit(a.json.as_ref(), &rep)? {
         return Ok(());
     }
     println!("{} ({} buses), {} power flow", rep.case, net.n_bus(), rep.method);
@@ -143,9 +143,9 @@ pub struct ScenarioArgs {
     /// train, validation or test.
     #[arg(long, default_value = "test")]
     pub period: PeriodName,
-    /// Print JSON instead of text.
-    #[arg(long)]
-    pub json: bool,
+    /// Write the report as JSON to FILE (atomically); `-`: on stdout, in place of the text.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<JsonOut>,
 }
 
 impl ScenarioArgs {
@@ -203,8 +203,7 @@ pub fn uncontrolled(a: UncontrolledArgs) -> Result<()> {
     let idle = vec![0.0; sc.ess.len()];
     let sum: RunSummary = rollout(&mut env, |_| idle.clone())?;
     let r = report(&sc, &env, a.sc.period, sum);
-    if a.sc.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+    if JsonOut::emit(a.sc.json.as_ref(), &r)? {
         return Ok(());
     }
     print_header(&r);
@@ -230,8 +229,7 @@ pub fn stress(a: StressArgs) -> Result<()> {
     let mut env = Env::new(&sc, a.sc.period)?;
     let st: StressTest = full_charge_stress(&mut env, a.hour)?;
     let r = report(&sc, &env, a.sc.period, st);
-    if a.sc.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+    if JsonOut::emit(a.sc.json.as_ref(), &r)? {
         return Ok(());
     }
     print_header(&r);

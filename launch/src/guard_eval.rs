@@ -30,8 +30,9 @@ pub struct GuardEvalArgs {
     /// unsafe) instead of with the proposal when it is safe, else zero power.
     #[arg(long, requires = "agent")]
     follow: Option<Mode>,
-    #[arg(long)]
-    json: bool,
+    /// Write the report as JSON to FILE (atomically); `-`: on stdout, in place of the text.
+    #[arg(long, value_name = "FILE")]
+    json: Option<sa2co_store::JsonOut>,
 }
 
 pub fn guard_eval(a: GuardEvalArgs) -> Result<()> {
@@ -50,8 +51,7 @@ pub fn guard_eval(a: GuardEvalArgs) -> Result<()> {
     let mut guard = a.follow.map(|m| Assessor::load(Some(&a.model), &sc).and_then(|n| Ok(Guard::new(&sc, a.period, n, m)?))).transpose()?;
     let follow = guard.as_mut().map(|g| (g, &mut opt as &mut dyn sa2co_guard::Optimiser));
     let r = judge(&sc, a.period, &mut net, agent, a.random, a.seed, follow)?;
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+    if sa2co_store::JsonOut::emit(a.json.as_ref(), &r)? {
         return Ok(());
     }
     println!("security network {} on {} ({:?} period), judged against the exact AC power flow", a.model.display(), sc.name, a.period);

@@ -10,6 +10,7 @@ use sa2co_sim::{Env, Network};
 use sa2co_solver::opf::{single_period_opf, OpfReport};
 use sa2co_solver::period::{perfect_foresight, DayRecord, PeriodRun};
 use sa2co_solver::Status;
+use sa2co_store::JsonOut;
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -38,9 +39,9 @@ pub struct OpfArgs {
     /// Upper |V| limit, p.u.
     #[arg(long, default_value_t = 1.05)]
     vmax: f64,
-    /// Print JSON instead of a table.
-    #[arg(long)]
-    json: bool,
+    /// Write the report as JSON to FILE (atomically); `-`: on stdout, in place of the text.
+    #[arg(long, value_name = "FILE")]
+    json: Option<JsonOut>,
 }
 
 /// `sa2co opf`: eq. 26 for one operating point, checked by the exact AC power flow.
@@ -56,8 +57,7 @@ pub fn opf(a: OpfArgs) -> Result<()> {
     apply_injections(&net, &mut inj, &a.inject)?;
     let ess: Vec<(usize, f64)> = a.ess.iter().map(|e| (e.bus, e.p_max_mw)).collect();
     let r: OpfReport = single_period_opf(&net, &inj, &ess, a.price, a.grid_price, a.vmin, a.vmax)?;
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+    if JsonOut::emit(a.json.as_ref(), &r)? {
         return Ok(());
     }
     println!("{} ({} buses), single-period OPF, limits {:.3} .. {:.3} p.u., C_E {} / C_R {} GBP/MWh", net.name, net.n_bus(), a.vmin, a.vmax, a.price, a.grid_price);
@@ -140,15 +140,14 @@ pub fn opt(a: OptArgs) -> Result<()> {
     let sc = a.sc.load()?;
     let mut env = Env::new(&sc, a.sc.period)?;
     let n_days = env.hours() / 24;
-    let quiet = a.sc.json;
+    let quiet = a.sc.json == Some(JsonOut::Stdout);
     let run = perfect_foresight(&mut env, |d, r| {
         if !quiet && ((d + 1) % 20 == 0 || d + 1 == n_days) {
             eprintln!("  day {}/{n_days}: {} {:.2} GBP (idle {:.2}), solved in {:.0} ms", d + 1, r.status, r.cost_gbp, r.uncontrolled_cost_gbp, r.solve_ms);
         }
     })?;
     let r = report(&sc, &env, a.sc.period, opt_report(run));
-    if a.sc.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+    if JsonOut::emit(a.sc.json.as_ref(), &r)? {
         return Ok(());
     }
     print_header(&r);

@@ -23,7 +23,7 @@ fn keys(v: &Value) -> BTreeSet<&str> {
 
 #[test]
 fn opf_json_has_the_agreed_fields() {
-    let v = json(&["opf", "data/networks/case33bw.m", "--load-scale", "0.6", "--ess", "18=0.2", "--ess", "33=0.3", "--price", "-200", "--grid-price", "50", "--json"]);
+    let v = json(&["opf", "data/networks/case33bw.m", "--load-scale", "0.6", "--ess", "18=0.2", "--ess", "33=0.3", "--price", "-200", "--grid-price", "50", "--json", "-"]);
     assert_eq!(keys(&v), BTreeSet::from(["status", "objective", "ess_mw", "slack_p_mw", "buses", "relaxation_gap", "solve_ms"]));
     assert_eq!(v["status"], "optimal");
     let ess: Vec<u64> = v["ess_mw"].as_array().unwrap().iter().map(|e| e["bus"].as_u64().unwrap()).collect();
@@ -32,7 +32,7 @@ fn opf_json_has_the_agreed_fields() {
     assert_eq!(buses.len(), 33);
     assert!(buses.iter().all(|b| (0.95..=1.05).contains(&b["vm_pu"].as_f64().unwrap())));
 
-    let over = json(&["opf", "data/networks/case33bw.m", "--ess", "18=0.2", "--json"]);
+    let over = json(&["opf", "data/networks/case33bw.m", "--ess", "18=0.2", "--json", "-"]);
     assert_eq!(over["status"], "infeasible");
 }
 
@@ -53,14 +53,14 @@ fn opf_refuses_bad_input_naming_it() {
 
 #[test]
 fn opt_runs_the_training_period_safely_and_beats_uncontrolled() {
-    let v = json(&["opt", "--scenario", "scenarios/ieee33.toml", "--period", "train", "--json"]);
+    let v = json(&["opt", "--scenario", "scenarios/ieee33.toml", "--period", "train", "--json", "-"]);
     assert_eq!(v["days"], 20);
     assert_eq!(v["per_day"].as_array().unwrap().len(), 20);
     assert_eq!(v["days_optimal"], 20);
     assert_eq!(v["unsafe_hours"], 0);
     let (cost, idle) = (v["cost_per_day"].as_f64().unwrap(), v["uncontrolled_cost_per_day"].as_f64().unwrap());
     // The same idle run as `sa2co uncontrolled --period train`.
-    let unc = json(&["uncontrolled", "--scenario", "scenarios/ieee33.toml", "--period", "train", "--json"]);
+    let unc = json(&["uncontrolled", "--scenario", "scenarios/ieee33.toml", "--period", "train", "--json", "-"]);
     assert_eq!(idle, unc["cost_per_day_gbp"].as_f64().unwrap());
     assert!(cost < idle);
     assert!((v["improvement_pct"].as_f64().unwrap() - 100.0 * (idle - cost) / idle).abs() < 1e-9);

@@ -41,7 +41,6 @@ use sa2co_ipc::Topic;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-
 /// The user every sa2co peer presents; the password is the run's (or the node's) secret.
 pub const USER: &str = "sa2co";
 

@@ -88,7 +88,6 @@ impl DelayLine {
     }
 }
 
-
 #[derive(Default)]
 struct Counter {
     msgs: AtomicU64,

@@ -12,8 +12,9 @@ pub enum SimError {
     Scenario { file: String, msg: String },
     #[error("time series {file}: {msg}")]
     Series { file: String, msg: String },
-    #[error("cannot read {path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    /// The OS's reason is in the message, and not also a source, so a chain says it once.
+    #[error("cannot read {path}: {err}")]
+    Io { path: PathBuf, err: std::io::Error },
     #[error("{method} power flow did not converge: mismatch {mismatch:.3e} p.u. after {iterations} iterations")]
     NotConverged { method: &'static str, iterations: usize, mismatch: f64 },
     #[error("{method} power flow: {msg}")]
@@ -25,5 +26,5 @@ pub enum SimError {
 pub type Result<T, E = SimError> = std::result::Result<T, E>;
 
 pub(crate) fn read_file(path: &std::path::Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|source| SimError::Io { path: path.to_owned(), source })
+    std::fs::read_to_string(path).map_err(|err| SimError::Io { path: path.to_owned(), err })
 }

@@ -15,11 +15,18 @@ pub enum SolverError {
     Setup { what: &'static str, msg: String },
     #[error("clarabel stopped on the {what} problem with status {status}")]
     Solver { what: &'static str, status: String },
+    /// Its message carries the simulator's, so it is not also a source (a chain says it once).
     #[error("AC check: {0}")]
-    PowerFlow(#[from] SimError),
+    PowerFlow(SimError),
     /// The environment refused a step or its power flow failed while executing a schedule.
     #[error("environment: {0}")]
     Environment(SimError),
+}
+
+impl From<SimError> for SolverError {
+    fn from(e: SimError) -> Self {
+        SolverError::PowerFlow(e)
+    }
 }
 
 pub type Result<T, E = SolverError> = std::result::Result<T, E>;

@@ -15,6 +15,9 @@
 //! Every file is written through [`atomic`], so a crash leaves the old file or the new one.
 
 pub mod atomic;
+mod json_out;
+
+pub use json_out::JsonOut;
 
 use std::io;
 use std::path::{Path, PathBuf};

@@ -102,9 +102,9 @@ pub struct EvalArgs {
     /// The trained actor's weights: f32, or int8 (as `--agent int8:FOLDER` runs it).
     #[arg(long, default_value = "f32")]
     pub actor: Precision,
-    /// Write the report as JSON to FILE (atomically).
+    /// Write the report as JSON to FILE (atomically); `-`: on stdout, in place of the text.
     #[arg(long, value_name = "FILE")]
-    pub json: Option<PathBuf>,
+    pub json: Option<sa2co_store::JsonOut>,
     /// Write every hour (price, load, renewables, powers, SoE, high-risk voltages) as CSV to FILE.
     #[arg(long, value_name = "FILE")]
     pub trace: Option<PathBuf>,

@@ -6,6 +6,7 @@
 //! Nothing here speaks to other processes.
 
 pub mod eval;
+#[cfg(feature = "figures")]
 pub mod figures;
 pub mod reproduce;
 pub mod sac_flags;

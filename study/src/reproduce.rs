@@ -8,7 +8,6 @@
 //! machine made it.
 
 use crate::eval::{evaluate, write_trace, EvalArgs, EvalReport, Row, TraceRow, DEFAULT_EXACT_BAND_PU};
-use crate::figures;
 use crate::sac_flags::LearnerArgs;
 use anyhow::{bail, Context, Result};
 use sa2co_agent::policy::Precision;
@@ -357,6 +356,10 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let runs = a.runs.clone().unwrap_or_else(|| PathBuf::from(format!("runs/reproduce/{}", sc.name)));
     let out = a.out.clone().unwrap_or_else(|| PathBuf::from(format!("results/{}", sc.name)));
+    anyhow::ensure!(
+        a.merge || cfg!(feature = "figures"),
+        "a whole reproduction trains and draws its figures, and this sa2co was built without either: `scripts/sa2co reproduce …` builds with cargo's `train` feature"
+    );
     train_all(&a, &runs)?;
 
     let mut trained = Vec::new();
@@ -376,6 +379,21 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
         return Ok(());
     }
 
+    #[cfg(feature = "figures")]
+    let figs = draw_figures(&a, &sc, &out, &trained, &scored)?;
+    // Refused at the start: a build without figures does not get this far.
+    #[cfg(not(feature = "figures"))]
+    let figs = Vec::new();
+
+    write_manifest(&a, &out, &runs, &scored, &trained, figs)?;
+    println!("{}", sa2co_report::table_markdown(&table, false));
+    println!("results in {} (table3.md/.csv/.json, ablations, figures, eval/, manifest.json)", out.display());
+    Ok(())
+}
+
+/// The figures of a reproduction: learning curves, unsafe proposals per episode, dispatch days.
+#[cfg(feature = "figures")]
+fn draw_figures(a: &ReproduceArgs, sc: &Scenario, out: &Path, trained: &[TrainedRun], scored: &Scored) -> Result<Vec<String>> {
     let runs_of = |algo: Algo| -> Vec<&TrainedRun> { trained.iter().filter(|t| t.algo == algo).collect() };
     let curves: Vec<(String, Vec<Vec<EpisodeMetrics>>)> = a
         .algos
@@ -399,12 +417,7 @@ pub fn reproduce(a: ReproduceArgs) -> Result<()> {
     };
     let traces: Vec<(String, Vec<TraceRow>)> = scored.traces.iter().map(|(l, t)| (pretty(l), t.clone())).collect();
     let dispatch = traces.iter().rev().find(|(l, _)| l == "SA2CO").or_else(|| traces.last()).map(|(l, t)| (l.clone(), t.clone()));
-    let figs = figures::draw_all(&sc, &out, &curves, &unsafe_curves, &traces, dispatch.as_ref())?;
-
-    write_manifest(&a, &out, &runs, &scored, &trained, figs)?;
-    println!("{}", sa2co_report::table_markdown(&table, false));
-    println!("results in {} (table3.md/.csv/.json, ablations, figures, eval/, manifest.json)", out.display());
-    Ok(())
+    crate::figures::draw_all(sc, out, &curves, &unsafe_curves, &traces, dispatch.as_ref())
 }
 
 /// Table III's name of a learner.

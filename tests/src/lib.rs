@@ -55,7 +55,8 @@ pub fn bin_dir() -> &'static Path {
         for p in PACKAGES {
             cmd.args(["-p", p]);
         }
-        let features: Vec<&str> = [(cfg!(feature = "train"), "sa2co-launch/train"), (cfg!(feature = "hosts"), "sa2co-launch/hosts")].into_iter().filter(|f| f.0).map(|f| f.1).collect();
+        let features: Vec<&str> =
+            [(cfg!(feature = "train"), "sa2co-launch/train"), (cfg!(feature = "hosts"), "sa2co-launch/hosts")].into_iter().filter(|f| f.0).map(|f| f.1).collect();
         if !features.is_empty() {
             cmd.args(["--features", &features.join(",")]);
         }

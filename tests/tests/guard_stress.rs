@@ -42,7 +42,7 @@ fn the_papers_guard_executes_exactly_the_false_negatives_guard_eval_predicts() {
         let unsafe_hours = replay(&f.trace, false);
         assert_eq!(f.summary["unsafe_executed"], unsafe_hours);
         let o = Command::new(bin("sa2co"))
-            .args(["guard-eval", "--random", "0", "--follow", "paper", "--json", "--agent", policy, "--model", &security, "--scenario"])
+            .args(["guard-eval", "--random", "0", "--follow", "paper", "--json", "-", "--agent", policy, "--model", &security, "--scenario"])
             .arg(scenario_path())
             .output()
             .unwrap();

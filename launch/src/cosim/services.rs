@@ -70,11 +70,16 @@ impl Held {
 pub fn launcher_node(run: RunId) -> Result<Node<Ipc>> {
     let dead = service::dead_nodes()?;
     let node = service::node(Role::Launcher, run)?;
-    // Creating the node has cleaned up after the dead ones already, unless iceoryx2 is configured not to.
-    let (_, failed) = service::cleanup_dead_nodes(&node);
-    if dead > 0 {
-        let failed = if failed > 0 { format!(" ({failed} could not be removed)") } else { String::new() };
-        eprintln!("sa2co: removed the stale iceoryx2 resources of {dead} processes that did not end cleanly{failed}");
+    // Creating the node has cleaned up after the dead ones already, unless iceoryx2 is configured
+    // not to; what is left is counted again, so the message says only what was done.
+    service::cleanup_dead_nodes(&node);
+    let left = service::dead_nodes()?;
+    let removed = dead.saturating_sub(left);
+    if removed > 0 {
+        eprintln!("sa2co: removed the stale iceoryx2 resources of {removed} processes that did not end cleanly");
+    }
+    if left > 0 {
+        eprintln!("sa2co: {left} processes that did not end cleanly left iceoryx2 resources that could not be removed (another user's, or still held)");
     }
     Ok(node)
 }
