@@ -16,9 +16,10 @@ _sa2co_features=($(printf '%s\n' "${_sa2co_features[@]}" | sort -u))
 if [[ " ${_sa2co_features[*]} " == *" train "* ]]; then
     source "$_sa2co_root/scripts/env.sh"
 fi
-# The command line and the process binaries it starts (the tests' own agent is built by the tests),
-# resolved as `cargo test --workspace` resolves them, so that the tests reuse these.
-cargo build --release --quiet --manifest-path "$_sa2co_root/Cargo.toml" --workspace --exclude sa2co-e2e --bins \
+# Every binary of the workspace, resolved as `cargo test --workspace` resolves them, so that the
+# tests reuse these: leaving out a member (even the tests' own agent) changes the features of
+# shared dependencies (tempfile's turns on bitflags' std) and rebuilds everything above them.
+cargo build --release --quiet --manifest-path "$_sa2co_root/Cargo.toml" --workspace --bins \
     --features "$(IFS=,; echo "${_sa2co_features[*]}")"
 mkdir -p "$_sa2co_root/target"
 echo "${_sa2co_features[*]}" > "$_sa2co_record"
