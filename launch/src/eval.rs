@@ -7,9 +7,7 @@ use sa2co_study::eval::{evaluate, write_trace, EvalArgs, Row};
 
 pub fn eval(a: EvalArgs) -> Result<()> {
     let sc = Scenario::load_with(&a.scenario, &a.stress).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
-    let (mut r, trace) = evaluate(&a, &sc)?;
-    // The shipped model is found beside the scenario (`scenarios/../models/…`): show it as a user reads it.
-    r.checkpoint = r.checkpoint.map(|c| crate::args::shown(std::path::Path::new(&c)));
+    let (r, trace) = evaluate(&a, &sc)?;
     if let Some(f) = &a.trace {
         write_trace(f, &sc, &trace)?;
     }

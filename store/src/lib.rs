@@ -20,7 +20,7 @@ mod json_out;
 pub use json_out::JsonOut;
 
 use std::io;
-use std::path::{Path, PathBuf};
+use std::path::{Component, Path, PathBuf};
 
 /// A training run's folder.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -174,9 +174,38 @@ pub fn shipped_model(scenario: &Path) -> RunFolder {
     RunFolder(scenario.parent().unwrap_or(Path::new(".")).join("..").join("models").join(format!("{stem}-sa2co")))
 }
 
+/// A path as a user reads it: `.` and `..` resolved by name, relative to the working folder when
+/// it lies below it. For what is printed and recorded; the processes are given the path itself.
+pub fn shown(p: &Path) -> String {
+    let mut out = PathBuf::new();
+    for c in p.components() {
+        match c {
+            Component::ParentDir if matches!(out.components().next_back(), Some(Component::Normal(_))) => {
+                out.pop();
+            }
+            Component::CurDir => {}
+            c => out.push(c),
+        }
+    }
+    let cwd = std::env::current_dir().unwrap_or_default();
+    match out.strip_prefix(&cwd) {
+        Ok(r) if !r.as_os_str().is_empty() => r.display().to_string(),
+        _ => out.display().to_string(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_path_is_shown_without_dots_and_relative_to_the_working_folder() {
+        let cwd = std::env::current_dir().unwrap();
+        assert_eq!(shown(&cwd.join("scenarios/../models/ieee33-sa2co/./policy")), "models/ieee33-sa2co/policy");
+        assert_eq!(shown(Path::new("/elsewhere/a/../b")), "/elsewhere/b");
+        assert_eq!(shown(Path::new("../up/x")), "../up/x", "a relative path that climbs keeps its climb");
+        assert_eq!(shown(&cwd), cwd.display().to_string());
+    }
 
     #[test]
     fn a_crash_between_the_renames_resumes_from_the_old_checkpoint() {

@@ -266,7 +266,7 @@ pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow
         period: a.period.to_string(),
         stress: sc.stress,
         actor: ck.as_ref().map(|_| a.actor.to_string()),
-        checkpoint: ck.map(|p| p.display().to_string()),
+        checkpoint: ck.as_deref().map(sa2co_store::shown),
         guard,
         hours: sum.steps,
         cost_per_day: sum.cost_per_day_gbp,

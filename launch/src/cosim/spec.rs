@@ -72,11 +72,11 @@ impl AgentSpec {
         }
     }
 
-    /// How a user reads it: a policy folder as [`crate::args::shown`] shows it.
+    /// How a user reads it: a policy folder as [`sa2co_store::shown`] shows it.
     pub fn shown(&self) -> String {
         match self {
             AgentSpec::Policy(Spec::Checkpoint(..), s) => {
-                s.strip_prefix(INT8_PREFIX).map_or_else(|| crate::args::shown(Path::new(s)), |d| format!("{INT8_PREFIX}{}", crate::args::shown(Path::new(d))))
+                s.strip_prefix(INT8_PREFIX).map_or_else(|| sa2co_store::shown(Path::new(s)), |d| format!("{INT8_PREFIX}{}", sa2co_store::shown(Path::new(d))))
             }
             _ => self.name(),
         }
