@@ -20,6 +20,6 @@ fi
 # tests reuse these: leaving out a member (even the tests' own agent) changes the features of
 # shared dependencies (tempfile's turns on bitflags' std) and rebuilds everything above them.
 cargo build --release --quiet --manifest-path "$_sa2co_root/Cargo.toml" --workspace --bins \
-    --features "$(IFS=,; echo "${_sa2co_features[*]}")"
+    --features "$(IFS=,; echo "${_sa2co_features[*]}")" || return
 mkdir -p "$_sa2co_root/target"
 echo "${_sa2co_features[*]}" > "$_sa2co_record"

@@ -9,9 +9,11 @@
 //! - [`supervise`]: restarting what dies or hangs; [`mod@swap`]: replacing the agent;
 //! - [`record`]: what is kept of each step, and latencies; [`summary`]: the run's summary;
 //! - [`baseline`]: the idle grid and the in-process loop; [`mod@soak`]: memory and latency drift;
+//!   [`chaos`]: faults at random steps of a soak;
 //! - `learn`: `sa2co train --cosim` (with the `train` feature).
 
 mod baseline;
+mod chaos;
 pub mod hosts;
 #[cfg(feature = "train")]
 pub mod learn;
@@ -148,6 +150,9 @@ pub struct RunArgs {
     /// `sa2co soak`: (latency window, resident set samples).
     #[arg(skip)]
     soak: Option<(usize, usize)>,
+    /// `sa2co soak --chaos`.
+    #[arg(skip)]
+    chaos: Option<chaos::Plan>,
 }
 
 #[derive(clap::Args)]
@@ -232,6 +237,7 @@ pub fn run(a: RunArgs) -> Result<()> {
                 None
             }
         },
+        chaos: a.chaos,
     };
     let out = execute(&plan, agent, &stop)?;
 
@@ -288,6 +294,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         in_process_us,
         placement: out.hosts.as_ref().map_or_else(hosts::one_host, |h| h.0.clone()),
         tunnel: out.hosts.map(|h| h.1),
+        chaos: out.chaos,
         interrupted: out.interrupted,
     };
     if let Some(path) = &a.trace {
@@ -330,9 +337,19 @@ pub struct SoakArgs {
     /// Resident set samples over the run (at the first step, then evenly spread).
     #[arg(long, default_value_t = 10)]
     rss_samples: usize,
+    /// Faults at random steps, drawn from SEED: kill -9 or SIGSTOP to the agent, the guard or the
+    /// solver, one at a time; each is reported with its detection and recovery.
+    #[arg(long, value_name = "SEED")]
+    chaos: Option<u64>,
+    /// With --chaos: how many faults.
+    #[arg(long, default_value_t = 120, requires = "chaos")]
+    faults: usize,
     /// Write the run's summary, with the soak figures, as JSON to FILE (atomically); `-`: on stdout, in place of the text.
     #[arg(long, value_name = "FILE")]
     json: Option<JsonOut>,
+    /// Write every step (provenance, cost, powers, SoE) as CSV to FILE.
+    #[arg(long, value_name = "FILE")]
+    trace: Option<PathBuf>,
 }
 
 pub fn soak(a: SoakArgs) -> anyhow::Result<()> {
@@ -352,7 +369,7 @@ pub fn soak(a: SoakArgs) -> anyhow::Result<()> {
         agent_deadline_ms: None,
         solver_deadline_ms: None,
         json: a.json,
-        trace: None,
+        trace: a.trace,
         profile: false,
         no_restart: false,
         repeat: true,
@@ -362,5 +379,6 @@ pub fn soak(a: SoakArgs) -> anyhow::Result<()> {
         remote: None,
         password_file: None,
         soak: Some((a.window, a.rss_samples)),
+        chaos: a.chaos.map(|seed| chaos::Plan { seed, faults: a.faults }),
     })
 }

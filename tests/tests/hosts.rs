@@ -148,10 +148,22 @@ fn a_remote_agent_killed_is_restarted_on_its_host() {
     assert_replays(&f.trace);
     let x = &s["restarts"][0];
     assert_eq!((x["role"].as_str(), x["pid"].as_u64(), x["cause"].as_str()), (Some("agent"), Some(u64::from(pid)), Some("exited (signal 9)")), "{s}");
+    let late = assert_replacement_serves(&f, x);
+    assert_eq!(s["placement"]["agent"].as_str().map(|h| h.starts_with("second host")), Some(true));
+    println!(
+        "HOSTS kill -9 remote agent: detected after {:.1} ms, ready after {:.1} ms, serving again after {:.1} ms; {late} steps to the optimiser",
+        (x["detected_ns"].as_u64().unwrap().saturating_sub(at)) as f64 / 1e6,
+        x["ready_ms"].as_f64().unwrap(),
+        x["recovery_ms"].as_f64().unwrap()
+    );
+}
+
+/// After the restart `x` recovered, every step is the replacement's, but for one whose proposal
+/// came late (two vCPUs shared with the suite's other tests): that one the optimiser serves and
+/// the run's record lists. Returns how many steps were late.
+fn assert_replacement_serves(f: &Finished, x: &serde_json::Value) -> usize {
     let back = x["recovered_at_step"].as_u64().expect("the replacement served") as usize;
-    // After it, every step is the replacement's, but for one whose proposal came late (two vCPUs
-    // shared with the suite's other tests): that one the optimiser serves and the record lists.
-    let late_steps: Vec<u64> = s["tunnel"]["link_cost"]["agent_late_steps"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+    let late_steps: Vec<u64> = f.summary["tunnel"]["link_cost"]["agent_late_steps"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
     let after = &f.trace[back..];
     let odd: Vec<(usize, &str)> =
         after.iter().enumerate().filter(|(_, r)| !(r["source"] == "agent" && r["generation"] == "1")).map(|(i, r)| (back + i, r["source"].as_str())).collect();
@@ -160,14 +172,7 @@ fn a_remote_agent_killed_is_restarted_on_its_host() {
         "the replacement, on the second host, serves every step after, or a late step goes to the optimiser and is counted: {odd:?}, late {late_steps:?}"
     );
     assert!(odd.len() * 10 <= after.len(), "the replacement serves at least 90 % of the steps after it: {odd:?} of {}", after.len());
-    assert_eq!(s["placement"]["agent"].as_str().map(|h| h.starts_with("second host")), Some(true));
-    let late = late_steps.len();
-    println!(
-        "HOSTS kill -9 remote agent: detected after {:.1} ms, ready after {:.1} ms, serving again after {:.1} ms; {late} steps to the optimiser",
-        (x["detected_ns"].as_u64().unwrap().saturating_sub(at)) as f64 / 1e6,
-        x["ready_ms"].as_f64().unwrap(),
-        x["recovery_ms"].as_f64().unwrap()
-    );
+    late_steps.len()
 }
 
 /// Whether this kernel has `tc netem` (a scratch namespace is made and removed to find out).
@@ -525,7 +530,6 @@ fn a_node_on_another_host_serves_the_remote_agent_and_survives_its_kill() {
     assert_replays(&f.trace);
     let x = &s["restarts"][0];
     assert_eq!((x["role"].as_str(), x["cause"].as_str()), (Some("agent"), Some("exited (signal 9)")), "{s}");
-    let back = x["recovered_at_step"].as_u64().expect("the replacement served") as usize;
-    assert!(f.trace[back..].iter().all(|r| r["source"] == "agent" && r["generation"] == "1"));
+    assert_replacement_serves(&f, x);
     println!("HOSTS node: kill -9 of the remote agent: ready after {:.1} ms, serving again after {:.1} ms", x["ready_ms"].as_f64().unwrap(), x["recovery_ms"].as_f64().unwrap());
 }

@@ -72,7 +72,7 @@ pub fn train(cfg: &TrainConfig, sc: &Scenario, out: &Path, resume: bool, mut on_
     procs.0.push(spawn(Role::Sim, 0, &sibling("sa2co-sim")?, &sim.to_args(), None)?);
     procs.0.push(spawn(Role::Solver, 0, &sibling("sa2co-solver")?, &SolverArgs { run, scenario, stress: Default::default(), spin: false }.to_args(), None)?);
     procs.0.push(spawn(Role::Guard, 0, &sibling("sa2co-guard-learn")?, &guard.to_args(), None)?);
-    procs.0.push(spawn(Role::Agent, 0, &sibling("sa2co-agent")?, &agent.to_args(), None)?);
+    procs.0.push(spawn(Role::Agent, 0, &sibling("sa2co-agent-learn")?, &agent.to_args(), None)?);
     wait_ready(&life_sub, &mut procs, run, |_, _| {})?;
     start(&telemetry, &life_pub, &sim_bell, run)?;
 

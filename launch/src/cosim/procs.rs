@@ -4,10 +4,13 @@
 use anyhow::{bail, Context, Result};
 use sa2co_ipc::Role;
 use std::collections::BTreeMap;
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::str::FromStr;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// How long a process may take to leave after SIGTERM before it is killed.
@@ -83,11 +86,22 @@ pub struct Proc {
     pub role: Role,
     pub generation: u32,
     pub child: Child,
+    /// When the kernel announced its exit (CLOCK_MONOTONIC ns; 0 before), stamped by a thread
+    /// that waits on its pidfd: a death is known when it happens, not at the next look.
+    exited_ns: Arc<AtomicU64>,
 }
 
 impl Proc {
+    fn new(role: Role, generation: u32, child: Child) -> Proc {
+        let exited_ns = watch_exit(child.id());
+        Proc { role, generation, child, exited_ns }
+    }
     pub fn pid(&self) -> u32 {
         self.child.id()
+    }
+    /// When its exit was seen, if the pidfd watch saw it (it may lose the race with `waitpid`).
+    pub fn exited_ns(&self) -> Option<u64> {
+        Some(self.exited_ns.load(Ordering::Acquire)).filter(|&t| t > 0)
     }
     pub fn label(&self) -> String {
         match self.role {
@@ -137,7 +151,35 @@ pub fn spawn(role: Role, generation: u32, exe: &Path, args: &[String], core: Opt
         });
     }
     let child = cmd.spawn().with_context(|| format!("starting {} ({})", exe.display(), role.name()))?;
-    Ok(Proc { role, generation, child })
+    Ok(Proc::new(role, generation, child))
+}
+
+/// A thread that blocks on the child's pidfd (readable once it has exited) and stamps the time.
+/// Without pidfds (Linux before 5.3) the stamp stays 0 and the run loop's `waitpid` tells.
+fn watch_exit(pid: u32) -> Arc<AtomicU64> {
+    let stamp = Arc::new(AtomicU64::new(0));
+    // SAFETY: pidfd_open takes a pid and flags; the pid is our child, not yet reaped.
+    let fd = unsafe { libc::syscall(libc::SYS_pidfd_open, pid as libc::pid_t, 0) };
+    let Ok(fd) = RawFd::try_from(fd) else { return stamp };
+    if fd < 0 {
+        return stamp;
+    }
+    // SAFETY: a new descriptor that nothing else owns.
+    let fd = unsafe { OwnedFd::from_raw_fd(fd) };
+    let s = stamp.clone();
+    let watch = move || {
+        let mut p = libc::pollfd { fd: fd.as_raw_fd(), events: libc::POLLIN, revents: 0 };
+        // SAFETY: one valid pollfd; no timeout.
+        while unsafe { libc::poll(&mut p, 1, -1) } < 0 {
+            if std::io::Error::last_os_error().kind() != std::io::ErrorKind::Interrupted {
+                return;
+            }
+        }
+        s.store(sa2co_ipc::now_ns(), Ordering::Release);
+    };
+    // Without a thread the loop's `waitpid` still tells, a little later.
+    let _ = std::thread::Builder::new().name(format!("exit of {pid}")).stack_size(64 * 1024).spawn(watch);
+    stamp
 }
 
 pub fn describe(s: ExitStatus) -> String {

@@ -2,6 +2,7 @@
 //! in the chain (it polls; nobody wakes it), serves swap requests, supervises, and stops the
 //! processes in order: the simulator first, so no step is half done.
 
+use super::chaos::{self, Chaos};
 use super::procs::{self, describe, sibling, spawn, Cores, Procs};
 use super::record::{AgentExit, StepRec, SwapRecord};
 use super::services::{launcher_node, start, wait_ready, Held, LifeSub, TelemetrySub, POLL, READY_TIMEOUT};
@@ -46,6 +47,8 @@ pub struct Plan {
     pub rss_samples: usize,
     /// Several hosts (`--netns-demo`): the roles placed on the second host.
     pub hosts: Option<super::hosts::Plan>,
+    /// `sa2co soak --chaos`: faults to send at random steps.
+    pub chaos: Option<chaos::Plan>,
 }
 
 /// What a run did, as the launcher saw it.
@@ -60,6 +63,7 @@ pub struct Outcome {
     pub interrupted: bool,
     /// Several hosts: where each role ran, and the tunnel's report.
     pub hosts: Option<(std::collections::BTreeMap<&'static str, String>, super::hosts::TunnelReport)>,
+    pub chaos: Option<chaos::Report>,
 }
 
 /// Starts the processes, runs the period, stops them; returns what the simulator reported.
@@ -78,7 +82,9 @@ pub fn execute(a: &Plan, agent: &AgentSpec, stop_flag: &AtomicBool) -> Result<Ou
         None => None,
     };
 
-    let mut sup = supervise::Supervisor::new(a.restart, run, a.spin, agent.clone(), a.cores.of(Role::Agent), a.solver_deadline_us, a.realtime_ms, &held.state, &held.proposal)?;
+    let max_restarts = supervise::MAX_RESTARTS + a.chaos.map_or(0, |c| c.faults);
+    let mut sup =
+        supervise::Supervisor::new(a.restart, run, a.spin, agent.clone(), a.cores.of(Role::Agent), a.solver_deadline_us, a.realtime_ms, max_restarts, &held.state, &held.proposal)?;
     let mut procs = spawn_all(a, agent, run, &mut sup)?;
     let pids: Vec<String> = procs.0.iter().map(|p| format!("{}={}", p.role.name(), p.pid())).collect();
     eprintln!("sa2co run {run}: {}", pids.join(" "));
@@ -112,9 +118,11 @@ pub fn execute(a: &Plan, agent: &AgentSpec, stop_flag: &AtomicBool) -> Result<Ou
         rss: Vec::new(),
         interrupted: false,
         hosts: None,
+        chaos: None,
     };
     let mut r = Running { a, run, procs, sup, out, generation: 0, pending: None, bar };
     let mut rss = soak::RssSampler::new(planned, a.rss_samples);
+    let mut chaos = a.chaos.map(|c| Chaos::new(c, planned));
     loop {
         drain(&telemetry, run, &mut r.out)?;
         r.bar.set_position(r.out.steps.len() as u64);
@@ -122,6 +130,9 @@ pub fn execute(a: &Plan, agent: &AgentSpec, stop_flag: &AtomicBool) -> Result<Ou
         r.on_swap_request(&swap_server)?;
         let ended = r.reap(&node)?;
         rss.observe(r.out.steps.len(), &r.procs);
+        if let Some(c) = &mut chaos {
+            c.tick(r.out.steps.len(), &r.procs, &r.sup.faults);
+        }
         if let Some(msg) = ended.lost {
             r.bar.abandon();
             bail!(msg);
@@ -148,6 +159,7 @@ pub fn execute(a: &Plan, agent: &AgentSpec, stop_flag: &AtomicBool) -> Result<Ou
     out.hosts = hosts.map(|h| h.finish(&out.steps));
     out.faults = sup.faults;
     out.rss = rss.samples;
+    out.chaos = chaos.map(Chaos::report);
     Ok(out)
 }
 

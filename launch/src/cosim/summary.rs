@@ -82,6 +82,9 @@ pub struct Summary {
     /// The tunnel between the hosts: carrier, endpoints, messages and bytes each way, set-up,
     /// refused peers and the steps the link cost; null on one host.
     pub tunnel: Option<super::hosts::TunnelReport>,
+    /// `sa2co soak --chaos` only: the faults sent, each with its detection and recovery.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub chaos: Option<super::chaos::Report>,
     pub interrupted: bool,
 }
 
@@ -231,7 +234,8 @@ pub fn print(s: &Summary) {
     for x in &s.agent_exits {
         println!("  agent generation {} (pid {}) ended by {} after {} steps", x.generation, x.pid, x.status, x.after_step);
     }
-    for f in &s.restarts {
+    // Under chaos, the faults are summed up by kind below.
+    for f in s.restarts.iter().filter(|_| s.chaos.is_none()) {
         let ms = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.1} ms"));
         println!("  {} (pid {}) {} at step {}: restarted, ready after {}, serving again after {}", f.role, f.pid, f.cause, f.at_step, ms(f.ready_ms), ms(f.recovery_ms));
     }
@@ -240,6 +244,9 @@ pub fn print(s: &Summary) {
     }
     if let Some(r) = &s.soak {
         super::soak::print(r);
+    }
+    if let Some(r) = &s.chaos {
+        super::chaos::print(r);
     }
     if let Some(l) = s.latency_us.get("end_to_end") {
         println!("  end to end: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs", l.p50, l.p99, l.max);

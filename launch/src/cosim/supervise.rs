@@ -2,7 +2,8 @@
 //! memory reclaimed and a fresh one started, and each fault is recorded with the time it took
 //! to detect and to recover.
 //!
-//! Detection. A death is seen by `waitpid` within one launcher poll; iceoryx2's dead-node
+//! Detection. A death is seen when the kernel announces it, by a thread waiting on the
+//! process's pidfd (`procs::Proc`), and acted on at the launcher's next poll; iceoryx2's dead-node
 //! cleanup then frees the ports it left, so its replacement finds room in every service. A
 //! hang (SIGSTOP, a livelock) leaves the process alive, so it is told by deadlines:
 //! - the agent: no proposal of its own for [`AGENT_HANG_STEPS`] steps in a row (the guard's
@@ -44,8 +45,8 @@ pub const AGENT_HANG_STEPS: usize = 3;
 pub const SOLVER_HANG_STEPS: usize = 2;
 /// Beyond the solver deadline, before a guard that sent no command counts as hung.
 pub const GUARD_GRACE_NS: u64 = 500_000_000;
-/// Restarts per role in one run; after that an agent or solver is left to the guard's fallback
-/// and a lost guard ends the run.
+/// Restarts per role in one run (`sa2co soak --chaos` allows one per planned fault besides);
+/// after that an agent or solver is left to the guard's fallback and a lost guard ends the run.
 pub const MAX_RESTARTS: usize = 5;
 
 /// One fault and how the run got over it. Times are CLOCK_MONOTONIC (`detected_ns` compares
@@ -135,6 +136,7 @@ pub struct Supervisor {
     /// Processes killed as hung, awaiting their exit: pid → (cause, detected_ns).
     hung: BTreeMap<u32, (String, u64)>,
     restarts: BTreeMap<&'static str, usize>,
+    max_restarts: usize,
     pub faults: Vec<Fault>,
 }
 
@@ -148,6 +150,7 @@ impl Supervisor {
         agent_core: Option<usize>,
         solver_deadline_us: u64,
         period_ms: Option<u64>,
+        max_restarts: usize,
         states: &TopicFactory<StateHeader>,
         proposals: &TopicFactory<ProposalHeader>,
     ) -> Result<Self> {
@@ -178,6 +181,7 @@ impl Supervisor {
             seen_steps: 0,
             hung: BTreeMap::new(),
             restarts: BTreeMap::new(),
+            max_restarts,
             faults: Vec::new(),
         })
     }
@@ -293,7 +297,7 @@ impl Supervisor {
         }
         for (role, generation, cause) in verdicts {
             let Some(p) = procs.0.iter().find(|p| p.role == role && generation.is_none_or(|g| p.generation == g)) else { continue };
-            if self.hung.contains_key(&p.pid()) || self.restarts.get(role.name()).copied().unwrap_or(0) >= MAX_RESTARTS {
+            if self.hung.contains_key(&p.pid()) || self.restarts.get(role.name()).copied().unwrap_or(0) >= self.max_restarts {
                 continue;
             }
             // SAFETY: the pid is our own child, not yet reaped (it is still in `procs`).
@@ -310,7 +314,7 @@ impl Supervisor {
 
     /// A process exited. Returns the cause when it is to be restarted: an agent of the live
     /// generation that failed, a guard killed by a signal or hung, or the solver, within
-    /// [`MAX_RESTARTS`].
+    /// the run's restart budget.
     pub fn exited(&mut self, p: &Proc, status: ExitStatus, steps: usize) -> Option<String> {
         let hung = self.hung.remove(&p.pid());
         let live_agent = self.agent_watch.as_ref().is_none_or(|w| w.generation == p.generation) || hung.is_some();
@@ -322,10 +326,10 @@ impl Supervisor {
             Role::Solver => true,
             _ => false,
         };
-        if !self.enabled || !supervised || self.restarts.get(p.role.name()).copied().unwrap_or(0) >= MAX_RESTARTS {
+        if !self.enabled || !supervised || self.restarts.get(p.role.name()).copied().unwrap_or(0) >= self.max_restarts {
             return None;
         }
-        let (cause, detected_ns) = hung.unwrap_or_else(|| (format!("exited ({})", describe(status)), now_ns()));
+        let (cause, detected_ns) = hung.unwrap_or_else(|| (format!("exited ({})", describe(status)), p.exited_ns().unwrap_or_else(now_ns)));
         if p.role == Role::Agent {
             self.agent_watch = None;
         }
