@@ -21,7 +21,9 @@ use sa2co_guard::{Assessor, Guard, LocalSolver, Mode};
 use sa2co_sim::{Env, PeriodName, Scenario};
 use sa2co_solver::mpc::Mpc;
 use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
 use std::time::Instant;
+use tch::Tensor;
 
 /// How the teacher is imitated; the ranges say which situations the actor is shown.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -130,10 +132,81 @@ pub fn rollout(sc: &Scenario, mut actor: Option<&mut Trained>) -> Result<Labels>
     Ok(out)
 }
 
+/// Each round's labels, one safetensors file a round (`round-NN.safetensors`, written
+/// atomically), so that a run stopped in a later round resumes without labelling again: the
+/// teacher's solves are nearly all of teaching's time. Rounds read back are fitted again, which
+/// gives the same actor bit for bit (the fits are seeded and single-threaded).
+pub struct LabelStore(PathBuf);
+
+impl LabelStore {
+    /// The labels of `dir` (created when missing); temporaries a killed writer left are removed.
+    pub fn open(dir: &Path) -> Result<LabelStore> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        sa2co_store::atomic::remove_stale(dir).with_context(|| format!("cleaning {}", dir.display()))?;
+        Ok(LabelStore(dir.to_path_buf()))
+    }
+
+    fn path(&self, round: usize) -> PathBuf {
+        self.0.join(format!("round-{round:02}.safetensors"))
+    }
+
+    /// The rounds already labelled, counted from 0 without a gap.
+    pub fn rounds(&self) -> usize {
+        (0..).take_while(|&r| self.path(r).is_file()).count()
+    }
+
+    fn save(&self, round: usize, labels: &[Labels]) -> Result<()> {
+        let flat = |v: &dyn Fn(&Labels) -> &Vec<Vec<f64>>| -> Vec<f64> { labels.iter().flat_map(|l| v(l).iter().flatten().copied()).collect() };
+        let counts: Vec<i64> = labels
+            .iter()
+            .flat_map(|l| {
+                [l.obs.len() as i64, l.obs.first().map_or(0, Vec::len) as i64, l.action.first().map_or(0, Vec::len) as i64, l.unlabelled as i64, l.unsafe_executed as i64]
+            })
+            .collect();
+        let named = [("action", Tensor::from_slice(&flat(&|l| &l.action))), ("counts", Tensor::from_slice(&counts)), ("obs", Tensor::from_slice(&flat(&|l| &l.obs)))];
+        let path = self.path(round);
+        // Its error names the file.
+        Ok(sa2co_store::atomic::write_with(&path, |tmp| Tensor::write_safetensors(&named, tmp))?)
+    }
+
+    fn load(&self, round: usize) -> Result<Option<Vec<Labels>>> {
+        let path = self.path(round);
+        if !path.is_file() {
+            return Ok(None);
+        }
+        let bad = |what: String| anyhow::anyhow!("{}: {what}", path.display());
+        let named: std::collections::HashMap<String, Tensor> = Tensor::read_safetensors(&path).map_err(|e| bad(e.to_string()))?.into_iter().collect();
+        let get = |k: &str| named.get(k).ok_or_else(|| bad(format!("no tensor '{k}'")));
+        let counts = Vec::<i64>::try_from(get("counts")?)?;
+        let (obs, action) = (Vec::<f64>::try_from(get("obs")?)?, Vec::<f64>::try_from(get("action")?)?);
+        let (mut o, mut a) = (obs.as_slice(), action.as_slice());
+        let mut out = Vec::new();
+        for c in counts.chunks(5) {
+            let &[n, od, ad, unlabelled, unsafe_executed] = c else { return Err(bad(format!("'counts' has {} values, not 5 a situation", counts.len()))) };
+            let (n, od, ad) = (n as usize, od as usize, ad as usize);
+            if o.len() < n * od || a.len() < n * ad {
+                return Err(bad(format!("fewer values than 'counts' says ({n} states of {od} and {ad})")));
+            }
+            let rows = |x: &mut &[f64], d: usize| -> Vec<Vec<f64>> {
+                let (head, tail) = x.split_at(n * d);
+                *x = tail;
+                head.chunks(d.max(1)).take(n).map(<[f64]>::to_vec).collect()
+            };
+            out.push(Labels { obs: rows(&mut o, od), action: rows(&mut a, ad), unlabelled: unlabelled as usize, unsafe_executed: unsafe_executed as usize });
+        }
+        if !o.is_empty() || !a.is_empty() {
+            return Err(bad("more values than 'counts' says".into()));
+        }
+        Ok(Some(out))
+    }
+}
+
 /// What one round did.
 #[derive(Debug, Clone, Serialize)]
 pub struct RoundReport {
     pub round: usize,
+    /// The labels were read from the run's label store, not made again.
+    pub stored: bool,
     pub labels: usize,
     pub unlabelled: usize,
     pub unsafe_executed: usize,
@@ -145,7 +218,15 @@ pub struct RoundReport {
 
 /// DAgger from the MPC teacher: returns the fitted actor (a [`Sac`] whose critics are untrained)
 /// and each round's report. `on_round` is told after every round.
-pub fn imitate(sc: &Scenario, sac_cfg: SacConfig, cfg: &TeacherConfig, seed: u64, mut on_round: impl FnMut(&RoundReport)) -> Result<(Sac, Vec<RoundReport>)> {
+/// With `store`, rounds it holds are read instead of labelled, and new rounds are kept in it.
+pub fn imitate(
+    sc: &Scenario,
+    sac_cfg: SacConfig,
+    cfg: &TeacherConfig,
+    seed: u64,
+    store: Option<&LabelStore>,
+    mut on_round: impl FnMut(&RoundReport),
+) -> Result<(Sac, Vec<RoundReport>)> {
     tch::manual_seed(seed as i64);
     let env = Env::new(sc, PeriodName::Train)?;
     let mut sac = Sac::new(env.layout().len(), sc.ess.len(), SacConfig { lr_actor: cfg.lr, ..sac_cfg })?;
@@ -155,8 +236,21 @@ pub fn imitate(sc: &Scenario, sac_cfg: SacConfig, cfg: &TeacherConfig, seed: u64
     for round in 0..=cfg.rounds {
         let t0 = Instant::now();
         let situations: Vec<Situation> = (0..cfg.situations.max(1)).map(|i| Situation::draw(sc, cfg, i, &mut rng)).collect();
-        let actor = (round > 0).then(|| Trained::from_sac(&sac)).transpose()?;
-        let labels = label_all(sc, &situations, actor.as_ref(), cfg.threads)?;
+        let stored = store.map(|s| s.load(round)).transpose()?.flatten();
+        let from_store = stored.is_some();
+        let labels = match stored {
+            Some(l) => l,
+            None => {
+                let actor = (round > 0).then(|| Trained::from_sac(&sac)).transpose()?;
+                let l = label_all(sc, &situations, actor.as_ref(), cfg.threads)?;
+                if let Some(s) = store {
+                    s.save(round, &l)?;
+                }
+                l
+            }
+        };
+        let fits = labels.len() == situations.len() && labels.iter().all(|l| l.obs.iter().all(|o| o.len() == sac.obs_dim) && l.action.iter().all(|a| a.len() == sac.act_dim));
+        anyhow::ensure!(fits, "round {round}: the stored labels are not of this run's {} situations of {} observations and {} ESS", situations.len(), sac.obs_dim, sac.act_dim);
         let (mut n, mut unlabelled, mut unsafe_executed) = (0, 0, 0);
         for l in labels {
             n += l.obs.len();
@@ -171,7 +265,7 @@ pub fn imitate(sc: &Scenario, sac_cfg: SacConfig, cfg: &TeacherConfig, seed: u64
         let label_s = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
         let fit_mse = fit(&mut sac, &obs, &act, cfg, &mut rng);
-        let r = RoundReport { round, labels: n, unlabelled, unsafe_executed, fit_mse, label_s, fit_s: t1.elapsed().as_secs_f64() };
+        let r = RoundReport { round, stored: from_store, labels: n, unlabelled, unsafe_executed, fit_mse, label_s, fit_s: t1.elapsed().as_secs_f64() };
         on_round(&r);
         reports.push(r);
     }

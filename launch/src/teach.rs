@@ -2,7 +2,7 @@
 //! [`sa2co_agent::teacher`]), into a run folder whose policy `sa2co eval` and `sa2co run` take.
 
 use anyhow::{Context, Result};
-use sa2co_agent::teacher::{imitate, TeacherConfig};
+use sa2co_agent::teacher::{imitate, LabelStore, TeacherConfig};
 use sa2co_sim::{Env, PeriodName, Scenario};
 use sa2co_store::{atomic, RunFolder};
 use sa2co_study::sac_flags::LearnerArgs;
@@ -15,9 +15,14 @@ pub struct TeachArgs {
     scenario: PathBuf,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Run folder: config.json, rounds.json and policy/.
+    /// Run folder: config.json, labels/ (each round's), rounds.json and policy/.
     #[arg(long)]
     out: PathBuf,
+    /// Continue the run in --out: the rounds labelled before are read from labels/, not labelled
+    /// again, and fitted again (the same actor as a run never stopped). Settings as before;
+    /// --rounds may grow and --threads change.
+    #[arg(long)]
+    resume: bool,
     /// DAgger rounds after the teacher's own.
     #[arg(long, default_value_t = TeacherConfig::default().rounds)]
     rounds: usize,
@@ -72,12 +77,34 @@ pub fn teach(a: TeachArgs) -> Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let run = RunFolder::new(&a.out);
     let config = TeachConfig { scenario: &a.scenario, seed: a.seed, teacher: cfg, sac: sac_cfg };
+    let labels_dir = a.out.join("labels");
+    if a.resume {
+        // The labels are only of the same run: what the rounds and threads do not change must match
+        // (both sides parsed from text, so that numbers compare as the file holds them).
+        let file = run.config();
+        let read = |text: &[u8]| -> Result<serde_json::Value> {
+            let mut v: serde_json::Value = serde_json::from_slice(text).with_context(|| format!("--resume: {}", file.display()))?;
+            v["teacher"]["rounds"] = 0.into();
+            v["teacher"]["threads"] = 0.into();
+            Ok(v)
+        };
+        let before = read(&std::fs::read(&file).with_context(|| format!("--resume: reading {}", file.display()))?)?;
+        anyhow::ensure!(
+            before == read(serde_json::to_string(&config)?.as_bytes())?,
+            "--resume: {} was written with other settings; give the same ones (only --rounds and --threads may change)",
+            file.display()
+        );
+    } else {
+        anyhow::ensure!(!labels_dir.exists(), "{} holds the labels of an earlier run: continue it with --resume, or give another --out", labels_dir.display());
+    }
     atomic::write_bytes(&run.config(), serde_json::to_string_pretty(&config)?.as_bytes())?;
+    let store = LabelStore::open(&labels_dir)?;
     tch::set_num_threads(1);
-    let (sac, rounds) = imitate(&sc, sac_cfg, &cfg, a.seed, |r| {
+    let (sac, rounds) = imitate(&sc, sac_cfg, &cfg, a.seed, Some(&store), |r| {
+        let labelling = if r.stored { "labels read back".to_string() } else { format!("labelling {:.1} s", r.label_s) };
         eprintln!(
-            "round {}: {} labels ({} unlabelled), {} unsafe hours executed; fit MSE {:.4}; labelling {:.1} s, fitting {:.1} s",
-            r.round, r.labels, r.unlabelled, r.unsafe_executed, r.fit_mse, r.label_s, r.fit_s
+            "round {}: {} labels ({} unlabelled), {} unsafe hours executed; fit MSE {:.4}; {labelling}, fitting {:.1} s",
+            r.round, r.labels, r.unlabelled, r.unsafe_executed, r.fit_mse, r.fit_s
         )
     })?;
     sac.save_policy(run.policy().dir())?;

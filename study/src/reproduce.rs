@@ -185,7 +185,7 @@ fn run_state(dir: &Path, algo: Algo, seed: u64, episodes: usize, learner: &Learn
 }
 
 /// A taught run folder is complete when `sa2co teach` wrote its rounds and policy (a stopped
-/// one starts again: teaching has no checkpoint).
+/// one resumes from the rounds it labelled).
 fn taught_complete(dir: &Path) -> bool {
     dir.join("rounds.json").is_file() && RunFolder::new(dir).policy().exists()
 }
@@ -218,6 +218,7 @@ fn train_all(a: &ReproduceArgs, runs: &Path) -> Result<()> {
         let dir = taught_dir(runs, seed);
         if !taught_complete(&dir) {
             let mut args = os(&["teach", "--threads", "1", "--seed", &seed.to_string()]);
+            args.extend(dir.join("labels").is_dir().then(|| "--resume".into()));
             for (flag, v) in [("--rounds", a.teach_rounds), ("--situations", a.teach_situations)] {
                 if let Some(v) = v {
                     args.extend(os(&[flag, &v.to_string()]));

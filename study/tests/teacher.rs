@@ -2,11 +2,40 @@
 
 use sa2co_agent::action_to_power;
 use sa2co_agent::policy::Precision;
+use sa2co_agent::sac::Sac;
 use sa2co_agent::teacher::rollout;
+use sa2co_agent::teacher::{imitate, LabelStore, TeacherConfig};
+use sa2co_agent::train::SacConfig;
 use sa2co_core::guard::GuardFlags;
 use sa2co_core::Mode;
 use sa2co_sim::{Env, PeriodName, Scenario};
 use sa2co_study::eval::{evaluate, EvalArgs, Row};
+use std::path::Path;
+
+/// Ieee33 with a two-day training period (the series from `csv`), for short teaching runs.
+fn short_scenario(csv: &Path) -> Scenario {
+    let data = sa2co_sim::data_dir();
+    let text = std::fs::read_to_string(data.join("../scenarios/ieee33.toml")).unwrap();
+    let t = text
+        .replace("network = \"../data/networks/case33bw.m\"", &format!("network = {:?}", data.join("networks/case33bw.m").display().to_string()))
+        .replace("series = \"../data/gb_2019_2020_hourly.csv\"", &format!("series = {:?}", csv.display().to_string()))
+        .replace("start = \"2019-09-21\"\nend = \"2019-10-10\"", "start = \"2019-09-21\"\nend = \"2019-09-22\"");
+    assert_ne!(t, text);
+    Scenario::parse(&t, "short.toml", |n, s| Ok((sa2co_sim::Network::from_file(n)?, sa2co_sim::timeseries::GbSeries::from_file(s)?))).unwrap()
+}
+
+fn small_sac(sc: &Scenario) -> SacConfig {
+    let layout = Env::new(sc, PeriodName::Train).unwrap().layout();
+    SacConfig { hidden: 32, relative_prices: Some(layout.prices().start), ..SacConfig::default() }
+}
+
+/// The policy folder's files, written to `out`, by name.
+fn policy_files(sac: &Sac, out: &Path) -> Vec<(std::ffi::OsString, Vec<u8>)> {
+    sac.save_policy(out).unwrap();
+    let mut files: Vec<_> = std::fs::read_dir(out).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    files.iter().map(|f| (f.file_name().unwrap().to_owned(), std::fs::read(f).unwrap())).collect()
+}
 
 /// Over the training period of ieee33, the teacher's label in each state of its own rollout is,
 /// mapped back to MW, the command MPC's row executes in that hour, for every hour up to the first
@@ -54,8 +83,6 @@ fn the_teachers_labels_are_mpcs_commands() {
 /// training days, two situations, one DAgger round) gives the same actor, bit for bit.
 #[test]
 fn the_test_period_does_not_enter_teaching() {
-    use sa2co_agent::teacher::{imitate, TeacherConfig};
-    use sa2co_agent::train::SacConfig;
     let data = sa2co_sim::data_dir();
     let original = std::fs::read_to_string(data.join("gb_2019_2020_hourly.csv")).unwrap();
     let test_start = "2020-04-13T00:00:00Z";
@@ -77,25 +104,12 @@ fn the_test_period_does_not_enter_teaching() {
     let dir = tempfile::tempdir().unwrap();
     let series = dir.path().join("changed.csv");
     std::fs::write(&series, changed).unwrap();
-    let text = std::fs::read_to_string(data.join("../scenarios/ieee33.toml")).unwrap();
-    let short = |csv: &std::path::Path| {
-        let t = text
-            .replace("network = \"../data/networks/case33bw.m\"", &format!("network = {:?}", data.join("networks/case33bw.m").display().to_string()))
-            .replace("series = \"../data/gb_2019_2020_hourly.csv\"", &format!("series = {:?}", csv.display().to_string()))
-            .replace("start = \"2019-09-21\"\nend = \"2019-10-10\"", "start = \"2019-09-21\"\nend = \"2019-09-22\"");
-        assert_ne!(t, text);
-        Scenario::parse(&t, "short.toml", |n, s| Ok((sa2co_sim::Network::from_file(n)?, sa2co_sim::timeseries::GbSeries::from_file(s)?))).unwrap()
-    };
+    let short = short_scenario;
     let cfg = TeacherConfig { rounds: 1, situations: 2, epochs: 3, threads: 1, ..TeacherConfig::default() };
-    let policy = |sc: &Scenario, out: &std::path::Path| {
-        let layout = Env::new(sc, PeriodName::Train).unwrap().layout();
-        let sac_cfg = SacConfig { hidden: 32, relative_prices: Some(layout.prices().start), ..SacConfig::default() };
-        let (sac, rounds) = imitate(sc, sac_cfg, &cfg, 3, |_| {}).unwrap();
+    let policy = |sc: &Scenario, out: &Path| {
+        let (sac, rounds) = imitate(sc, small_sac(sc), &cfg, 3, None, |_| {}).unwrap();
         assert_eq!(rounds.iter().map(|r| r.labels + r.unlabelled).sum::<usize>(), 2 * 2 * 48, "two rounds of two 48-hour situations");
-        sac.save_policy(out).unwrap();
-        let mut files: Vec<_> = std::fs::read_dir(out).unwrap().map(|e| e.unwrap().path()).collect();
-        files.sort();
-        files.iter().map(|f| (f.file_name().unwrap().to_owned(), std::fs::read(f).unwrap())).collect::<Vec<_>>()
+        policy_files(&sac, out)
     };
     let a = policy(&short(&data.join("gb_2019_2020_hourly.csv")), &dir.path().join("a"));
     let b = policy(&short(&series), &dir.path().join("b"));
@@ -104,4 +118,40 @@ fn the_test_period_does_not_enter_teaching() {
     // The changed series is used: the same run on the test period sees other values.
     let (orig, chg) = (short(&data.join("gb_2019_2020_hourly.csv")), short(&series));
     assert_ne!(orig.profile(PeriodName::Test).unwrap().price, chg.profile(PeriodName::Test).unwrap().price);
+}
+
+/// A run stopped after its first round's labels were stored resumes from them: it labels only
+/// the rounds after, and gives the actor of a run never stopped, bit for bit. A store of another
+/// run is refused.
+#[test]
+fn a_resumed_teaching_run_gives_the_uninterrupted_actor() {
+    let sc = short_scenario(&sa2co_sim::data_dir().join("gb_2019_2020_hourly.csv"));
+    let cfg = TeacherConfig { rounds: 2, situations: 2, epochs: 3, threads: 2, ..TeacherConfig::default() };
+    let dir = tempfile::tempdir().unwrap();
+    let whole = LabelStore::open(&dir.path().join("whole")).unwrap();
+    let (sac, rounds) = imitate(&sc, small_sac(&sc), &cfg, 5, Some(&whole), |_| {}).unwrap();
+    assert_eq!(whole.rounds(), 3);
+    assert!(rounds.iter().all(|r| !r.stored));
+    let uninterrupted = policy_files(&sac, &dir.path().join("a"));
+
+    // Stopped in round 1: round 0's file is there, and a temporary of a writer killed half-way.
+    let resumed = dir.path().join("resumed");
+    std::fs::create_dir_all(&resumed).unwrap();
+    std::fs::copy(dir.path().join("whole/round-00.safetensors"), resumed.join("round-00.safetensors")).unwrap();
+    std::fs::write(resumed.join(".tmp-999999999-round-01.safetensors"), b"half").unwrap();
+    let store = LabelStore::open(&resumed).unwrap();
+    assert_eq!(store.rounds(), 1);
+    assert!(!resumed.join(".tmp-999999999-round-01.safetensors").exists(), "the killed writer's temporary is removed");
+    let (sac, rounds) = imitate(&sc, small_sac(&sc), &cfg, 5, Some(&store), |_| {}).unwrap();
+    assert_eq!(rounds.iter().map(|r| r.stored).collect::<Vec<_>>(), [true, false, false]);
+    assert!(policy_files(&sac, &dir.path().join("b")) == uninterrupted, "the resumed run's actor differs from the uninterrupted one's");
+    for r in 1..3 {
+        let name = format!("round-{r:02}.safetensors");
+        assert_eq!(std::fs::read(resumed.join(&name)).unwrap(), std::fs::read(dir.path().join("whole").join(&name)).unwrap(), "{name}");
+    }
+
+    // Three situations a round are not this store's two.
+    let other = TeacherConfig { situations: 3, ..cfg };
+    let err = imitate(&sc, small_sac(&sc), &other, 5, Some(&store), |_| {}).err().expect("refused");
+    assert!(err.to_string().contains("not of this run"), "{err}");
 }
