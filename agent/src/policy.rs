@@ -254,13 +254,13 @@ pub struct MpcPolicy {
     mpc: Mpc,
     /// Decisions whose 24-hour problem was not AC-verified (infeasible or unverified).
     pub not_optimal: usize,
-    /// Decisions the solver refused with an error; the ESS idle for those hours.
-    pub failed: usize,
+    /// Decisions the solver refused with an error, by step and error; the ESS idle for those hours.
+    pub failures: Vec<(u64, String)>,
 }
 
 impl MpcPolicy {
     pub fn new(mpc: Mpc) -> Self {
-        MpcPolicy { mpc, not_optimal: 0, failed: 0 }
+        MpcPolicy { mpc, not_optimal: 0, failures: Vec::new() }
     }
 }
 
@@ -274,7 +274,7 @@ impl Policy for MpcPolicy {
             Err(e) => {
                 // Idle is inside every bound; the error is told, not hidden.
                 eprintln!("mpc: step {}: {e}; the ESS idle this hour", o.step);
-                self.failed += 1;
+                self.failures.push((o.step, e.to_string()));
                 out.fill(0.0);
             }
         }

@@ -29,6 +29,9 @@ pub fn eval(a: EvalArgs) -> Result<()> {
         "  commands: agent {}, optimiser {}, least violation {}, hold {}; unsafe proposals {}; infeasible hours {}",
         r.agent_commands, r.overrides, r.least_violation, r.holds, r.unsafe_proposals, r.infeasible
     );
+    for f in &r.solver_failures {
+        println!("  solver failure at step {}: {}", f.step, f.error);
+    }
     if r.guard.as_ref().is_some_and(|g| g.mode != sa2co_core::Mode::Unguarded) {
         println!(
             "  assessor's record: {} exact power flows; {} false negatives caught by the verification, {} false positives",

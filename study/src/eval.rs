@@ -159,6 +159,10 @@ pub struct EvalReport {
     /// 24-hour problem, forecast hours included, had no AC-verified schedule, or which the
     /// solver could not solve: those hours the ESS idle).
     pub infeasible: usize,
+    /// mpc: the hours whose 24-hour problem the solver could not solve, by step, with its error
+    /// (counted in `infeasible` too).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub solver_failures: Vec<SolverFailure>,
     /// Exact AC power flows the guard ran (assessment, verification, the fallback's checks).
     pub exact_checks: usize,
     /// Proposals the network passed and the verification replaced, and proposals it flagged that
@@ -197,12 +201,20 @@ pub struct TraceRow {
 }
 
 /// How a row decided: its commands, their sources, and its decision times.
+/// One hour a solve failed in.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SolverFailure {
+    pub step: u64,
+    pub error: String,
+}
+
 #[derive(Default)]
 struct Decided {
     commands: Vec<Vec<f64>>,
     sources: Vec<Option<Source>>,
     unsafe_proposals: usize,
     infeasible: usize,
+    solver_failures: Vec<SolverFailure>,
     record: sa2co_guard::Record,
     decision_ns: Vec<f64>,
 }
@@ -242,7 +254,8 @@ pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow
             let mut mpc = MpcPolicy::new(Mpc::for_scenario(sc)?);
             let mut opt = LocalSolver::with_fallback(sc, g.fallback).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
             let d = decide_all(Guard::configured(sc, a.period, g)?, &mut mpc, &mut opt)?;
-            Decided { infeasible: mpc.not_optimal + mpc.failed, ..d }
+            let solver_failures: Vec<SolverFailure> = mpc.failures.into_iter().map(|(step, error)| SolverFailure { step, error }).collect();
+            Decided { infeasible: mpc.not_optimal + solver_failures.len(), solver_failures, ..d }
         }
         (Row::Rl(_) | Row::Taught, Some(dir)) => {
             let g = guard.as_ref().expect("a policy row has a guard");
@@ -287,6 +300,7 @@ pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow
         holds: count(Source::Hold),
         least_violation: count(Source::LeastViolation),
         infeasible: d.infeasible,
+        solver_failures: d.solver_failures.clone(),
         exact_checks: d.record.exact_checks as usize,
         false_negatives_caught: d.record.false_negatives_caught as usize,
         false_positives: d.record.false_positives as usize,
