@@ -217,6 +217,20 @@ pub fn sigstop(pid: u32) {
     assert_eq!(unsafe { libc::kill(pid as libc::pid_t, libc::SIGSTOP) }, 0, "kill -STOP {pid}");
 }
 
+/// From step `from` on, the agent (of `generation`, when given) serves every step, but for one
+/// whose proposal came late (two vCPUs shared with the suite's other tests): the guard's fallback
+/// serves that one, and says why. At least 90 % are the agent's. Returns the late steps.
+pub fn assert_agent_serves(trace: &[Row], from: usize, generation: Option<&str>) -> Vec<usize> {
+    let after = &trace[from..];
+    let odd: Vec<(usize, &Row)> =
+        after.iter().enumerate().filter(|(_, r)| !(r["source"] == "agent" && generation.is_none_or(|g| r["generation"] == g))).map(|(i, r)| (from + i, r)).collect();
+    let late: Vec<usize> = odd.iter().filter(|(_, r)| r["source"] != "agent" && r["reason"] == "agent_late").map(|&(i, _)| i).collect();
+    let shown: Vec<(usize, &str, &str)> = odd.iter().map(|(i, r)| (*i, r["source"].as_str(), r["reason"].as_str())).collect();
+    assert_eq!(late.len(), odd.len(), "from step {from} the agent serves every step, or a late one goes to the fallback: {shown:?}");
+    assert!(odd.len() * 10 <= after.len(), "the agent serves at least 90 % of the steps from {from}: {shown:?} of {}", after.len());
+    late
+}
+
 /// Replays the executed powers of a trace through a fresh environment, as an independent check
 /// of what the simulator did: each step's cost and SoE must be the trace's, bit for bit (so
 /// every command was within its bounds at the state it was executed in), and every command

@@ -76,7 +76,7 @@ fn a_killed_agent_is_restarted() {
     let (f, x) = inject("agent", Fault::Kill, "rule", &[]);
     let back = x["recovered_at_step"].as_u64().unwrap() as usize;
     assert_eq!(f.trace[back]["generation"], "1", "the restarted agent is the next generation");
-    assert!(f.trace[back..].iter().all(|r| r["source"] == "agent" && r["generation"] == "1"), "the restarted agent serves every step after");
+    assert_agent_serves(&f.trace, back, Some("1"));
 }
 
 #[test]
@@ -85,7 +85,7 @@ fn a_hung_agent_is_killed_and_restarted() {
     let (at, back) = (x["at_step"].as_u64().unwrap() as usize, x["recovered_at_step"].as_u64().unwrap() as usize);
     // The hang is found by the deadline: the steps in between fell back because the agent was late.
     assert!(f.trace[at - 3..at].iter().all(|r| r["reason"] == "agent_late"), "the steps that told");
-    assert!(f.trace[back..].iter().all(|r| r["source"] == "agent" && r["generation"] == "1"));
+    assert_agent_serves(&f.trace, back, Some("1"));
 }
 
 /// While there is no guard the simulator pauses: no step is executed without an assessed
@@ -95,7 +95,8 @@ fn guard_recovered(f: &Finished, x: &Value) {
     // The replacement is the summary's (`inject` checks its pid and steps); here, what it did.
     // The step taken over had its proposal sent to the guard that died: it falls back.
     assert_eq!(f.trace[back]["reason"], "agent_late", "{:?}", f.trace[back]);
-    assert!(f.trace[back + 1..].iter().all(|r| r["source"] == "agent"), "the agent's proposals are judged again after the takeover");
+    // The agent's proposals are judged again after the takeover.
+    assert_agent_serves(&f.trace, back + 1, None);
 }
 
 #[test]

@@ -158,21 +158,14 @@ fn a_remote_agent_killed_is_restarted_on_its_host() {
     );
 }
 
-/// After the restart `x` recovered, every step is the replacement's, but for one whose proposal
-/// came late (two vCPUs shared with the suite's other tests): that one the optimiser serves and
-/// the run's record lists. Returns how many steps were late.
+/// After the restart `x` recovered, the replacement serves every step, but for one whose proposal
+/// came late, which the run's record lists. Returns how many steps were late.
 fn assert_replacement_serves(f: &Finished, x: &serde_json::Value) -> usize {
     let back = x["recovered_at_step"].as_u64().expect("the replacement served") as usize;
-    let late_steps: Vec<u64> = f.summary["tunnel"]["link_cost"]["agent_late_steps"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
-    let after = &f.trace[back..];
-    let odd: Vec<(usize, &str)> =
-        after.iter().enumerate().filter(|(_, r)| !(r["source"] == "agent" && r["generation"] == "1")).map(|(i, r)| (back + i, r["source"].as_str())).collect();
-    assert!(
-        odd.iter().all(|&(i, src)| src == "optimiser" && late_steps.contains(&(i as u64))),
-        "the replacement, on the second host, serves every step after, or a late step goes to the optimiser and is counted: {odd:?}, late {late_steps:?}"
-    );
-    assert!(odd.len() * 10 <= after.len(), "the replacement serves at least 90 % of the steps after it: {odd:?} of {}", after.len());
-    late_steps.len()
+    let listed: Vec<u64> = f.summary["tunnel"]["link_cost"]["agent_late_steps"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+    let late = assert_agent_serves(&f.trace, back, Some("1"));
+    assert!(late.iter().all(|&i| listed.contains(&(i as u64))), "every late step is in the record: late {late:?}, listed {listed:?}");
+    listed.len()
 }
 
 /// Whether this kernel has `tc netem` (a scratch namespace is made and removed to find out).
