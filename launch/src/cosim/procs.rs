@@ -234,6 +234,28 @@ mod tests {
     use super::*;
 
     #[test]
+    fn an_exit_is_stamped_from_the_pidfd_between_the_start_and_the_reaping() {
+        let before = sa2co_ipc::now_ns();
+        let mut p = spawn(Role::Solver, 0, Path::new("/bin/sh"), &["-c".into(), "exit 3".into()], None).unwrap();
+        let status = loop {
+            if let Some(s) = p.child.try_wait().unwrap() {
+                break s;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        };
+        let reaped = sa2co_ipc::now_ns();
+        assert_eq!(status.code(), Some(3));
+        // The watch and `waitpid` race; the watch's stamp follows within its wake-up.
+        let t0 = Instant::now();
+        while p.exited_ns().is_none() && t0.elapsed() < Duration::from_secs(5) {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let stamp = p.exited_ns().expect("the pidfd watch saw the exit");
+        assert!(before < stamp && stamp <= sa2co_ipc::now_ns(), "{before} < {stamp}");
+        assert!(stamp < reaped + 1_000_000_000, "stamped {} ms after the reaping", (stamp - reaped) / 1_000_000);
+    }
+
+    #[test]
     fn cores_parse_and_name_what_is_wrong() {
         let c: Cores = "sim=0,agent=0".parse().unwrap();
         assert_eq!(c.of(Role::Sim), Some(0));
