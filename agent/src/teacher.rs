@@ -155,7 +155,8 @@ impl LabelStore {
         (0..).take_while(|&r| self.path(r).is_file()).count()
     }
 
-    fn save(&self, round: usize, labels: &[Labels]) -> Result<()> {
+    /// `label_s`: how long the labelling took, kept so that a resumed run reports it.
+    fn save(&self, round: usize, labels: &[Labels], label_s: f64) -> Result<()> {
         let flat = |v: &dyn Fn(&Labels) -> &Vec<Vec<f64>>| -> Vec<f64> { labels.iter().flat_map(|l| v(l).iter().flatten().copied()).collect() };
         let counts: Vec<i64> = labels
             .iter()
@@ -163,13 +164,19 @@ impl LabelStore {
                 [l.obs.len() as i64, l.obs.first().map_or(0, Vec::len) as i64, l.action.first().map_or(0, Vec::len) as i64, l.unlabelled as i64, l.unsafe_executed as i64]
             })
             .collect();
-        let named = [("action", Tensor::from_slice(&flat(&|l| &l.action))), ("counts", Tensor::from_slice(&counts)), ("obs", Tensor::from_slice(&flat(&|l| &l.obs)))];
+        let named = [
+            ("action", Tensor::from_slice(&flat(&|l| &l.action))),
+            ("counts", Tensor::from_slice(&counts)),
+            ("label_s", Tensor::from_slice(&[label_s])),
+            ("obs", Tensor::from_slice(&flat(&|l| &l.obs))),
+        ];
         let path = self.path(round);
         // Its error names the file.
         Ok(sa2co_store::atomic::write_with(&path, |tmp| Tensor::write_safetensors(&named, tmp))?)
     }
 
-    fn load(&self, round: usize) -> Result<Option<Vec<Labels>>> {
+    /// The round's labels and how long they took to make.
+    fn load(&self, round: usize) -> Result<Option<(Vec<Labels>, f64)>> {
         let path = self.path(round);
         if !path.is_file() {
             return Ok(None);
@@ -197,7 +204,8 @@ impl LabelStore {
         if !o.is_empty() || !a.is_empty() {
             return Err(bad("more values than 'counts' says".into()));
         }
-        Ok(Some(out))
+        let label_s = Vec::<f64>::try_from(get("label_s")?)?.first().copied().ok_or_else(|| bad("'label_s' is empty".into()))?;
+        Ok(Some((out, label_s)))
     }
 }
 
@@ -205,7 +213,8 @@ impl LabelStore {
 #[derive(Debug, Clone, Serialize)]
 pub struct RoundReport {
     pub round: usize,
-    /// The labels were read from the run's label store, not made again.
+    /// The labels were read from the run's label store, not made again (`label_s` is then the
+    /// time they took when they were made).
     pub stored: bool,
     pub labels: usize,
     pub unlabelled: usize,
@@ -238,15 +247,16 @@ pub fn imitate(
         let situations: Vec<Situation> = (0..cfg.situations.max(1)).map(|i| Situation::draw(sc, cfg, i, &mut rng)).collect();
         let stored = store.map(|s| s.load(round)).transpose()?.flatten();
         let from_store = stored.is_some();
-        let labels = match stored {
+        let (labels, label_s) = match stored {
             Some(l) => l,
             None => {
                 let actor = (round > 0).then(|| Trained::from_sac(&sac)).transpose()?;
                 let l = label_all(sc, &situations, actor.as_ref(), cfg.threads)?;
+                let label_s = t0.elapsed().as_secs_f64();
                 if let Some(s) = store {
-                    s.save(round, &l)?;
+                    s.save(round, &l, label_s)?;
                 }
-                l
+                (l, label_s)
             }
         };
         let fits = labels.len() == situations.len() && labels.iter().all(|l| l.obs.iter().all(|o| o.len() == sac.obs_dim) && l.action.iter().all(|a| a.len() == sac.act_dim));
@@ -262,7 +272,6 @@ pub fn imitate(
             obs.extend(l.obs);
             act.extend(l.action);
         }
-        let label_s = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
         let fit_mse = fit(&mut sac, &obs, &act, cfg, &mut rng);
         let r = RoundReport { round, stored: from_store, labels: n, unlabelled, unsafe_executed, fit_mse, label_s, fit_s: t1.elapsed().as_secs_f64() };

@@ -84,6 +84,11 @@ enum Cmd {
 }
 
 fn main() -> anyhow::Result<()> {
+    // Installed alone, this binary is also each process of a run, started through a link of its
+    // name (`cosim::procs::sibling`).
+    if let Some(process) = cosim::started_as() {
+        return cosim::be(process);
+    }
     match Cli::parse().cmd {
         Cmd::Pf(a) => grid::pf(a),
         Cmd::Uncontrolled(a) => grid::uncontrolled(a),

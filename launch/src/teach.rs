@@ -101,7 +101,7 @@ pub fn teach(a: TeachArgs) -> Result<()> {
     let store = LabelStore::open(&labels_dir)?;
     tch::set_num_threads(1);
     let (sac, rounds) = imitate(&sc, sac_cfg, &cfg, a.seed, Some(&store), |r| {
-        let labelling = if r.stored { "labels read back".to_string() } else { format!("labelling {:.1} s", r.label_s) };
+        let labelling = format!("labelling {:.1} s{}", r.label_s, if r.stored { " (read back)" } else { "" });
         eprintln!(
             "round {}: {} labels ({} unlabelled), {} unsafe hours executed; fit MSE {:.4}; {labelling}, fitting {:.1} s",
             r.round, r.labels, r.unlabelled, r.unsafe_executed, r.fit_mse, r.fit_s

@@ -11,6 +11,8 @@ pub mod ess;
 pub mod matpower;
 pub mod network;
 pub mod powerflow;
+#[cfg(feature = "process")]
+pub mod process;
 pub mod scenario;
 pub mod scenario_new;
 pub mod timeseries;

@@ -32,6 +32,8 @@ pub mod error;
 pub mod mpc;
 pub mod opf;
 pub mod period;
+#[cfg(feature = "process")]
+pub mod process;
 
 pub use ac::{MAX_ROUNDS, VOLTAGE_MARGIN_PU};
 pub use dayahead::{DayAhead, DayInput, DaySchedule, HourCheck};

@@ -121,8 +121,8 @@ fn the_test_period_does_not_enter_teaching() {
 }
 
 /// A run stopped after its first round's labels were stored resumes from them: it labels only
-/// the rounds after, and gives the actor of a run never stopped, bit for bit. A store of another
-/// run is refused.
+/// the rounds after, and gives the actor of a run never stopped, bit for bit, reporting the
+/// labelling time of the round it read. A store of another run is refused.
 #[test]
 fn a_resumed_teaching_run_gives_the_uninterrupted_actor() {
     let sc = short_scenario(&sa2co_sim::data_dir().join("gb_2019_2020_hourly.csv"));
@@ -132,6 +132,7 @@ fn a_resumed_teaching_run_gives_the_uninterrupted_actor() {
     let (sac, rounds) = imitate(&sc, small_sac(&sc), &cfg, 5, Some(&whole), |_| {}).unwrap();
     assert_eq!(whole.rounds(), 3);
     assert!(rounds.iter().all(|r| !r.stored));
+    let first_label_s = rounds[0].label_s;
     let uninterrupted = policy_files(&sac, &dir.path().join("a"));
 
     // Stopped in round 1: round 0's file is there, and a temporary of a writer killed half-way.
@@ -144,11 +145,9 @@ fn a_resumed_teaching_run_gives_the_uninterrupted_actor() {
     assert!(!resumed.join(".tmp-999999999-round-01.safetensors").exists(), "the killed writer's temporary is removed");
     let (sac, rounds) = imitate(&sc, small_sac(&sc), &cfg, 5, Some(&store), |_| {}).unwrap();
     assert_eq!(rounds.iter().map(|r| r.stored).collect::<Vec<_>>(), [true, false, false]);
+    assert_eq!(rounds[0].label_s.to_bits(), first_label_s.to_bits(), "a round read back reports the time its labelling took");
     assert!(policy_files(&sac, &dir.path().join("b")) == uninterrupted, "the resumed run's actor differs from the uninterrupted one's");
-    for r in 1..3 {
-        let name = format!("round-{r:02}.safetensors");
-        assert_eq!(std::fs::read(resumed.join(&name)).unwrap(), std::fs::read(dir.path().join("whole").join(&name)).unwrap(), "{name}");
-    }
+    assert_eq!(store.rounds(), 3, "the rounds it labelled are kept too");
 
     // Three situations a round are not this store's two.
     let other = TeacherConfig { situations: 3, ..cfg };

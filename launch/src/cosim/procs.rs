@@ -16,14 +16,87 @@ use std::time::{Duration, Instant};
 /// How long a process may take to leave after SIGTERM before it is killed.
 const STOP_GRACE: Duration = Duration::from_secs(3);
 
-/// A process binary next to the running `sa2co` (cargo puts all workspace binaries together).
+/// The processes this binary can be as well: started through a link of one of these names, it is
+/// that process (`cargo install --path launch` installs only `sa2co`).
+const PROCESSES: &[&str] = &[
+    "sa2co-sim",
+    "sa2co-solver",
+    "sa2co-guard",
+    "sa2co-agent",
+    #[cfg(feature = "train")]
+    "sa2co-guard-learn",
+    #[cfg(feature = "train")]
+    "sa2co-agent-learn",
+];
+
+/// The process this binary was started as (by the name it was started under), if any.
+pub fn started_as() -> Option<&'static str> {
+    let argv0 = std::env::args_os().next()?;
+    let name = Path::new(&argv0).file_name()?.to_str()?;
+    PROCESSES.iter().copied().find(|&p| p == name)
+}
+
+/// Runs the process [`started_as`] named.
+pub fn be(name: &str) -> Result<()> {
+    match name {
+        "sa2co-sim" => {
+            if sa2co_sim::process::main() != std::process::ExitCode::SUCCESS {
+                // It has said why.
+                std::process::exit(1);
+            }
+            Ok(())
+        }
+        "sa2co-solver" => sa2co_solver::process::main(),
+        "sa2co-guard" => sa2co_guard::process::main("sa2co-guard", None),
+        "sa2co-agent" => sa2co_agent::process::main(),
+        #[cfg(feature = "train")]
+        "sa2co-guard-learn" => sa2co_guard::process::main("sa2co-guard-learn", Some(sa2co_agent::learning::make)),
+        #[cfg(feature = "train")]
+        "sa2co-agent-learn" => sa2co_agent::process::main_learning(),
+        _ => bail!("sa2co cannot be {name}"),
+    }
+}
+
+/// A process binary next to the running `sa2co` (cargo puts all workspace binaries together), or,
+/// when it is not there (an installed `sa2co`), a link of its name to this binary.
 pub fn sibling(name: &str) -> Result<PathBuf> {
     let me = std::env::current_exe().context("locating the sa2co binary")?;
     let p = me.with_file_name(name);
-    if !p.is_file() {
-        bail!("{name} not found next to {} (build every process: cargo build --release --workspace --bins)", me.display());
+    if p.is_file() {
+        return Ok(p);
     }
-    Ok(p)
+    if PROCESSES.contains(&name) {
+        return link_to(&me, name);
+    }
+    bail!("{name} not found next to {} (build every process: cargo build --release --workspace --bins)", me.display())
+}
+
+/// `<temp>/sa2co-<uid>/<hash of this binary's path>/<name>`, a link to `me`, made when missing or
+/// stale. The folders are this user's only (0700, checked), so nobody else can swap a link.
+fn link_to(me: &Path, name: &str) -> Result<PathBuf> {
+    use std::hash::{Hash, Hasher};
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt};
+    // SAFETY: getuid has no arguments and cannot fail.
+    let uid = unsafe { libc::getuid() };
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    me.hash(&mut h);
+    let user = std::env::temp_dir().join(format!("sa2co-{uid}"));
+    let dir = user.join(format!("{:016x}", h.finish()));
+    std::fs::DirBuilder::new().mode(0o700).recursive(true).create(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    for d in [&user, &dir] {
+        let m = std::fs::symlink_metadata(d).with_context(|| format!("reading {}", d.display()))?;
+        if !m.is_dir() || m.uid() != uid || m.mode() & 0o077 != 0 {
+            bail!("{}: not a folder of this user's alone (mode 0700), so the process links are not made there", d.display());
+        }
+    }
+    let link = dir.join(name);
+    if std::fs::read_link(&link).ok().as_deref() != Some(me) {
+        let tmp = dir.join(format!(".{name}.{}", std::process::id()));
+        let _ = std::fs::remove_file(&tmp);
+        std::os::unix::fs::symlink(me, &tmp).with_context(|| format!("linking {} to {}", tmp.display(), me.display()))?;
+        std::fs::rename(&tmp, &link).with_context(|| format!("moving the link into {}", link.display()))?;
+    }
+    Ok(link)
 }
 
 /// `--cores sim=0,agent=0,guard=0,solver=1`: the core each process is pinned to (`unpinned`:
