@@ -200,7 +200,6 @@ pub struct TraceRow {
     pub vm_risk: Vec<f64>,
 }
 
-/// How a row decided: its commands, their sources, and its decision times.
 /// One hour a solve failed in.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SolverFailure {
@@ -208,6 +207,7 @@ pub struct SolverFailure {
     pub error: String,
 }
 
+/// How a row decided: its commands, their sources, and its decision times.
 #[derive(Default)]
 struct Decided {
     commands: Vec<Vec<f64>>,

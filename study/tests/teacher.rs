@@ -3,8 +3,7 @@
 use sa2co_agent::action_to_power;
 use sa2co_agent::policy::Precision;
 use sa2co_agent::sac::Sac;
-use sa2co_agent::teacher::rollout;
-use sa2co_agent::teacher::{imitate, LabelStore, TeacherConfig};
+use sa2co_agent::teacher::{imitate, rollout, LabelStore, TeacherConfig};
 use sa2co_agent::train::SacConfig;
 use sa2co_core::guard::GuardFlags;
 use sa2co_core::Mode;
@@ -104,19 +103,18 @@ fn the_test_period_does_not_enter_teaching() {
     let dir = tempfile::tempdir().unwrap();
     let series = dir.path().join("changed.csv");
     std::fs::write(&series, changed).unwrap();
-    let short = short_scenario;
     let cfg = TeacherConfig { rounds: 1, situations: 2, epochs: 3, threads: 1, ..TeacherConfig::default() };
     let policy = |sc: &Scenario, out: &Path| {
         let (sac, rounds) = imitate(sc, small_sac(sc), &cfg, 3, None, |_| {}).unwrap();
         assert_eq!(rounds.iter().map(|r| r.labels + r.unlabelled).sum::<usize>(), 2 * 2 * 48, "two rounds of two 48-hour situations");
         policy_files(&sac, out)
     };
-    let a = policy(&short(&data.join("gb_2019_2020_hourly.csv")), &dir.path().join("a"));
-    let b = policy(&short(&series), &dir.path().join("b"));
+    let a = policy(&short_scenario(&data.join("gb_2019_2020_hourly.csv")), &dir.path().join("a"));
+    let b = policy(&short_scenario(&series), &dir.path().join("b"));
     assert!(!a.is_empty());
     assert!(a == b, "the taught actor changed with the test period's data");
     // The changed series is used: the same run on the test period sees other values.
-    let (orig, chg) = (short(&data.join("gb_2019_2020_hourly.csv")), short(&series));
+    let (orig, chg) = (short_scenario(&data.join("gb_2019_2020_hourly.csv")), short_scenario(&series));
     assert_ne!(orig.profile(PeriodName::Test).unwrap().price, chg.profile(PeriodName::Test).unwrap().price);
 }
 

@@ -200,6 +200,18 @@ impl Drop for Running {
     }
 }
 
+/// Runs `cmd` (an `sa2co` command that takes `--json FILE`) to the end with the JSON report
+/// written to a file of its own, asserts it succeeded, prints what it printed, and returns the report.
+pub fn report_of(cmd: &mut Command) -> Value {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("report.json");
+    let out = cmd.arg("--json").arg(&json).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    println!("{stdout}");
+    serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+}
+
 /// `sa2co run … ` to the end.
 pub fn run(args: &[&str]) -> Finished {
     start(args).finish()

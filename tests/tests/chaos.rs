@@ -13,22 +13,16 @@ use std::process::Command;
 /// stopped solver is found at once (with a real agent, at its next request).
 fn chaos(steps: usize, faults: usize, seed: u64) -> Value {
     let dir = tempfile::tempdir().unwrap();
-    let (json, trace) = (dir.path().join("chaos.json"), dir.path().join("trace.csv"));
-    let out = Command::new(bin("sa2co"))
-        .env("SA2CO_TEST_AGENT", "nan")
-        .args(["soak", "--agent", env!("CARGO_BIN_EXE_sa2co-test-agent"), "--steps", &steps.to_string(), "--window", &(steps / 10).to_string()])
-        .args(["--chaos", &seed.to_string(), "--faults", &faults.to_string(), "--scenario"])
-        .arg(scenario_path())
-        .arg("--json")
-        .arg(&json)
-        .arg("--trace")
-        .arg(&trace)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
-    println!("{stdout}");
-    let s: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let trace = dir.path().join("trace.csv");
+    let s = report_of(
+        Command::new(bin("sa2co"))
+            .env("SA2CO_TEST_AGENT", "nan")
+            .args(["soak", "--agent", env!("CARGO_BIN_EXE_sa2co-test-agent"), "--steps", &steps.to_string(), "--window", &(steps / 10).to_string()])
+            .args(["--chaos", &seed.to_string(), "--faults", &faults.to_string(), "--scenario"])
+            .arg(scenario_path())
+            .arg("--trace")
+            .arg(&trace),
+    );
 
     // No step lost: every planned step executed, once, in order.
     assert_eq!(s["steps"], steps, "{s}");

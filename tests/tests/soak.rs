@@ -22,19 +22,7 @@ fn a_run_longer_than_the_period_loops_over_it_exactly() {
 
 /// `sa2co soak` for `steps`; prints its figures and checks memory stays flat.
 fn soak(steps: usize, window: usize) -> Value {
-    let dir = tempfile::tempdir().unwrap();
-    let json = dir.path().join("soak.json");
-    let out = Command::new(bin("sa2co"))
-        .args(["soak", "--steps", &steps.to_string(), "--window", &window.to_string(), "--scenario"])
-        .arg(scenario_path())
-        .arg("--json")
-        .arg(&json)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
-    println!("{stdout}");
-    let s: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let s = report_of(Command::new(bin("sa2co")).args(["soak", "--steps", &steps.to_string(), "--window", &window.to_string(), "--scenario"]).arg(scenario_path()));
     assert_eq!(s["steps"], steps);
     assert_eq!(s["unsafe_executed"], 0);
     assert_eq!(s["refused_commands"], 0);

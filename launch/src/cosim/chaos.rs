@@ -6,7 +6,8 @@
 //! replacements start.
 
 use super::procs::Procs;
-use super::supervise::Fault;
+use super::record::{Hops, Latency};
+use super::supervise::{ms, Fault};
 use rand::{Rng, SeedableRng};
 use sa2co_ipc::{now_ns, Role};
 use serde::Serialize;
@@ -163,14 +164,18 @@ impl Chaos {
         let summary = by_fault
             .into_iter()
             .map(|(k, xs)| {
-                let pick = |f: fn(&Injected) -> Option<f64>| Spread::of(xs.iter().filter_map(|x| f(x)).collect());
+                let mut times = Hops::default();
+                let ns = |ms: Option<f64>| ms.map(|v| (v * 1e6) as u64);
+                for x in &xs {
+                    times.record("detected", ns(x.detected_ms));
+                    times.record("ready", ns(x.ready_ms));
+                    times.record("serving", ns(x.recovery_ms));
+                }
                 let s = FaultSummary {
                     sent: xs.len(),
                     detected: xs.iter().filter(|x| x.detected_ms.is_some()).count(),
                     recovered: xs.iter().filter(|x| x.recovered_at_step.is_some()).count(),
-                    detected_ms: pick(|x| x.detected_ms),
-                    ready_ms: pick(|x| x.ready_ms),
-                    recovery_ms: pick(|x| x.recovery_ms),
+                    times_us: times.latencies(),
                 };
                 (k, s)
             })
@@ -195,48 +200,25 @@ pub struct FaultSummary {
     pub sent: usize,
     pub detected: usize,
     pub recovered: usize,
-    pub detected_ms: Option<Spread>,
-    pub ready_ms: Option<Spread>,
-    pub recovery_ms: Option<Spread>,
-}
-
-/// Median, 99th percentile (nearest rank) and largest of some times, ms.
-#[derive(Debug, Clone, Copy, Serialize)]
-pub struct Spread {
-    pub p50: f64,
-    pub p99: f64,
-    pub max: f64,
-}
-
-impl Spread {
-    fn of(mut v: Vec<f64>) -> Option<Spread> {
-        if v.is_empty() {
-            return None;
-        }
-        v.sort_by(f64::total_cmp);
-        let rank = |q: f64| v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
-        Some(Spread { p50: rank(0.5), p99: rank(0.99), max: v[v.len() - 1] })
-    }
+    /// From the signal to the verdict (`detected`), to the replacement ready (`ready`) and to
+    /// the first step it served (`serving`), µs; a time no fault of the kind reached is left out.
+    pub times_us: BTreeMap<&'static str, Latency>,
 }
 
 pub fn print(r: &Report) {
     println!("  chaos (seed {}): {} of {} faults sent", r.seed, r.sent, r.planned);
-    let show = |s: &Option<Spread>| s.map_or("-".to_string(), |s| format!("p50 {:.1}, p99 {:.1}, max {:.1} ms", s.p50, s.p99, s.max));
     for (k, s) in &r.summary {
+        let show = |t: &str| s.times_us.get(t).map_or("-".to_string(), |l| format!("p50 {:.1}, p99 {:.1}, max {:.1} ms", l.p50 / 1e3, l.p99 / 1e3, l.max / 1e3));
         println!(
             "    {k}: {} sent, {} detected, {} recovered; detected {}; ready {}; serving {}",
             s.sent,
             s.detected,
             s.recovered,
-            show(&s.detected_ms),
-            show(&s.ready_ms),
-            show(&s.recovery_ms)
+            show("detected"),
+            show("ready"),
+            show("serving")
         );
     }
-}
-
-fn ms(ns: u64) -> f64 {
-    ns as f64 / 1e6
 }
 
 #[cfg(test)]
@@ -260,12 +242,5 @@ mod tests {
         }
         let other = Chaos::new(Plan { seed: 8, faults: 120 }, 100_000);
         assert_ne!(steps, other.planned.iter().map(|p| p.step).collect::<Vec<_>>());
-    }
-
-    #[test]
-    fn spread_is_nearest_rank() {
-        let s = Spread::of((1..=100).map(f64::from).collect()).unwrap();
-        assert_eq!((s.p50, s.p99, s.max), (50.0, 99.0, 100.0));
-        assert!(Spread::of(Vec::new()).is_none());
     }
 }

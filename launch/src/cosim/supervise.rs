@@ -381,6 +381,7 @@ impl Supervisor {
     }
 }
 
-fn ms(ns: u64) -> f64 {
+/// ns as ms.
+pub(super) fn ms(ns: u64) -> f64 {
     ns as f64 / 1e6
 }
