@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """What this CPU allows one SAC update and the deployed actor, whatever the code around them.
 
-Counts the multiply-adds of one update of agent/src/sac.rs (Table II sizes, the ieee33
+Counts the multiply-adds of one update of learn/src/sac.rs (Table II sizes, the ieee33
 observation; the critics frozen during the actor's step, as sac.rs does), measures single-thread
 fp32 GEMM throughput at the update's shapes (libtorch's MKL and numpy's OpenBLAS, thread CPU time,
 so other jobs' preemption is left out), and the time to stream the actor's weights once (a GEMV of

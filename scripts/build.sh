@@ -13,13 +13,16 @@ if [ -f "$_sa2co_record" ]; then
     _sa2co_features+=("${_sa2co_had[@]}")
 fi
 _sa2co_features=($(printf '%s\n' "${_sa2co_features[@]}" | sort -u))
+# Learning (sa2co-learn) links libtorch: it is built only with `train`.
+_sa2co_lean=(--exclude sa2co-learn)
 if [[ " ${_sa2co_features[*]} " == *" train "* ]]; then
     source "$_sa2co_root/scripts/env.sh"
+    _sa2co_lean=()
 fi
 # Every binary of the workspace, resolved as `cargo test --workspace` resolves them, so that the
 # tests reuse these: leaving out a member (even the tests' own agent) changes the features of
 # shared dependencies (tempfile's turns on bitflags' std) and rebuilds everything above them.
-cargo build --release --quiet --manifest-path "$_sa2co_root/Cargo.toml" --workspace --bins \
+cargo build --release --quiet --manifest-path "$_sa2co_root/Cargo.toml" --workspace "${_sa2co_lean[@]}" --bins \
     --features "$(IFS=,; echo "${_sa2co_features[*]}")" || return
 mkdir -p "$_sa2co_root/target"
 echo "${_sa2co_features[*]}" > "$_sa2co_record"

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The SAC update of agent/src/sac.rs written in PyTorch (CleanRL style): twin critics, targets,
+"""The SAC update of learn/src/sac.rs written in PyTorch (CleanRL style): twin critics, targets,
 tanh-Gaussian actor, automatic temperature, AdamW, batch 64, two hidden layers of 512, the ieee33
 observation size. Prints the median time of one update over many, on the given thread count: wall
 clock, and the CPU time of this thread (what is left when other jobs share the core).

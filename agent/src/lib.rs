@@ -1,34 +1,14 @@
-//! sa2co-agent: what proposes ESS powers. Deployed policies ([`policy`]) run in plain Rust;
-//! learning them, SAC with prioritised replay ([`sac`], [`replay`]), the security network
-//! ([`security`]) and the MPC teacher ([`teacher`]), needs libtorch and the `train` feature.
+//! sa2co-agent: what proposes ESS powers, as deployed. The policies ([`policy`]) run in plain
+//! Rust, and the agent process ([`process`]) serves them; nothing here links libtorch, so a
+//! served agent is a small process that dies and restarts fast. Learning them is `sa2co-learn`'s.
 
 pub mod features;
-#[cfg(feature = "train")]
-pub mod learning;
-#[cfg(feature = "train")]
-pub mod optim;
 pub mod policy;
 #[cfg(feature = "process")]
 pub mod process;
-#[cfg(feature = "train")]
-pub mod replay;
-#[cfg(feature = "train")]
-pub mod sac;
-#[cfg(feature = "train")]
-mod sac_backward;
-#[cfg(feature = "train")]
-pub mod security;
-#[cfg(feature = "train")]
-pub mod teacher;
 pub mod train;
-#[cfg(feature = "train")]
-pub mod trainer;
 
 use sa2co_guard::{Guard, Transition};
-
-/// libtorch's generator is global: the tests that seed it or draw from it take turns.
-#[cfg(all(test, feature = "train"))]
-pub(crate) static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Maps an action in [−1, 1] onto an ESS's power bounds [lo, hi] of eq. 5–6 (MW), affinely:
 /// −1 → lo, +1 → hi. Every action is then a feasible power, whatever the SoE, and the bounds

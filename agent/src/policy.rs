@@ -154,16 +154,16 @@ pub struct Trained {
 /// A policy folder's `sac.json`: the sizes, the settings it was trained with and the
 /// observation normalisation ([`PolicyFolder`]).
 #[derive(Serialize, Deserialize)]
-pub(crate) struct PolicyMeta {
-    pub(crate) obs_dim: usize,
-    pub(crate) act_dim: usize,
-    pub(crate) cfg: SacConfig,
-    pub(crate) norm: ObsNorm,
-    pub(crate) updates: u64,
+pub struct PolicyMeta {
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub cfg: SacConfig,
+    pub norm: ObsNorm,
+    pub updates: u64,
 }
 
 impl PolicyMeta {
-    pub(crate) fn load(files: &PolicyFolder) -> anyhow::Result<Self> {
+    pub fn load(files: &PolicyFolder) -> anyhow::Result<Self> {
         let path = files.meta();
         let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
         serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
@@ -189,10 +189,10 @@ impl Trained {
         Ok(Trained { actor: actor.with_precision(precision), norm: meta.norm, x: Vec::new() })
     }
 
-    /// The actor of `sac` as it stands (f32).
-    #[cfg(feature = "train")]
-    pub fn from_sac(sac: &crate::sac::Sac) -> anyhow::Result<Self> {
-        Ok(Trained { actor: sac.actor_mlp()?, norm: sac.norm.clone(), x: Vec::new() })
+    /// A policy of an actor and the normalisation it was trained with (a learner's actor as it
+    /// stands, for instance).
+    pub fn new(actor: Mlp, norm: ObsNorm) -> Self {
+        Trained { actor, norm, x: Vec::new() }
     }
 
     /// The mean action in [−1, 1] for a raw observation.

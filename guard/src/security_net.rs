@@ -2,7 +2,7 @@
 //!
 //! Input: P and Q of every bus (MW, MVAr; net injection with the proposed ESS powers included).
 //! Output: |V| of the high-risk buses. The network is trained with libtorch while the agent
-//! trains (`sa2co_agent::security`, which depends on this crate), then frozen; inference here is a few small dense layers,
+//! trains (`sa2co_learn::security`, which depends on this crate), then frozen; inference here is a few small dense layers,
 //! which is faster than a libtorch call (see [`sa2co_nn::mlp`]).
 //!
 //! A proposal is judged unsafe when a predicted voltage comes within `margin_pu` of a limit. The

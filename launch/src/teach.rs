@@ -1,8 +1,8 @@
 //! `sa2co teach`: the actor learns from the MPC teacher (DAgger on the training days, see
-//! [`sa2co_agent::teacher`]), into a run folder whose policy `sa2co eval` and `sa2co run` take.
+//! [`sa2co_learn::teacher`]), into a run folder whose policy `sa2co eval` and `sa2co run` take.
 
 use anyhow::{Context, Result};
-use sa2co_agent::teacher::{imitate, LabelStore, TeacherConfig};
+use sa2co_learn::teacher::{imitate, LabelStore, TeacherConfig};
 use sa2co_sim::{Env, PeriodName, Scenario};
 use sa2co_store::{atomic, RunFolder};
 use sa2co_study::sac_flags::LearnerArgs;

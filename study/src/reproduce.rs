@@ -242,7 +242,8 @@ fn train_all(a: &ReproduceArgs, runs: &Path) -> Result<()> {
         while running.len() < a.jobs.max(1) {
             let Some((args, dir)) = queue.next() else { break };
             std::fs::create_dir_all(runs)?;
-            let log = std::fs::File::create(dir.with_extension("log")).with_context(|| format!("creating {}.log", dir.display()))?;
+            // Appended, so that a resumed run's log keeps the rounds before the interruption.
+            let log = std::fs::OpenOptions::new().create(true).append(true).open(dir.with_extension("log")).with_context(|| format!("opening {}.log", dir.display()))?;
             let mut cmd = Command::new(&me);
             cmd.args(&args).arg("--scenario").arg(&a.scenario).arg("--out").arg(&dir).args(a.learner.to_args());
             let child = cmd.stdout(log.try_clone()?).stderr(log).stdin(Stdio::null()).spawn().context("starting sa2co")?;

@@ -2,11 +2,11 @@
 
 use sa2co_agent::action_to_power;
 use sa2co_agent::policy::Precision;
-use sa2co_agent::sac::Sac;
-use sa2co_agent::teacher::{imitate, rollout, LabelStore, TeacherConfig};
 use sa2co_agent::train::SacConfig;
 use sa2co_core::guard::GuardFlags;
 use sa2co_core::Mode;
+use sa2co_learn::sac::Sac;
+use sa2co_learn::teacher::{imitate, rollout, LabelStore, TeacherConfig};
 use sa2co_sim::{Env, PeriodName, Scenario};
 use sa2co_study::eval::{evaluate, EvalArgs, Row};
 use std::path::Path;

@@ -5,8 +5,8 @@
 use sa2co_agent::train::SacConfig;
 use sa2co_agent::train::SecurityConfig;
 use sa2co_agent::train::{Algo, TrainConfig};
-use sa2co_agent::trainer::Trainer;
 use sa2co_e2e::*;
+use sa2co_learn::trainer::Trainer;
 use sa2co_sim::Scenario;
 use std::ops::ControlFlow;
 use std::path::Path;

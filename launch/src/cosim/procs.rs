@@ -50,9 +50,9 @@ pub fn be(name: &str) -> Result<()> {
         "sa2co-guard" => sa2co_guard::process::main("sa2co-guard", None),
         "sa2co-agent" => sa2co_agent::process::main(),
         #[cfg(feature = "train")]
-        "sa2co-guard-learn" => sa2co_guard::process::main("sa2co-guard-learn", Some(sa2co_agent::learning::make)),
+        "sa2co-guard-learn" => sa2co_learn::process::main_guard(),
         #[cfg(feature = "train")]
-        "sa2co-agent-learn" => sa2co_agent::process::main_learning(),
+        "sa2co-agent-learn" => sa2co_learn::process::main(),
         _ => bail!("sa2co cannot be {name}"),
     }
 }

@@ -1,13 +1,13 @@
-//! SA2CO's assessor while it trains. The in-process trainer ([`crate::train`]) and the training
+//! SA2CO's assessor while it trains. The in-process trainer ([`crate::trainer`]) and the training
 //! guard process of `sa2co train --cosim` (`sa2co-guard-learn`) both use it, so both train the
 //! same network the same way. It lives on the training side: the deployed guard only runs the
 //! network once frozen.
 
 use crate::security::SecurityTrainer;
-use crate::train::SecurityConfig;
 use anyhow::Result;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use sa2co_agent::train::SecurityConfig;
 use sa2co_core::Reason;
 use sa2co_guard::assess::Learner;
 use sa2co_guard::security_net::SecurityNet;

@@ -30,11 +30,11 @@
 use crate::learning::Learning;
 use crate::replay::{Batch, PrioritizedReplay};
 use crate::sac::Sac;
-use crate::train::{latest_checkpoint, read_metrics, swap_in_checkpoint, write_metrics, CsacConfig, EpisodeMetrics, Progress, SacConfig, TrainConfig, UpdateStats};
-use crate::{guarded_step, power_to_action};
 use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use sa2co_agent::train::{latest_checkpoint, read_metrics, swap_in_checkpoint, write_metrics, CsacConfig, EpisodeMetrics, Progress, SacConfig, TrainConfig, UpdateStats};
+use sa2co_agent::{guarded_step, power_to_action};
 use sa2co_core::Algo;
 use sa2co_guard::assess::{restore_assessor, save_assessor};
 use sa2co_guard::{Assessor, Guard, LocalSolver, Transition};
@@ -156,14 +156,12 @@ impl Learner {
     }
 }
 
-impl TrainConfig {
-    /// What judges proposals while this algorithm trains; SA2CO's network freezes into `out/security/`.
-    pub fn assessor(&self, sc: &Scenario, out: &Path) -> Result<Assessor> {
-        Ok(match self.algo {
-            Algo::Sa2co => Assessor::Learning(Box::new(Learning::new(sc, self.security, RunFolder::new(out).security().dir(), self.seed)?)),
-            Algo::AcpfSac | Algo::Sac | Algo::Csac => Assessor::Exact,
-        })
-    }
+/// What judges proposals while `cfg`'s algorithm trains; SA2CO's network freezes into `out/security/`.
+pub fn training_assessor(cfg: &TrainConfig, sc: &Scenario, out: &Path) -> Result<Assessor> {
+    Ok(match cfg.algo {
+        Algo::Sa2co => Assessor::Learning(Box::new(Learning::new(sc, cfg.security, RunFolder::new(out).security().dir(), cfg.seed)?)),
+        Algo::AcpfSac | Algo::Sac | Algo::Csac => Assessor::Exact,
+    })
 }
 
 pub struct Trainer<'a> {
@@ -185,7 +183,7 @@ impl<'a> Trainer<'a> {
         let (obs_dim, act_dim) = (env.layout().len(), sc.ess.len());
         let total_steps = (cfg.episodes * env.hours()) as u64;
         let g = cfg.training_guard(out);
-        let guard = Guard::new(sc, PeriodName::Train, cfg.assessor(sc, out)?, g.mode)?;
+        let guard = Guard::new(sc, PeriodName::Train, training_assessor(&cfg, sc, out)?, g.mode)?;
         let opt = LocalSolver::with_fallback(sc, g.fallback).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
         let csac = (cfg.algo == Algo::Csac).then_some(cfg.csac);
         let learner = Learner::new(obs_dim, act_dim, cfg.sac, cfg.seed, total_steps, csac)?;

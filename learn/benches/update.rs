@@ -10,9 +10,9 @@ use criterion::measurement::{Measurement, ValueFormatter, WallTime};
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
 use sa2co_agent::policy::{Precision, Trained};
-use sa2co_agent::replay::{Batch, PrioritizedReplay};
-use sa2co_agent::sac::Sac;
 use sa2co_agent::train::SacConfig;
+use sa2co_learn::replay::{Batch, PrioritizedReplay};
+use sa2co_learn::sac::Sac;
 
 /// ieee33: 33 bus loads + P_r + 4 × (P, SoE, P_min, P_max) + 24 prices + 3 WT + 3 PV.
 const OBS: usize = 80;

@@ -12,8 +12,8 @@
 //! widen it; when the held-out set has no unsafe sample, the largest held-out error is used.
 
 use crate::optim::AdamW;
-use crate::train::SecurityConfig;
 use rand::Rng;
+use sa2co_agent::train::SecurityConfig;
 use sa2co_guard::security_net::{SecurityMeta, SecurityNet};
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::scenario::Limits;

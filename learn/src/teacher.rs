@@ -10,13 +10,13 @@
 //! scaled, and a random initial SoE, so the actor sees more than the 20 days hold. Only the
 //! training period is read; the seeded draws make a run repeatable.
 
-use crate::policy::Trained;
 use crate::sac::Sac;
-use crate::train::SacConfig;
-use crate::{action_to_power, power_to_action};
 use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use sa2co_agent::policy::Trained;
+use sa2co_agent::train::SacConfig;
+use sa2co_agent::{action_to_power, power_to_action};
 use sa2co_guard::{Assessor, Guard, LocalSolver, Mode};
 use sa2co_sim::{Env, PeriodName, Scenario};
 use sa2co_solver::mpc::Mpc;
@@ -250,7 +250,7 @@ pub fn imitate(
         let (labels, label_s) = match stored {
             Some(l) => l,
             None => {
-                let actor = (round > 0).then(|| Trained::from_sac(&sac)).transpose()?;
+                let actor = (round > 0).then(|| sac.policy()).transpose()?;
                 let l = label_all(sc, &situations, actor.as_ref(), cfg.threads)?;
                 let label_s = t0.elapsed().as_secs_f64();
                 if let Some(s) = store {

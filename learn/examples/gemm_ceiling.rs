@@ -4,7 +4,7 @@
 //! twelve in rotation as an update reads them. If the unpacked kernel is no faster with cold
 //! weights, MKL's packing is not what the update loses: the weights' trip from beyond L2 is.
 //!
-//! `cargo run --release -p sa2co-agent --example gemm_ceiling` (docs: performance). Needs AVX-512F.
+//! `cargo run --release -p sa2co-learn --example gemm_ceiling` (docs: performance). Needs AVX-512F.
 use std::time::Instant;
 use tch::{Device, Kind, Tensor};
 

@@ -4,9 +4,9 @@
 //! seen in training) stay within the freeze threshold, and it lets no unsafe one of them pass.
 
 use rand::{Rng, SeedableRng};
-use sa2co_agent::security::SecurityTrainer;
 use sa2co_agent::train::SecurityConfig;
 use sa2co_guard::net_vs_exact::judge;
+use sa2co_learn::security::SecurityTrainer;
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::{Env, PeriodName, Scenario};
 

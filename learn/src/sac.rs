@@ -4,14 +4,14 @@
 //!
 //! Observations are normalised by running mean and variance (updated by the training loop,
 //! stored in checkpoints); actions live in [−1, 1]^K and are mapped onto ESS powers by
-//! [`crate::action_to_power`].
+//! [`sa2co_agent::action_to_power`].
 
-use crate::features::ObsNorm;
 use crate::optim::AdamW;
-use crate::policy::PolicyMeta;
 use crate::replay::{Batch, PrioritizedReplay};
 use crate::sac_backward::{Hand, Inputs};
-use crate::train::{SacConfig, UpdateStats};
+use sa2co_agent::features::ObsNorm;
+use sa2co_agent::policy::PolicyMeta;
+use sa2co_agent::train::{SacConfig, UpdateStats};
 use sa2co_nn::mlp::Mlp;
 use sa2co_store::{atomic, PolicyFolder};
 use std::path::Path;
@@ -108,6 +108,11 @@ impl Sac {
             named.push((name, shape, values));
         }
         Mlp::from_tensors("actor.", 3, &named)
+    }
+
+    /// The actor as it stands, as the policy deployment runs (f32).
+    pub fn policy(&self) -> anyhow::Result<sa2co_agent::policy::Trained> {
+        Ok(sa2co_agent::policy::Trained::new(self.actor_mlp()?, self.norm.clone()))
     }
 
     /// One step of behaviour cloning: the actor's mean action, tanh(μ(s)), towards `target` in

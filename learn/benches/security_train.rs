@@ -3,8 +3,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
-use sa2co_agent::security::SecurityTrainer;
 use sa2co_agent::train::SecurityConfig;
+use sa2co_learn::security::SecurityTrainer;
 use sa2co_sim::powerflow::Injections;
 use sa2co_sim::Scenario;
 

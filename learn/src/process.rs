@@ -1,10 +1,11 @@
-//! The learning agent of a co-simulated training run (`sa2co train --cosim`).
+//! The learning processes of a co-simulated training run (`sa2co train --cosim`): the agent
+//! that learns while it proposes, and the guard whose SA2CO network learns.
 
-use super::open;
-use crate::action_to_power;
-use crate::train::{Progress, TrainConfig};
 use crate::trainer::Learner;
 use anyhow::Context;
+use sa2co_agent::action_to_power;
+use sa2co_agent::process::open;
+use sa2co_agent::train::{Progress, TrainConfig};
 use sa2co_ipc::agent::Side;
 use sa2co_ipc::args::AgentArgs;
 use sa2co_ipc::msg::Lifecycle;
@@ -126,4 +127,21 @@ pub fn serve_learning(a: AgentArgs, dir: &Path, first_episode: u64, resume_from:
         l.pending = Some(Pending { step: s.step, obs: s.observation().to_vec(), action, bounds });
     }
     Ok(l.learned)
+}
+
+/// The `sa2co-agent-learn` process of `sa2co train --cosim`: learns (SAC with prioritised
+/// replay, libtorch) from the run's transitions while it proposes.
+pub fn main() -> anyhow::Result<()> {
+    let a: sa2co_ipc::args::PolicyAgentArgs = sa2co_ipc::args::from_env("sa2co-agent-learn", "Learns while proposing ESS powers in a co-simulated training run");
+    let Some(dir) = &a.learn else { anyhow::bail!("sa2co-agent-learn needs --learn DIR (the training run's folder); a trained policy is served by sa2co-agent") };
+    // One thread: as fast as two for these sizes, and the other core serves the other processes.
+    tch::set_num_threads(1);
+    serve_learning(a.agent, dir, a.first_episode, a.resume_from.as_deref())?;
+    Ok(())
+}
+
+/// The `sa2co-guard-learn` process: `sa2co-guard` with SA2CO's learning assessor, for a run
+/// that trains its security network.
+pub fn main_guard() -> anyhow::Result<()> {
+    sa2co_guard::process::main("sa2co-guard-learn", Some(crate::learning::make))
 }

@@ -9,9 +9,9 @@
 use rand::SeedableRng;
 use sa2co_agent::action_to_power;
 use sa2co_agent::policy::{Precision, Trained};
-use sa2co_agent::replay::{Batch, PrioritizedReplay};
-use sa2co_agent::sac::Sac;
 use sa2co_agent::train::SacConfig;
+use sa2co_learn::replay::{Batch, PrioritizedReplay};
+use sa2co_learn::sac::Sac;
 use sa2co_sim::ess::EssParams;
 
 const PRICE: [f64; 4] = [10.0, 10.0, 50.0, 50.0];

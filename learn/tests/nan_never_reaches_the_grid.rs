@@ -2,10 +2,10 @@
 //! step falls back to the optimiser, and what executes is finite and inside the limits.
 
 use sa2co_agent::policy::{Observation, Spec};
-use sa2co_agent::sac::Sac;
 use sa2co_agent::train::SacConfig;
 use sa2co_core::{Reason, Source};
 use sa2co_guard::{Assessor, Guard, LocalSolver, Mode};
+use sa2co_learn::sac::Sac;
 use sa2co_sim::{PeriodName, Scenario};
 
 #[test]

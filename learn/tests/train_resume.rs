@@ -7,7 +7,7 @@
 use sa2co_agent::train::SacConfig;
 use sa2co_agent::train::SecurityConfig;
 use sa2co_agent::train::{Algo, CsacConfig, EpisodeMetrics, TrainConfig};
-use sa2co_agent::trainer::Trainer;
+use sa2co_learn::trainer::Trainer;
 use sa2co_sim::Scenario;
 use std::ops::ControlFlow;
 use std::path::Path;
