@@ -21,6 +21,31 @@ pub struct TrainConfig {
     /// CSAC's constraint and multiplier (kept for every algorithm, used by CSAC alone).
     #[serde(default)]
     pub csac: CsacConfig,
+    /// Starting from a taught actor instead of a random one (`sa2co train --from-taught`).
+    #[serde(default)]
+    pub fine_tune: Option<FineTune>,
+}
+
+/// SAC improving on an actor that imitated MPC (`sa2co teach`). The actor and its observation
+/// normalisation start as the taught ones, the normalisation stays fixed (the actor was fitted
+/// on it), the critics learn alone for `critic_updates` updates while the taught actor explores,
+/// and then the actor's loss keeps a pull towards the taught actor's action, TD3+BC-style
+/// (Fujimoto and Gu 2021): weight `pull` relative to the batch's mean |Q|, decayed linearly over
+/// the run to `pull × pull_final`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FineTune {
+    /// The taught run's policy folder.
+    pub policy: PathBuf,
+    pub critic_updates: u64,
+    pub pull: f64,
+    pub pull_final: f64,
+}
+
+impl FineTune {
+    /// The pull after `frac` of the run's steps (0 while only the critics learn).
+    pub fn pull_at(&self, frac: f64) -> f64 {
+        self.pull * (1.0 - (1.0 - self.pull_final) * frac.clamp(0.0, 1.0))
+    }
 }
 
 /// CSAC's constraint: the expected constraint cost of an episode, Σ_t c_t over its 480 hours with

@@ -4,7 +4,7 @@ use crate::cosim;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use sa2co_agent::train::SecurityConfig;
-use sa2co_agent::train::{CsacConfig, EpisodeMetrics, TrainConfig};
+use sa2co_agent::train::{CsacConfig, EpisodeMetrics, FineTune, TrainConfig};
 use sa2co_core::GuardConfig;
 use sa2co_learn::trainer::Trainer;
 use sa2co_sim::Scenario;
@@ -51,6 +51,19 @@ pub struct TrainArgs {
     /// CSAC: the multiplier's step per unit of episode cost over the budget.
     #[arg(long, default_value_t = CsacConfig::default().lambda_lr)]
     lambda_lr: f64,
+    /// Start from a taught actor (the run folder of `sa2co teach`, or its policy/): SAC improves
+    /// on it, its actor's loss pulled towards the taught actor's action (TD3+BC-style).
+    #[arg(long, value_name = "DIR")]
+    from_taught: Option<PathBuf>,
+    /// With --from-taught: updates of the critics alone before the actor moves.
+    #[arg(long, default_value_t = 2000, requires = "from_taught")]
+    critic_updates: u64,
+    /// With --from-taught: the pull's weight, relative to the batch's mean |Q| (TD3+BC's 1/α).
+    #[arg(long, default_value_t = 0.4, requires = "from_taught")]
+    pull: f64,
+    /// With --from-taught: the pull at the end of the run, as a fraction of --pull (linear decay).
+    #[arg(long, default_value_t = 0.25, requires = "from_taught")]
+    pull_final: f64,
 }
 
 pub fn train(a: TrainArgs) -> Result<()> {
@@ -58,6 +71,13 @@ pub fn train(a: TrainArgs) -> Result<()> {
     anyhow::ensure!(a.episodes > 0 && a.checkpoint_every > 0, "--episodes and --checkpoint-every must be positive");
     anyhow::ensure!(!a.cosim || !algo.unguarded(), "--cosim trains the guarded algorithms (sa2co, acpf-sac); SAC and CSAC have no guard to run as a process");
     anyhow::ensure!(a.cost_limit >= 0.0 && a.lambda_lr >= 0.0, "--cost-limit and --lambda-lr must be non-negative");
+    anyhow::ensure!(a.pull >= 0.0 && (0.0..=1.0).contains(&a.pull_final), "--pull must be non-negative and --pull-final within [0, 1]");
+    let fine_tune = a.from_taught.as_ref().map(|dir| {
+        // A taught run's folder holds its policy in policy/.
+        let policy = sa2co_store::RunFolder::new(dir).policy().dir().to_owned();
+        let policy = if policy.is_dir() { policy } else { dir.clone() };
+        FineTune { policy, critic_updates: a.critic_updates, pull: a.pull, pull_final: a.pull_final }
+    });
     tch::set_num_threads(a.threads);
     let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let algo_name = a.algo.to_string();
@@ -71,6 +91,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         sac: a.learner.sac(sa2co_sim::Env::new(&sc, sa2co_sim::PeriodName::Train)?.layout())?,
         security: SecurityConfig::default(),
         csac: CsacConfig { cost_limit: a.cost_limit, lambda_lr: a.lambda_lr, ..CsacConfig::default() },
+        fine_tune,
     };
     if a.resume {
         // The run's own settings; only the number of episodes may grow.

@@ -97,7 +97,7 @@ pub fn serve_learning(a: AgentArgs, dir: &Path, first_episode: u64, resume_from:
     let env = Env::new(&sc, PeriodName::Train)?;
     let (layout, hours) = (env.layout(), env.hours() as u64);
     anyhow::ensure!(!cfg.algo.unguarded(), "{}: {:?} executes its own proposals; the co-simulation trains the guarded algorithms", dir.display(), cfg.algo);
-    let mut learner = Learner::new(layout.len(), layout.n_ess, cfg.sac, cfg.seed, cfg.episodes as u64 * hours, None)?;
+    let mut learner = Learner::new(layout.len(), layout.n_ess, cfg.sac, cfg.seed, cfg.episodes as u64 * hours, None, cfg.fine_tune.as_ref())?;
     if let Some(ck) = resume_from {
         learner.restore(&Checkpoint::new(ck), &Progress { episodes_done: first_episode as usize, env_steps: first_episode * hours, lambda: None })?;
     }

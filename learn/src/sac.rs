@@ -43,6 +43,13 @@ pub struct Sac {
     hand: Hand,
     pub norm: ObsNorm,
     pub updates: u64,
+    /// A fine-tuning's frozen reference actor ([`start_from`](Self::start_from)), not saved with
+    /// the rest: a resumed run sets it again from the same folder.
+    reference_vs: Option<nn::VarStore>,
+    /// The pull towards the reference in the actor's loss (0: none), and whether an update moves
+    /// the actor and the temperature at all (not while a fine-tuning's critics catch up).
+    pub pull: f64,
+    pub moves_actor: bool,
 }
 
 impl Sac {
@@ -77,7 +84,47 @@ impl Sac {
             hand,
             norm: ObsNorm::new(obs_dim, cfg.relative_prices),
             updates: 0,
+            reference_vs: None,
+            pull: 0.0,
+            moves_actor: true,
         })
+    }
+
+    /// Starts from the actor of a policy folder (a taught one: `sa2co teach`) and its
+    /// observation normalisation, which it was fitted on; the folder's actor also becomes the
+    /// frozen reference that [`pull`](Self::pull) goes towards.
+    pub fn start_from(&mut self, policy: &Path) -> anyhow::Result<()> {
+        let taught = Sac::load(policy)?;
+        anyhow::ensure!(
+            (taught.obs_dim, taught.act_dim, taught.cfg.hidden, taught.cfg.relative_prices) == (self.obs_dim, self.act_dim, self.cfg.hidden, self.cfg.relative_prices),
+            "{}: an actor of {} observations, {} ESS, {} hidden, relative prices {:?}; this run's has {}, {}, {}, {:?}",
+            policy.display(),
+            taught.obs_dim,
+            taught.act_dim,
+            taught.cfg.hidden,
+            taught.cfg.relative_prices,
+            self.obs_dim,
+            self.act_dim,
+            self.cfg.hidden,
+            self.cfg.relative_prices
+        );
+        let from = taught.actor_vs.variables();
+        tch::no_grad(|| {
+            for (k, mut t) in self.actor_vs.variables() {
+                t.copy_(&from[&k]);
+            }
+        });
+        self.norm = taught.norm.clone();
+        self.set_reference(policy)
+    }
+
+    /// The frozen reference actor, from a policy folder (a resumed fine-tuning sets it again).
+    pub fn set_reference(&mut self, policy: &Path) -> anyhow::Result<()> {
+        let mut reference = Sac::load(policy)?.actor_vs;
+        reference.freeze();
+        self.hand.set_reference(&reference.variables());
+        self.reference_vs = Some(reference);
+        Ok(())
     }
 
     /// The update's handles on the var stores' tensors and gradients. The backward pass writes
@@ -147,9 +194,12 @@ impl Sac {
         let inputs = Inputs { obs: &b.obs, act: &b.act, next: &b.next_obs, rew: &rew, done: &b.done, w: &b.weight };
         let (critic_loss, td) = self.hand.critic_grads(&inputs, self.cfg.gamma as f32, alpha);
         self.critic_opt.step_keep_grads_polyak(&self.target_vs.variables(), self.cfg.tau);
-        let (actor_loss, entropy) = self.hand.actor_grads(&inputs, alpha, self.target_entropy as f32);
-        self.actor_opt.step_keep_grads();
-        self.alpha_opt.step_keep_grads();
+        let (mut actor_loss, mut entropy) = (0.0, 0.0);
+        if self.moves_actor {
+            (actor_loss, entropy) = self.hand.actor_grads(&inputs, alpha, self.target_entropy as f32, self.pull as f32);
+            self.actor_opt.step_keep_grads();
+            self.alpha_opt.step_keep_grads();
+        }
         self.updates += 1;
         (UpdateStats { critic_loss, actor_loss, alpha: f64::from(alpha), entropy }, td)
     }
@@ -293,14 +343,21 @@ mod autograd {
         (loss.double_value(&[]), td, grads(&loss, &[("critic", &sac.critic_vs)]))
     }
 
-    /// The actor's loss, the entropy estimate −mean(log π), and the actor's and log α's gradients.
-    pub(super) fn actor_grads(sac: &Sac, b: &Batch, alpha: f64) -> (f64, f64, Vec<(String, Tensor)>) {
+    /// The actor's loss, the entropy estimate −mean(log π), and the actor's and log α's gradients;
+    /// with `pull`, the loss has pull·mean|Q|·mean((tanh μ − tanh μ_ref)²) as well (|Q| held).
+    pub(super) fn actor_grads(sac: &Sac, b: &Batch, alpha: f64, pull: f64) -> (f64, f64, Vec<(String, Tensor)>) {
         let (obs, w) = (rows(&b.obs, sac.obs_dim), rows(&b.weight, 1));
         let (a_pi, logp) = sample(sac, &obs);
         let c = sac.critic_vs.variables();
         let x = Tensor::cat(&[&obs, &a_pi], -1);
         let q_pi = forward(&c, "q1", &x).min_other(&forward(&c, "q2", &x));
-        let actor_loss: Tensor = (&w * (alpha * &logp - q_pi)).mean(Kind::Float);
+        let mut actor_loss: Tensor = (&w * (alpha * &logp - &q_pi)).mean(Kind::Float);
+        if pull > 0.0 {
+            let mean = |vars: &HashMap<String, Tensor>| forward(vars, "actor", &obs).chunk(2, -1)[0].tanh();
+            let reference = tch::no_grad(|| mean(&sac.reference_vs.as_ref().expect("a reference actor").variables()));
+            let m = q_pi.abs().mean(Kind::Float).detach();
+            actor_loss += pull * m * (mean(&sac.actor_vs.variables()) - reference).square().mean(Kind::Float);
+        }
         let alpha_loss = -(&sac.log_alpha * (logp.detach() + sac.target_entropy)).mean(Kind::Float);
         let mut g = grads(&actor_loss, &[("actor", &sac.actor_vs)]);
         g.extend(grads(&alpha_loss, &[("alpha", &sac.alpha_vs)]));
@@ -340,7 +397,7 @@ mod autograd {
         let (critic_loss, td, g) = critic_grads(sac, b, penalty, alpha);
         set(sac, &g);
         sac.critic_opt.step_keep_grads_polyak(&sac.target_vs.variables(), sac.cfg.tau);
-        let (actor_loss, entropy, g) = actor_grads(sac, b, alpha);
+        let (actor_loss, entropy, g) = actor_grads(sac, b, alpha, 0.0);
         set(sac, &g);
         sac.actor_opt.step_keep_grads();
         sac.alpha_opt.step_keep_grads();
@@ -502,9 +559,9 @@ mod tests {
             eprintln!("obs {obs} act {act} batch {n}: TD errors within {worst:e} of their largest");
 
             tch::manual_seed(12);
-            let (actor_a, ent_a, ga) = autograd::actor_grads(&sac, &bt, f64::from(alpha));
+            let (actor_a, ent_a, ga) = autograd::actor_grads(&sac, &bt, f64::from(alpha), 0.0);
             tch::manual_seed(12);
-            let (actor_b, ent_b) = sac.hand.actor_grads(&inputs, alpha, sac.target_entropy as f32);
+            let (actor_b, ent_b) = sac.hand.actor_grads(&inputs, alpha, sac.target_entropy as f32, 0.0);
             let (ga_actor, ga_alpha): (Vec<_>, Vec<_>) = ga.into_iter().partition(|(k, _)| k.starts_with("actor/"));
             let worst = max_rel(&ga_actor, &grads(&sac, "actor/"), tol);
             let g_alpha = ga_alpha[0].1.abs().max().double_value(&[]);
@@ -513,6 +570,21 @@ mod tests {
             eprintln!("obs {obs} act {act} batch {n}: actor's gradients within {worst:e} of their scale, log α's within {worst_alpha:e} (tolerance {tol_alpha:e}); {kept} of {n} rows kept");
             close(actor_b, actor_a, tol, "actor loss");
             close(ent_b, ent_a, tol + 0.113 * near_now.iter().sum::<i64>() as f64 / n as f64 / (1.0 + ent_a.abs()), "entropy");
+
+            // With a fine-tuning's pull towards another actor (a second, independently drawn one).
+            let dir = tempfile::tempdir().unwrap();
+            tch::manual_seed(8);
+            Sac::new(obs, act, cfg).unwrap().save_policy(dir.path()).unwrap();
+            sac.set_reference(dir.path()).unwrap();
+            tch::manual_seed(12);
+            let (pulled_a, _, ga) = autograd::actor_grads(&sac, &bt, f64::from(alpha), 0.7);
+            tch::manual_seed(12);
+            let (pulled_b, _) = sac.hand.actor_grads(&inputs, alpha, sac.target_entropy as f32, 0.7);
+            let ga_actor: Vec<_> = ga.into_iter().filter(|(k, _)| k.starts_with("actor/")).collect();
+            let moved = max_rel(&ga_actor, &grads(&sac, "actor/"), tol);
+            eprintln!("obs {obs} act {act} batch {n}: with a pull, the actor's gradients within {moved:e} of their scale");
+            close(pulled_b, pulled_a, tol, "actor loss with a pull");
+            assert!(pulled_a > actor_a, "the pull adds a positive term: {pulled_a} vs {actor_a}");
 
             let target: Vec<f32> = bt.act.iter().map(|a| 0.9 * a).collect();
             let (mse_a, ga) = autograd::imitation_grads(&sac, &bt.obs, &target);

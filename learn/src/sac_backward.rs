@@ -279,6 +279,8 @@ struct Bufs {
     s: Mat,
     x: Mat,
     pi: Acts,
+    /// The reference actor's outputs at s (a fine-tuning's pull, [`Hand::set_reference`]).
+    pref: Acts,
     q: [Acts; 2],
     draw: Draw,
     y: Vec<f32>,
@@ -307,6 +309,8 @@ pub(crate) struct Hand {
     actor: Net,
     q: [Net; 2],
     qt: [Net; 2],
+    /// A frozen actor whose mean action the actor's loss may pull towards (fine-tuning).
+    reference: Option<Net>,
     log_alpha_grad: Tensor,
     obs_dim: usize,
     act_dim: usize,
@@ -328,7 +332,14 @@ impl Hand {
         let obs_dim = actor.0[0].n_in;
         assert_eq!(q[0].0[0].n_in, obs_dim + act_dim);
         assert_eq!(q[0].0[0].n_out, actor.0[0].n_out, "actor and critics share the hidden width (and the scratch)");
-        Hand { actor, q, qt, log_alpha_grad, obs_dim, act_dim, bufs: Vec::new() }
+        Hand { actor, q, qt, reference: None, log_alpha_grad, obs_dim, act_dim, bufs: Vec::new() }
+    }
+
+    /// The frozen actor (`actor.*` of `vars`, the actor's shapes) that a pull goes towards.
+    pub(crate) fn set_reference(&mut self, vars: &HashMap<String, Tensor>) {
+        let r = Net::new(vars, "actor", false);
+        assert!(r.0.iter().zip(&self.actor.0).all(|(a, b)| (a.n_in, a.n_out) == (b.n_in, b.n_out)), "the reference actor has other shapes than the actor");
+        self.reference = Some(r);
     }
 
     fn bufs(&mut self, n: usize) -> Box<Bufs> {
@@ -341,6 +352,7 @@ impl Hand {
                     s: Mat::new(n, o),
                     x: Mat::new(n, o + k),
                     pi: Acts::new(n, h, 2 * k),
+                    pref: Acts::new(n, h, 2 * k),
                     q: [Acts::new(n, h, 1), Acts::new(n, h, 1)],
                     draw: Draw::new(n, k),
                     y: vec![0.0; n],
@@ -446,18 +458,25 @@ impl Hand {
     /// The actor's and the temperature's gradients, through the critics as they are now (their
     /// weights get none): mean(w·(α·log π − min(Q1, Q2)(s, a_π))) and
     /// −mean(log α·(log π + target entropy)). Returns the actor's loss and −mean(log π).
-    pub(crate) fn actor_grads(&mut self, b: &Inputs, alpha: f32, target_entropy: f32) -> (f64, f64) {
+    ///
+    /// With `pull` > 0 the actor's loss also has pull·m·mean((tanh μ(s) − tanh μ_ref(s))²), μ_ref
+    /// the reference actor's mean, m = mean |min(Q1, Q2)(s, a_π)| held constant: TD3+BC's term
+    /// (Fujimoto and Gu 2021), whose weight relative to the critics' scale does not depend on the
+    /// reward's.
+    pub(crate) fn actor_grads(&mut self, b: &Inputs, alpha: f32, target_entropy: f32, pull: f32) -> (f64, f64) {
         let n = b.w.len();
         let mut z = self.bufs(n);
         let (o, k) = (self.obs_dim, self.act_dim);
-        let Bufs { s, x, pi, q, draw, dq, gl, ga, dz1, dz2, dout, dxa, .. } = &mut *z;
+        let Bufs { s, x, pi, pref, q, draw, dq, gl, ga, dz1, dz2, dout, dxa, .. } = &mut *z;
         let _guard = tch::no_grad_guard();
 
         critics_at_policy(&self.actor, &self.q, b.obs, s, x, pi, q, draw);
         let inv_n = 1.0 / n as f32;
         let mut loss = 0.0f64;
+        let mut abs_q = 0.0f64;
         for i in 0..n {
             let (q1, q2) = (q[0].out.s()[i], q[1].out.s()[i]);
+            abs_q += f64::from(q1.min(q2).abs());
             loss += f64::from(b.w[i] * (alpha * draw.logp[i] - q1.min(q2)));
             gl[i] = b.w[i] * alpha * inv_n;
             // minimum's gradient goes to the smaller, half to each on a tie (as libtorch's).
@@ -481,6 +500,23 @@ impl Hand {
             *g = d1 + d2;
         }
         draw.backward(pi.out.s(), ga, gl, dout.m());
+        if pull > 0.0 {
+            let r = self.reference.as_ref().expect("a pull needs a reference actor (set_reference)");
+            r.forward(&s.t, pref);
+            let weight = pull * (abs_q / n as f64) as f32;
+            let scale = 2.0 * weight / (n * k) as f32;
+            let mut sq = 0.0f64;
+            for ((row, rrow), d) in pi.out.s().chunks_exact(2 * k).zip(pref.out.s().chunks_exact(2 * k)).zip(dout.m().chunks_exact_mut(2 * k)) {
+                for j in 0..k {
+                    let t = row[j].tanh();
+                    let e = t - rrow[j].tanh();
+                    sq += f64::from(e * e);
+                    d[j] += scale * e * (1.0 - t * t);
+                }
+            }
+            // The returned loss is a sum over n rows, divided by n below.
+            loss += f64::from(weight) * sq / k as f64;
+        }
         self.actor.actor_back(dout, pi, &s.t, dz2, dz1);
 
         let sum_logp: f64 = draw.logp.iter().map(|&l| f64::from(l)).sum();

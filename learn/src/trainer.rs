@@ -33,7 +33,7 @@ use crate::sac::Sac;
 use anyhow::{Context, Result};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sa2co_agent::train::{latest_checkpoint, read_metrics, swap_in_checkpoint, write_metrics, CsacConfig, EpisodeMetrics, Progress, SacConfig, TrainConfig, UpdateStats};
+use sa2co_agent::train::{latest_checkpoint, read_metrics, swap_in_checkpoint, write_metrics, CsacConfig, EpisodeMetrics, FineTune, Progress, SacConfig, TrainConfig, UpdateStats};
 use sa2co_agent::{guarded_step, power_to_action};
 use sa2co_core::Algo;
 use sa2co_guard::assess::{restore_assessor, save_assessor};
@@ -65,15 +65,21 @@ pub struct Learner {
     batch: Batch,
     pub last: UpdateStats,
     lagrange: Option<Lagrange>,
+    fine_tune: Option<FineTune>,
 }
 
 impl Learner {
-    /// Initial weights come from libtorch's generator, seeded here from `seed` alone. `csac`:
-    /// learn r − λ·c with a multiplier (CSAC), else the reward alone.
-    pub fn new(obs_dim: usize, act_dim: usize, cfg: SacConfig, seed: u64, total_steps: u64, csac: Option<CsacConfig>) -> Result<Self> {
+    /// Initial weights come from libtorch's generator, seeded here from `seed` alone, or the
+    /// actor from a taught one (`fine_tune`). `csac`: learn r − λ·c with a multiplier (CSAC),
+    /// else the reward alone.
+    pub fn new(obs_dim: usize, act_dim: usize, cfg: SacConfig, seed: u64, total_steps: u64, csac: Option<CsacConfig>, fine_tune: Option<&FineTune>) -> Result<Self> {
         tch::manual_seed(seed as i64);
+        let mut sac = Sac::new(obs_dim, act_dim, cfg)?;
+        if let Some(f) = fine_tune {
+            sac.start_from(&f.policy).with_context(|| format!("starting from the taught actor in {}", f.policy.display()))?;
+        }
         Ok(Learner {
-            sac: Sac::new(obs_dim, act_dim, cfg)?,
+            sac,
             replay: PrioritizedReplay::new(cfg.buffer, obs_dim, act_dim, cfg.per_alpha),
             cfg,
             seed,
@@ -83,6 +89,7 @@ impl Learner {
             batch: Batch::default(),
             last: UpdateStats::default(),
             lagrange: csac.map(|cfg| Lagrange { cfg, lambda: cfg.lambda_init, episode_cost: 0.0, episode_steps: 0 }),
+            fine_tune: fine_tune.cloned(),
         })
     }
 
@@ -92,10 +99,13 @@ impl Learner {
         self.rng = ChaCha8Rng::seed_from_u64(self.seed.wrapping_mul(1_000_003).wrapping_add(episode));
     }
 
-    /// An exploring action in [−1, 1]^K for a raw observation (uniform during the warm-up).
+    /// An exploring action in [−1, 1]^K for a raw observation (uniform during the warm-up; a
+    /// taught actor explores from the start, with its normalisation fixed).
     pub fn propose(&mut self, obs: &[f64]) -> Vec<f64> {
-        self.sac.norm.update(obs);
-        if (self.env_steps as usize) < self.cfg.warmup {
+        if self.fine_tune.is_none() {
+            self.sac.norm.update(obs);
+        }
+        if (self.env_steps as usize) < self.cfg.warmup && self.fine_tune.is_none() {
             (0..self.sac.act_dim).map(|_| self.rng.gen_range(-1.0..1.0)).collect()
         } else {
             self.sac.act(obs, false)
@@ -118,6 +128,10 @@ impl Learner {
             let frac = self.env_steps as f64 / self.total_steps as f64;
             let beta = self.cfg.per_beta0 + (1.0 - self.cfg.per_beta0) * frac.min(1.0);
             let penalty = self.lambda();
+            if let Some(f) = &self.fine_tune {
+                self.sac.moves_actor = self.sac.updates >= f.critic_updates;
+                self.sac.pull = f.pull_at(frac);
+            }
             self.last = self.sac.train_step(&mut self.replay, beta, penalty, &mut self.rng, &mut self.batch);
         }
         if let Some(l) = &mut self.lagrange {
@@ -146,6 +160,9 @@ impl Learner {
     /// Checkpoints are taken at episode ends, so CSAC's episode cost starts again from 0.
     pub fn restore(&mut self, ck: &Checkpoint, progress: &Progress) -> Result<()> {
         self.sac = Sac::load(ck.sac().dir())?;
+        if let Some(f) = &self.fine_tune {
+            self.sac.set_reference(&f.policy).with_context(|| format!("the taught actor in {}", f.policy.display()))?;
+        }
         self.replay = PrioritizedReplay::load(&ck.replay())?;
         self.env_steps = progress.env_steps;
         if let Some(l) = &mut self.lagrange {
@@ -186,7 +203,7 @@ impl<'a> Trainer<'a> {
         let guard = Guard::new(sc, PeriodName::Train, training_assessor(&cfg, sc, out)?, g.mode)?;
         let opt = LocalSolver::with_fallback(sc, g.fallback).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
         let csac = (cfg.algo == Algo::Csac).then_some(cfg.csac);
-        let learner = Learner::new(obs_dim, act_dim, cfg.sac, cfg.seed, total_steps, csac)?;
+        let learner = Learner::new(obs_dim, act_dim, cfg.sac, cfg.seed, total_steps, csac, cfg.fine_tune.as_ref())?;
         let mut t = Trainer { learner, guard, opt, cfg, sc, out: out.to_owned(), episodes_done: 0, metrics: Vec::new() };
         if resume {
             t.restore().with_context(|| format!("resuming from {}", out.display()))?;
@@ -283,7 +300,7 @@ mod tests {
         let _g = crate::TORCH_RNG.lock().unwrap_or_else(|e| e.into_inner());
         let cfg = SacConfig { hidden: 8, warmup: 3, buffer: 100, ..SacConfig::default() };
         let csac = CsacConfig { cost_limit: 2.0, lambda_lr: 0.1, lambda_init: 1.0 };
-        let mut l = Learner::new(2, 1, cfg, 0, 100, Some(csac)).unwrap();
+        let mut l = Learner::new(2, 1, cfg, 0, 100, Some(csac), None).unwrap();
         let episode = |l: &mut Learner, costs: &[f64]| {
             for (t, &c) in costs.iter().enumerate() {
                 l.learn(&[0.0, 1.0], &[0.5], -1.0, c, &[1.0, 0.0], t + 1 == costs.len());
@@ -299,7 +316,7 @@ mod tests {
             episode(&mut l, &[0.0; 3]);
         }
         assert_eq!(l.lambda(), 0.0, "λ never goes below zero");
-        let mut sac = Learner::new(2, 1, cfg, 0, 100, None).unwrap();
+        let mut sac = Learner::new(2, 1, cfg, 0, 100, None, None).unwrap();
         episode(&mut sac, &[3.0, 0.0, 4.0]);
         assert_eq!(sac.lambda(), 0.0);
     }

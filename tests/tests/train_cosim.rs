@@ -25,6 +25,7 @@ fn config() -> TrainConfig {
         sac: SacConfig { hidden: 32, warmup: 200, ..SacConfig::default() },
         security: SecurityConfig::default(),
         csac: Default::default(),
+        fine_tune: None,
     }
 }
 
