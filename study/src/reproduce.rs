@@ -497,7 +497,8 @@ fn score_all(a: &ReproduceArgs, sc: &Scenario, runs: &Path, out: &Path, trained:
             score("taught".into(), Some(seed), "validation", EvalArgs { period: PeriodName::Validation, ..eval_args(a, Row::Taught, Some(dir)) }, false)?;
         }
     }
-    let shipped = crate::eval::checkpoint_dir(&eval_args(a, Row::Rl(Algo::Sa2co), None)).ok().flatten().filter(|_| !a.merge);
+    // Scored with a merge too: the model shipped may have changed since the table was made.
+    let shipped = crate::eval::checkpoint_dir(&eval_args(a, Row::Rl(Algo::Sa2co), None)).ok().flatten();
     if let Some(dir) = &shipped {
         score("sa2co-shipped".into(), None, "", eval_args(a, Row::Rl(Algo::Sa2co), Some(dir.clone())), false)?;
     }
@@ -529,10 +530,19 @@ fn write_tables(a: &ReproduceArgs, runs: &Path, out: &Path, scored: &Scored, tra
         table.push(TableRow { training_min: Stat::of(&minutes), ..row("SA2CO + MPC teacher (DAgger)", &pick("taught"), &[]) });
     }
     if let Some(dir) = &scored.shipped {
-        let cfg = TrainConfig::load(dir)?;
-        let metrics = read_metrics(dir, cfg.episodes)?;
-        let t = TrainedRun { algo: Algo::Sa2co, seed: cfg.seed, dir: dir.clone(), metrics };
-        table.push(row(&format!("SA2CO, shipped model ({})", dir.display()), &pick("sa2co-shipped"), &[&t]));
+        // A taught actor (`sa2co teach`, its rounds.json) or a trained one.
+        if dir.join("rounds.json").is_file() {
+            let minutes = taught_minutes(dir)?;
+            table.push(TableRow {
+                training_min: Stat::of(&[minutes]),
+                ..row(&format!("SA2CO + MPC teacher, {SHIPPED} ({})", sa2co_store::shown(dir)), &pick("sa2co-shipped"), &[])
+            });
+        } else {
+            let cfg = TrainConfig::load(dir)?;
+            let metrics = read_metrics(dir, cfg.episodes)?;
+            let t = TrainedRun { algo: Algo::Sa2co, seed: cfg.seed, dir: dir.clone(), metrics };
+            table.push(row(&format!("SA2CO, {SHIPPED} ({})", sa2co_store::shown(dir)), &pick("sa2co-shipped"), &[&t]));
+        }
     }
     if a.merge {
         table = merged(read_rows(&out.join("table3.json"))?, table.into_iter().filter(|r| r.runs > 0).collect());
@@ -553,14 +563,22 @@ fn write_tables(a: &ReproduceArgs, runs: &Path, out: &Path, scored: &Scored, tra
     Ok(table)
 }
 
-/// `old` with each row of `new` in place of the row of the same name, or, when there is none,
-/// before the shipped model's row (at the end without one).
+/// How the shipped model's row is named in Table III, after what it is.
+const SHIPPED: &str = "shipped model";
+
+fn is_shipped(r: &TableRow) -> bool {
+    r.algorithm.contains(&format!(", {SHIPPED} ("))
+}
+
+/// `old` with each row of `new` in place of the row of the same name (the shipped model's in
+/// place of the shipped model's, whatever it was), or, when there is none, before the shipped
+/// model's row (at the end without one).
 fn merged(mut old: Vec<TableRow>, new: Vec<TableRow>) -> Vec<TableRow> {
     for r in new {
-        match old.iter().position(|o| o.algorithm == r.algorithm) {
+        match old.iter().position(|o| o.algorithm == r.algorithm || (is_shipped(o) && is_shipped(&r))) {
             Some(i) => old[i] = r,
             None => {
-                let at = old.iter().position(|o| o.algorithm.starts_with("SA2CO, shipped model")).unwrap_or(old.len());
+                let at = old.iter().position(is_shipped).unwrap_or(old.len());
                 old.insert(at, r);
             }
         }
