@@ -29,7 +29,7 @@ mod swap;
 
 use anyhow::{ensure, Context, Result};
 use procs::Cores;
-pub use procs::{be, started_as};
+pub use procs::{be, own_program, started_as};
 use run_loop::{execute, Plan};
 use sa2co_core::guard::GuardFlags;
 use sa2co_core::AssessorConfig;

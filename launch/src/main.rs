@@ -113,7 +113,7 @@ fn main() -> anyhow::Result<()> {
         #[cfg(feature = "hosts")]
         Cmd::Tunnel(a) => sa2co_link::main(a),
         #[cfg(feature = "hosts")]
-        Cmd::Node(a) => sa2co_link::node::serve(a.listen, a.password_file),
+        Cmd::Node(a) => sa2co_link::node::serve(a.listen, a.password_file, &cosim::own_program),
         #[cfg(feature = "hosts")]
         Cmd::RemoteExec(a) => sa2co_link::node::remote_exec(a.connect, a.password_file, a.argv),
         #[cfg(not(feature = "hosts"))]

@@ -8,6 +8,10 @@
 //! works on remote processes unchanged: a kill -9 on the node ends the stand-in by signal 9.
 //! A node kills the processes of a stand-in that has gone (its liveliness token is dropped).
 //! Both ends authenticate with Zenoh's user and password.
+//!
+//! A program named without a folder (`sa2co-agent`, `sa2co` for the far tunnel) is the node's
+//! own sa2co's, found as the node finds it (beside its `sa2co`, or a link to it): the two hosts
+//! need the same release, not the same checkout at the same path. A path runs as it is.
 
 use anyhow::{anyhow, bail, Context, Result};
 use serde::{Deserialize, Serialize};
@@ -65,7 +69,8 @@ fn stop_flag() -> Result<Arc<AtomicBool>> {
 }
 
 /// `sa2co node --listen ENDPOINT --password-file FILE`: serves launchers until SIGTERM/SIGINT.
-pub fn serve(listen: Vec<String>, password_file: PathBuf) -> Result<()> {
+/// `own` finds the node's own program of a name (`sa2co`, `sa2co-agent`, …).
+pub fn serve(listen: Vec<String>, password_file: PathBuf, own: &dyn Fn(&str) -> Result<PathBuf>) -> Result<()> {
     let stop = stop_flag()?;
     let session = zenoh::open(config(&listen, &[], &Some(password_file))?).wait().map_err(|e| anyhow!("opening the Zenoh session on {listen:?}: {e}"))?;
     let exec = session.declare_queryable(EXEC).wait().map_err(|e| anyhow!("{e}"))?;
@@ -78,10 +83,10 @@ pub fn serve(listen: Vec<String>, password_file: PathBuf) -> Result<()> {
         while let Ok(Some(q)) = exec.try_recv() {
             idle = false;
             let reply = match q.payload().map(|p| serde_json::from_slice::<ExecRequest>(&p.to_bytes())) {
-                Some(Ok(r)) if !r.argv.is_empty() => match spawn(&r.argv) {
-                    Ok(c) => {
+                Some(Ok(r)) if !r.argv.is_empty() => match spawn(&r.argv, own) {
+                    Ok((c, program)) => {
                         let pid = c.id();
-                        eprintln!("sa2co node: started pid {pid}: {}", r.argv.join(" "));
+                        eprintln!("sa2co node: started pid {pid}: {} {}", program.display(), r.argv[1..].join(" "));
                         children.insert(pid, (c, r.owner));
                         Ok(pid.to_string())
                     }
@@ -140,8 +145,10 @@ pub fn serve(listen: Vec<String>, password_file: PathBuf) -> Result<()> {
     Ok(())
 }
 
-fn spawn(argv: &[String]) -> Result<Child> {
-    let mut cmd = Command::new(&argv[0]);
+/// Starts `argv` (its program resolved, [`serve`]); returns the child and the program.
+fn spawn(argv: &[String], own: &dyn Fn(&str) -> Result<PathBuf>) -> Result<(Child, PathBuf)> {
+    let program = if argv[0].contains('/') { PathBuf::from(&argv[0]) } else { own(&argv[0])? };
+    let mut cmd = Command::new(&program);
     cmd.args(&argv[1..]).stdin(Stdio::null()).process_group(0);
     // SAFETY: prctl is async-signal-safe.
     unsafe {
@@ -152,7 +159,7 @@ fn spawn(argv: &[String]) -> Result<Child> {
             Ok(())
         });
     }
-    cmd.spawn().with_context(|| format!("starting {}", argv[0]))
+    Ok((cmd.spawn().with_context(|| format!("starting {}", program.display()))?, program))
 }
 
 /// `sa2co remote-exec --connect NODE --password-file FILE -- EXE ARGS…`: runs EXE on the node

@@ -396,7 +396,8 @@ fn wait_refused(p: &Path, at_least: u64) -> u64 {
 // ------------------------------------------------------------ real hosts: `sa2co node` (root)
 
 /// A second "machine" for `sa2co node`: a namespace joined to this one by a veth pair, with its
-/// own iceoryx2 domain; removed on drop.
+/// own iceoryx2 domain and its own installed `sa2co` (a copy of the binary alone in `bin_dir`,
+/// as `cargo install` leaves it); removed on drop.
 struct NodeHost {
     ns: String,
     veth: String,
@@ -407,7 +408,7 @@ struct NodeHost {
 }
 
 impl NodeHost {
-    fn new(password: &Path) -> NodeHost {
+    fn new(password: &Path, bin_dir: &Path) -> NodeHost {
         let tag = format!("{:06x}", std::process::id() & 0xff_ffff);
         let x = (std::process::id() % 200) as u8;
         let ip = |args: &[&str]| assert!(Command::new("ip").args(args).status().unwrap().success(), "ip {}", args.join(" "));
@@ -430,12 +431,15 @@ impl NodeHost {
             std::fs::create_dir_all(h.domain.join(d)).unwrap();
         }
         std::fs::create_dir_all("/tmp/iceoryx2").unwrap();
+        std::fs::create_dir_all(bin_dir).unwrap();
+        let installed = bin_dir.join("sa2co");
+        std::fs::copy(bin("sa2co"), &installed).unwrap();
         let script = r#"mount --bind "$1" /tmp/iceoryx2 && mount --bind "$2" /dev/shm && shift 2 && exec "$@""#;
         let mut node = Command::new("ip")
             .args(["netns", "exec", &h.ns, "sh", "-c", script, "node-host"])
             .arg(h.domain.join("iox"))
             .arg(h.domain.join("shm"))
-            .arg(bin("sa2co"))
+            .arg(&installed)
             .args(["node", "--listen", &format!("tcp/{}:7447", h.addr), "--password-file"])
             .arg(password)
             .stdin(Stdio::null())
@@ -464,13 +468,14 @@ impl NodeHost {
         format!("tcp/{}:7447", self.addr)
     }
 
-    /// The pid, on the node, of the first process started there whose command line names `what`.
-    fn pid_of(&self, what: &str) -> u32 {
+    /// The pid, on the node, of the first process started there whose command line names `what`,
+    /// and that command line (its program as the node resolved it).
+    fn pid_of(&self, what: &str) -> (u32, String) {
         let t0 = Instant::now();
         while t0.elapsed() < Duration::from_secs(60) {
             if let Ok((pid, argv)) = self.started.recv_timeout(Duration::from_secs(1)) {
                 if argv.contains(what) {
-                    return pid;
+                    return (pid, argv);
                 }
             }
         }
@@ -502,7 +507,7 @@ fn a_node_on_another_host_serves_the_remote_agent_and_survives_its_kill() {
     let dir = tempfile::tempdir().unwrap();
     let password = dir.path().join("password");
     sa2co_link::write_password_file(&password).unwrap();
-    let node = NodeHost::new(&password);
+    let node = NodeHost::new(&password, &dir.path().join("bin"));
     let remote = format!("agent@{}", node.endpoint());
     let pw = password.display().to_string();
     // Lockstep: the trajectory of one host.
@@ -513,7 +518,10 @@ fn a_node_on_another_host_serves_the_remote_agent_and_survives_its_kill() {
     // Real time: kill -9 the agent on the node; the launcher restarts it there.
     let mut r = start(&["--days", "5", "--realtime", "50", "--agent", "rule", "--remote", &remote, "--password-file", &pw]);
     r.wait_started();
-    let pid = node.pid_of("sa2co-agent");
+    let (pid, argv) = node.pid_of("sa2co-agent");
+    // The node ran its own release's agent (a link to its installed sa2co), not the launcher's.
+    let program = std::fs::canonicalize(argv.split(' ').next().unwrap()).unwrap();
+    assert_eq!(program, std::fs::canonicalize(dir.path().join("bin/sa2co")).unwrap(), "the node started {argv}");
     std::thread::sleep(Duration::from_millis(500));
     kill9(pid);
     let f = r.finish();

@@ -109,7 +109,8 @@ pub enum Where {
     /// A network namespace on this machine (`--netns-demo`).
     Netns { netem: Option<Netem> },
     /// Another machine running `sa2co node --listen ENDPOINT` (`--remote ROLES@ENDPOINT`), with
-    /// the same password file and the same checkout at the same path.
+    /// the same password file, the same sa2co release, and the files the remote processes read
+    /// (scenario, network, series, policy) at the same paths.
     Node { endpoint: String, password_file: PathBuf },
 }
 
@@ -220,7 +221,8 @@ impl Hosts {
         prefix.extend(sa2co_ipc::args::RemoteExecArgs::prefix(&[endpoint.to_string()], &password_file));
         let b = TunnelArgs { listen: vec![far.clone()], password_file: Some(password_file.clone()), ..line(TunnelArgs::new(run, allow.clone())) };
         let mut cmd = Command::new(&prefix[0]);
-        cmd.args(&prefix[1..]).arg(exe).arg("tunnel").args(b.to_args());
+        // The node's own sa2co (`own_program`).
+        cmd.args(&prefix[1..]).arg("sa2co").arg("tunnel").args(b.to_args());
         h.tunnels.push(spawn_child(cmd).context("starting the node's tunnel")?);
         let a = TunnelArgs { connect: vec![far.clone()], password_file: Some(password_file), stats: Some(h.stats[0].clone()), ..line(TunnelArgs::new(run, allow)) };
         let mut cmd = Command::new(exe);

@@ -1,7 +1,7 @@
 //! The child processes of a run: found next to the `sa2co` binary, pinned, tied to the
 //! launcher's life, stopped in order.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, ensure, Context, Result};
 use sa2co_ipc::Role;
 use std::collections::BTreeMap;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
@@ -55,6 +55,16 @@ pub fn be(name: &str) -> Result<()> {
         "sa2co-agent-learn" => sa2co_learn::process::main(),
         _ => bail!("sa2co cannot be {name}"),
     }
+}
+
+/// The program of this release that `name` means: `sa2co` itself or one of its processes
+/// ([`sibling`]); what a node runs when a launcher names one.
+pub fn own_program(name: &str) -> Result<PathBuf> {
+    if name == "sa2co" {
+        return std::env::current_exe().context("locating the sa2co binary");
+    }
+    ensure!(PROCESSES.contains(&name), "{name}: not a program of sa2co's (a program of another host's is given by its path)");
+    sibling(name)
 }
 
 /// A process binary next to the running `sa2co` (cargo puts all workspace binaries together), or,
@@ -201,7 +211,12 @@ pub fn spawn(role: Role, generation: u32, exe: &Path, args: &[String], core: Opt
     let mut cmd = match elsewhere {
         (roles, prefix) if roles.contains(&role) && !prefix.is_empty() => {
             let mut c = Command::new(&prefix[0]);
-            c.args(&prefix[1..]).arg(exe);
+            // A process of sa2co's goes by its name: the node runs its own release's.
+            let name = exe.file_name().and_then(|n| n.to_str()).filter(|n| PROCESSES.contains(n));
+            match name {
+                Some(n) => c.args(&prefix[1..]).arg(n),
+                None => c.args(&prefix[1..]).arg(exe),
+            };
             c
         }
         _ => Command::new(exe),
