@@ -99,6 +99,7 @@ fn link_to(me: &Path, name: &str) -> Result<PathBuf> {
             bail!("{}: not a folder of this user's alone (mode 0700), so the process links are not made there", d.display());
         }
     }
+    remove_stale(&user, &dir);
     let link = dir.join(name);
     if std::fs::read_link(&link).ok().as_deref() != Some(me) {
         let tmp = dir.join(format!(".{name}.{}", std::process::id()));
@@ -107,6 +108,23 @@ fn link_to(me: &Path, name: &str) -> Result<PathBuf> {
         std::fs::rename(&tmp, &link).with_context(|| format!("moving the link into {}", link.display()))?;
     }
     Ok(link)
+}
+
+/// Removes the link folders under `user` (but `keep`) whose links lead nowhere: those of a
+/// binary since removed or rebuilt elsewhere. Only links and the folders they leave empty go.
+fn remove_stale(user: &Path, keep: &Path) {
+    let Ok(folders) = std::fs::read_dir(user) else { return };
+    for d in folders.flatten().map(|e| e.path()).filter(|d| d != keep && d.is_dir()) {
+        let Ok(entries) = std::fs::read_dir(&d) else { continue };
+        let links: Vec<PathBuf> = entries.flatten().map(|e| e.path()).collect();
+        let dangling = |l: &PathBuf| std::fs::symlink_metadata(l).is_ok_and(|m| m.file_type().is_symlink()) && !l.exists();
+        if !links.is_empty() && links.iter().all(dangling) {
+            for l in &links {
+                let _ = std::fs::remove_file(l);
+            }
+            let _ = std::fs::remove_dir(&d);
+        }
+    }
 }
 
 /// `--cores sim=0,agent=0,guard=0,solver=1`: the core each process is pinned to (`unpinned`:
@@ -341,6 +359,27 @@ mod tests {
         let stamp = p.exited_ns().expect("the pidfd watch saw the exit");
         assert!(before < stamp && stamp <= sa2co_ipc::now_ns(), "{before} < {stamp}");
         assert!(stamp < reaped + 1_000_000_000, "stamped {} ms after the reaping", (stamp - reaped) / 1_000_000);
+    }
+
+    #[test]
+    fn link_folders_of_binaries_gone_are_removed_and_the_others_kept() {
+        let user = tempfile::tempdir().unwrap();
+        let [gone, live, mine, other] = ["a", "b", "c", "d"].map(|d| user.path().join(d));
+        let binary = user.path().join("sa2co");
+        std::fs::write(&binary, b"").unwrap();
+        for d in [&gone, &live, &mine, &other] {
+            std::fs::create_dir(d).unwrap();
+        }
+        for n in ["sa2co-agent", "sa2co-guard"] {
+            std::os::unix::fs::symlink(user.path().join("removed/sa2co"), gone.join(n)).unwrap();
+            std::os::unix::fs::symlink(&binary, live.join(n)).unwrap();
+            std::os::unix::fs::symlink(user.path().join("removed/sa2co"), mine.join(n)).unwrap();
+        }
+        // Not a link folder: a file that is not a link is never touched.
+        std::fs::write(other.join("notes"), b"").unwrap();
+        remove_stale(user.path(), &mine);
+        assert!(!gone.exists(), "the dangling links' folder was removed");
+        assert!(live.join("sa2co-agent").exists() && mine.join("sa2co-guard").is_symlink() && other.join("notes").exists());
     }
 
     #[test]
