@@ -30,6 +30,10 @@ pub struct NewArgs {
     /// Fewest branches between two devices.
     #[arg(long, default_value_t = 3)]
     min_distance: usize,
+    /// Scale the loads by X instead of searching for the largest multiple of 0.05 that keeps the
+    /// idle feeder inside the limits in every training hour.
+    #[arg(long, value_name = "X")]
+    load_scale: Option<f64>,
     /// GB hourly series the scenario reads.
     #[arg(long, default_value_os_t = sa2co_sim::data_dir().join("gb_2019_2020_hourly.csv"))]
     series: PathBuf,
@@ -50,10 +54,20 @@ pub fn run(cmd: ScenarioCmd) -> Result<()> {
         Ok(pathdiff::diff_paths(&abs, &dir).unwrap_or(abs).display().to_string())
     };
     let name = a.out.file_stem().map(|s| s.to_string_lossy().into_owned()).context("--out needs a file name")?;
-    let req = Request { name, network_path: rel(&a.network)?, series_path: rel(&a.series)?, n_ess: a.ess, n_wt: a.wt, n_pv: a.pv, min_distance: a.min_distance };
+    let req = Request {
+        name,
+        network_path: rel(&a.network)?,
+        series_path: rel(&a.series)?,
+        n_ess: a.ess,
+        n_wt: a.wt,
+        n_pv: a.pv,
+        min_distance: a.min_distance,
+        load_scale: a.load_scale,
+    };
     let mut draft = Draft::design(req, &net, &series)?;
     let sc = draft.scenario(&net, &series)?;
-    let risk = sa2co_guard::risk::high_risk_buses(&sc)?;
+    let stress = "the high-risk buses' stress test (every ESS at full charge, then full discharge, in every training hour)";
+    let risk = sa2co_guard::risk::high_risk_buses(&sc).context(stress)?;
     let ids = |v: &[usize]| v.iter().map(|&i| net.buses[i].id.to_string()).collect::<Vec<_>>().join(", ");
     draft.guard_note = if risk.is_empty() {
         let k = ((net.n_bus() - 1) as f64 * FALLBACK_RISK_SHARE).round().max(1.0) as usize;
@@ -82,7 +96,15 @@ pub fn run(cmd: ScenarioCmd) -> Result<()> {
     println!("  WT at {}", dev(&draft.wt));
     println!("  PV at {}", dev(&draft.pv));
     println!("  load_scale {:.2}: idle feeder {:.4} .. {:.4} p.u. over the training period", draft.load_scale, draft.idle_train_vm.0, draft.idle_train_vm.1);
-    print!("{}", draft.guard_note.replace("# ", "  ").replace("#\n", "\n"));
+    if draft.idle_train_unsafe_hours > 0 {
+        println!("  the idle feeder is outside the limits in {} training hours at this load_scale", draft.idle_train_unsafe_hours);
+    }
+    // The list in full is in the file; on the terminal, its first buses.
+    let note = draft.guard_note.replace("# ", "  ").replace("#\n", "\n");
+    match note.char_indices().nth(600) {
+        Some((cut, _)) => println!("{} … (all of them in {})", &note[..cut], a.out.display()),
+        None => print!("{note}"),
+    }
     if let Err(e) = net.require_radial() {
         println!("note: {e}; `sa2co opt` (DistFlow) needs a single-source radial feeder");
     }

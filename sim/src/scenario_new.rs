@@ -8,7 +8,9 @@
 //! * Sizes: `ieee33.toml`'s shares of its feeder's annual peak (0.75 × 3.715 MW): ESS 550 kW in
 //!   all (4 h of storage), WT 800 kW, PV 500 kW; split evenly, rounded to 10 kW.
 //! * `load_scale`: the largest multiple of 0.05 (≤ 1) at which the idle feeder, with its WT and
-//!   PV, stays inside the limits in every hour of the training period (never the test period).
+//!   PV, stays inside the limits in every hour of the training period (never the test period),
+//!   unless the request sets it (a feeder that no scale keeps inside, loaded at noon beyond its
+//!   limits and pushed above them by its PV at night's low load, say).
 //! * Tariff: the mean GB day-ahead price over the training period, as `ieee33.toml` chose it;
 //!   `cost_scale_gbp` in proportion to the peak, 100 £ at ieee33's.
 
@@ -48,6 +50,8 @@ pub struct Request {
     pub n_pv: usize,
     /// Fewest branches between two devices.
     pub min_distance: usize,
+    /// The load scale, instead of the search for the largest that keeps the idle feeder inside.
+    pub load_scale: Option<f64>,
 }
 
 /// A device: external bus number, rating (kW) and, for an ESS, energy (kWh).
@@ -74,8 +78,10 @@ pub struct Draft {
     pub ess: Vec<Placed>,
     pub wt: Vec<Placed>,
     pub pv: Vec<Placed>,
-    /// Idle feeder over the training period at the chosen scale: (min, max) |V|.
+    /// Idle feeder over the training period at the chosen scale: (min, max) |V|, and the hours
+    /// with a bus outside the limits (0 unless the request set the scale).
     pub idle_train_vm: (f64, f64),
+    pub idle_train_unsafe_hours: usize,
     /// What `[guard]` says: `None` lets the guard take every bus the stress test breaks.
     pub high_risk_count: Option<usize>,
     /// The comment above `[guard]`.
@@ -106,26 +112,53 @@ impl Draft {
             wt: Vec::new(),
             pv: Vec::new(),
             idle_train_vm: (0.0, 0.0),
+            idle_train_unsafe_hours: 0,
             high_risk_count: None,
             guard_note: String::new(),
             req,
         };
         let at = |k: usize| (net.buses[buses[k]].id, base.vm_pu[buses[k]]);
-        for step in (1..=20).rev() {
-            let scale = step as f64 * 0.05;
+        let given = draft.req.load_scale;
+        if let Some(x) = given {
+            if !(x > 0.0 && x.is_finite()) {
+                return Err(nerr(format!("--load-scale {x}: expected a positive number")));
+            }
+        }
+        let scales: Vec<f64> = match given {
+            Some(x) => vec![x],
+            None => (1..=20).rev().map(|step| step as f64 * 0.05).collect(),
+        };
+        for scale in scales {
             draft.size(scale, &at);
             let sc = draft.scenario(net, series)?;
             let mut env = Env::new(&sc, PeriodName::Train)?;
             let idle = vec![0.0; sc.ess.len()];
             let sum = rollout(&mut env, |_| idle.clone())?;
-            if sum.violations == 0 {
+            if sum.violations == 0 || given.is_some() {
                 draft.idle_train_vm = (sum.min_vm_pu, sum.max_vm_pu);
+                draft.idle_train_unsafe_hours = sum.hours_outside_limits;
                 let p = sc.profile(PeriodName::Train)?;
                 draft.grid_price = (p.price[..p.hours()].iter().sum::<f64>() / p.hours() as f64 * 100.0).round() / 100.0;
                 return Ok(draft);
             }
         }
-        Err(nerr(format!("no load_scale in 0.05..1 keeps the idle feeder inside {VMIN}..{VMAX} p.u. over the training period; edit the devices or limits by hand")))
+        Err(nerr(format!(
+            "no load_scale in 0.05..1 keeps the idle feeder inside {VMIN}..{VMAX} p.u. over the training period; give one (--load-scale X), or edit the devices or limits by hand"
+        )))
+    }
+
+    /// The comment on `load_scale`: how it was chosen and where the idle feeder is at it.
+    fn scale_note(&self) -> String {
+        let (lo, hi) = self.idle_train_vm;
+        match self.req.load_scale {
+            None => {
+                format!("# load_scale: the largest multiple of 0.05 at which the idle feeder stays inside the limits in\n# every training hour ({lo:.4} .. {hi:.4} p.u. there).\n")
+            }
+            Some(_) => format!(
+                "# load_scale: as given (--load-scale); the idle feeder is at {lo:.4} .. {hi:.4} p.u. over the training\n# period, outside the limits in {} of its hours.\n",
+                self.idle_train_unsafe_hours
+            ),
+        }
     }
 
     fn size(&mut self, scale: f64, at: &impl Fn(usize) -> (usize, f64)) {
@@ -171,10 +204,9 @@ impl Draft {
              series = \"{series}\"\n\n\
              # bus load(t) = nominal Pd, Qd x load_scale x load_mw(t) / peak(load_mw);\n\
              # WT(t) = rating x wind_mw(t) / peak(wind_mw); PV(t) = rating x solar_mw(t) / peak(solar_mw).\n\
-             # load_scale: the largest multiple of 0.05 at which the idle feeder stays inside the limits in\n\
-             # every training hour ({lo:.4} .. {hi:.4} p.u. there).\n\
+             {scale_note}\
              [scaling]\n\
-             load_scale = {scale:.2}\n\
+             load_scale = {scale}\n\
              # The series' largest values stand for a unit's full output and the feeder's peak load, stated\n\
              # once so that they are constants of the scenario.\n\
              peaks = {{ load_mw = {lp:?}, wind_mw = {wp:?}, solar_mw = {sp:?} }}\n\n\
@@ -223,9 +255,9 @@ impl Draft {
             name = r.name,
             net = r.network_path,
             series = r.series_path,
-            lo = self.idle_train_vm.0,
-            hi = self.idle_train_vm.1,
-            scale = self.load_scale,
+            scale_note = self.scale_note(),
+            // A searched scale is a multiple of 0.05; a given one is written as it was given.
+            scale = if self.req.load_scale.is_some() { format!("{}", self.load_scale) } else { format!("{:.2}", self.load_scale) },
             lp = self.peaks.load_mw,
             wp = self.peaks.wind_mw,
             sp = self.peaks.solar_mw,

@@ -24,6 +24,7 @@ fn case69_scenario_is_valid_and_its_load_scale_is_the_largest_safe_one() {
         n_wt: 3,
         n_pv: 3,
         min_distance: 3,
+        load_scale: None,
     };
     let draft = Draft::design(req, &net, &series).unwrap();
     let sc = draft.scenario(&net, &series).unwrap();
@@ -46,4 +47,33 @@ fn case69_scenario_is_valid_and_its_load_scale_is_the_largest_safe_one() {
     // Its peaks are stated: the series' largest values, as a scenario without them would take.
     let p = again.scaling.peaks.expect("the draft states its peaks");
     assert_eq!((p.load_mw, p.wind_mw, p.solar_mw), (45429.0, 13667.0, 9605.0), "the file's maxima (data/gb_2019_2020_hourly.csv)");
+}
+
+/// A scale given is kept, whatever the idle feeder does at it, and the scenario says where the
+/// feeder then is: one step past the largest safe scale, some training hour is outside.
+#[test]
+fn a_given_load_scale_is_kept_and_its_unsafe_hours_told() {
+    let net = Network::from_file(&data_dir().join("networks/case69.m")).unwrap();
+    let series = GbSeries::from_file(&data_dir().join("gb_2019_2020_hourly.csv")).unwrap();
+    let req = |load_scale| Request {
+        name: "case69".into(),
+        network_path: "../data/networks/case69.m".into(),
+        series_path: "../data/gb_2019_2020_hourly.csv".into(),
+        n_ess: 4,
+        n_wt: 3,
+        n_pv: 3,
+        min_distance: 3,
+        load_scale,
+    };
+    let found = Draft::design(req(None), &net, &series).unwrap().load_scale;
+    let over = found + 0.5;
+    let draft = Draft::design(req(Some(over)), &net, &series).unwrap();
+    let sc = draft.scenario(&net, &series).unwrap();
+    assert_eq!(sc.scaling.load_scale, over);
+    assert!(draft.idle_train_unsafe_hours > 0, "at {over}, past the largest safe {found}");
+    let mut env = Env::new(&sc, PeriodName::Train).unwrap();
+    let idle = vec![0.0; sc.ess.len()];
+    assert_eq!(draft.idle_train_unsafe_hours, rollout(&mut env, |_| idle.clone()).unwrap().hours_outside_limits);
+    assert!(draft.toml().contains(&format!("outside the limits in {} of its hours", draft.idle_train_unsafe_hours)));
+    assert!(Draft::design(req(Some(-1.0)), &net, &series).is_err());
 }
