@@ -12,11 +12,9 @@ fn idle_violations(sc: &Scenario) -> usize {
     rollout(&mut env, |_| idle.clone()).unwrap().violations
 }
 
-#[test]
-fn case69_scenario_is_valid_and_its_load_scale_is_the_largest_safe_one() {
-    let net = Network::from_file(&data_dir().join("networks/case69.m")).unwrap();
-    let series = GbSeries::from_file(&data_dir().join("gb_2019_2020_hourly.csv")).unwrap();
-    let req = Request {
+/// case69 with the command's default devices (4 ESS, 3 WT, 3 PV), the scale searched or given.
+fn case69(load_scale: Option<f64>) -> Request {
+    Request {
         name: "case69".into(),
         network_path: "../data/networks/case69.m".into(),
         series_path: "../data/gb_2019_2020_hourly.csv".into(),
@@ -24,9 +22,15 @@ fn case69_scenario_is_valid_and_its_load_scale_is_the_largest_safe_one() {
         n_wt: 3,
         n_pv: 3,
         min_distance: 3,
-        load_scale: None,
-    };
-    let draft = Draft::design(req, &net, &series).unwrap();
+        load_scale,
+    }
+}
+
+#[test]
+fn case69_scenario_is_valid_and_its_load_scale_is_the_largest_safe_one() {
+    let net = Network::from_file(&data_dir().join("networks/case69.m")).unwrap();
+    let series = GbSeries::from_file(&data_dir().join("gb_2019_2020_hourly.csv")).unwrap();
+    let draft = Draft::design(case69(None), &net, &series).unwrap();
     let sc = draft.scenario(&net, &series).unwrap();
     assert_eq!((sc.ess.len(), sc.wt.len(), sc.pv.len()), (4, 3, 3));
     // The weakest bus of case69 (65, Baran & Wu) carries the first ESS.
@@ -55,16 +59,7 @@ fn case69_scenario_is_valid_and_its_load_scale_is_the_largest_safe_one() {
 fn a_given_load_scale_is_kept_and_its_unsafe_hours_told() {
     let net = Network::from_file(&data_dir().join("networks/case69.m")).unwrap();
     let series = GbSeries::from_file(&data_dir().join("gb_2019_2020_hourly.csv")).unwrap();
-    let req = |load_scale| Request {
-        name: "case69".into(),
-        network_path: "../data/networks/case69.m".into(),
-        series_path: "../data/gb_2019_2020_hourly.csv".into(),
-        n_ess: 4,
-        n_wt: 3,
-        n_pv: 3,
-        min_distance: 3,
-        load_scale,
-    };
+    let req = case69;
     let found = Draft::design(req(None), &net, &series).unwrap().load_scale;
     let over = found + 0.5;
     let draft = Draft::design(req(Some(over)), &net, &series).unwrap();
