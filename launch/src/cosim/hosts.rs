@@ -230,7 +230,7 @@ impl Hosts {
         h.tunnels.push(spawn_child(cmd).context("starting this host's tunnel")?);
         h.wait_up(t0, 1)?;
         let roles: Vec<Role> = [Role::Agent, Role::Guard, Role::Solver].into_iter().filter(|r| remote.is_remote(*r)).collect();
-        procs::place_elsewhere(roles, prefix);
+        procs::place_elsewhere(procs::Elsewhere { roles, prefix, by_name: true });
         eprintln!("sa2co run {run}: {} on the node {endpoint}; tunnel over Zenoh {far} up after {:.0} ms", remote.roles().join(", "), h.setup_ms);
         Ok(h)
     }
@@ -341,7 +341,7 @@ impl Hosts {
         h.tunnels.push(spawn_child(cmd).context("starting this host's tunnel")?);
         h.wait_up(t0, 2)?;
         let roles: Vec<Role> = [Role::Agent, Role::Guard, Role::Solver].into_iter().filter(|r| remote.is_remote(*r)).collect();
-        procs::place_elsewhere(roles, h.host_b_prefix());
+        procs::place_elsewhere(procs::Elsewhere { roles, prefix: h.host_b_prefix(), by_name: false });
         eprintln!(
             "sa2co run {run}: {} on the second host (netns {}, {}); tunnel over Zenoh tcp/{}:{PORT} up after {:.0} ms",
             remote.roles().join(", "),
@@ -445,7 +445,7 @@ impl Hosts {
 
 impl Drop for Hosts {
     fn drop(&mut self) {
-        procs::place_elsewhere(Vec::new(), Vec::new());
+        procs::place_elsewhere(procs::Elsewhere { roles: Vec::new(), prefix: Vec::new(), by_name: false });
         self.stop_tunnels();
         for ns in self.ns.iter().flatten() {
             // Deleting a namespace removes its end of the veth, and so the pair.

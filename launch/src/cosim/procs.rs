@@ -212,32 +212,40 @@ impl Proc {
     }
 }
 
-/// Roles started on another host, and the command prefix that starts a process there (several
-/// hosts, `hosts.rs`): `ip netns exec … exe args…`. Empty: every role runs here.
-static ELSEWHERE: std::sync::Mutex<(Vec<Role>, Vec<String>)> = std::sync::Mutex::new((Vec::new(), Vec::new()));
+/// Roles started on another host (several hosts, `hosts.rs`): the command prefix that starts a
+/// process there (`ip netns exec … exe args…`, `sa2co remote-exec … -- exe args…`), and whether
+/// sa2co's own programs go by name, for a node that runs its own release's, or by path, for a
+/// namespace of this machine. No roles: every role runs here.
+pub struct Elsewhere {
+    pub roles: Vec<Role>,
+    pub prefix: Vec<String>,
+    pub by_name: bool,
+}
 
-/// From now on, `roles` are started through `prefix` (first and restarts alike).
-pub fn place_elsewhere(roles: Vec<Role>, prefix: Vec<String>) {
-    *ELSEWHERE.lock().expect("not poisoned") = (roles, prefix);
+static ELSEWHERE: std::sync::Mutex<Elsewhere> = std::sync::Mutex::new(Elsewhere { roles: Vec::new(), prefix: Vec::new(), by_name: false });
+
+/// From now on, the roles of `e` are started through its prefix (first and restarts alike).
+pub fn place_elsewhere(e: Elsewhere) {
+    *ELSEWHERE.lock().expect("not poisoned") = e;
 }
 
 /// Starts `exe args…` in its own process group (a terminal's Ctrl-C reaches only the launcher,
 /// which stops the processes in order), with SIGTERM on the launcher's death and, when given,
 /// pinned to one core.
 pub fn spawn(role: Role, generation: u32, exe: &Path, args: &[String], core: Option<usize>) -> Result<Proc> {
-    let elsewhere = ELSEWHERE.lock().expect("not poisoned").clone();
-    let mut cmd = match elsewhere {
-        (roles, prefix) if roles.contains(&role) && !prefix.is_empty() => {
-            let mut c = Command::new(&prefix[0]);
-            // A process of sa2co's goes by its name: the node runs its own release's.
-            let name = exe.file_name().and_then(|n| n.to_str()).filter(|n| PROCESSES.contains(n));
-            match name {
-                Some(n) => c.args(&prefix[1..]).arg(n),
-                None => c.args(&prefix[1..]).arg(exe),
+    let mut cmd = {
+        let e = ELSEWHERE.lock().expect("not poisoned");
+        if e.roles.contains(&role) && !e.prefix.is_empty() {
+            let mut c = Command::new(&e.prefix[0]);
+            c.args(&e.prefix[1..]);
+            match exe.file_name().and_then(|n| n.to_str()).filter(|n| e.by_name && PROCESSES.contains(n)) {
+                Some(name) => c.arg(name),
+                None => c.arg(exe),
             };
             c
+        } else {
+            Command::new(exe)
         }
-        _ => Command::new(exe),
     };
     cmd.args(args).stdin(Stdio::null()).process_group(0);
     // SAFETY: between fork and exec this calls only async-signal-safe functions (prctl,
