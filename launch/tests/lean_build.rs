@@ -1,7 +1,8 @@
-//! Without cargo's `train` and `hosts` features nothing in the workspace, nor the Python package's
-//! native core, depends on libtorch or on Zenoh: the main job, `eval`, `pf`, `opf`, `opt`, MPC,
-//! `scenario new` and Python build without either. With each feature, its side does (or the check
-//! proves nothing).
+//! Without cargo's `train` and `hosts` features nothing in the workspace but `sa2co-learn` (which
+//! a build without `train` leaves out), nor the Python package's native core, depends on libtorch
+//! or on Zenoh: the main job, `eval`, `pf`, `opf`, `opt`, MPC, `scenario new` and Python build
+//! without either. The served agent, `sa2co-agent`, depends on libtorch in no build. With each
+//! feature, its side does (or the check proves nothing).
 
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -30,7 +31,10 @@ fn heavy<'a>(pkgs: &'a [String], names: &[&str]) -> BTreeSet<&'a str> {
 #[test]
 fn only_training_links_libtorch_and_only_hosts_link_zenoh() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("launch/ sits in the workspace");
-    let lean = packages(&root.join("Cargo.toml"), &["--workspace"]);
+    let lean = packages(&root.join("Cargo.toml"), &["--workspace", "--exclude", "sa2co-learn"]);
+    let agent = packages(&root.join("Cargo.toml"), &["-p", "sa2co-agent", "--all-features"]);
+    assert!(agent.iter().any(|p| p == "sa2co-nn"), "cargo tree listed the agent: {agent:?}");
+    assert!(heavy(&agent, HEAVY[0].1).is_empty(), "the served agent depends on {:?}", heavy(&agent, HEAVY[0].1));
     assert!(lean.iter().any(|p| p == "sa2co-launch") && lean.iter().any(|p| p == "clarabel"), "cargo tree listed the workspace: {lean:?}");
     let python = packages(&root.join("python/Cargo.toml"), &[]);
     assert!(python.iter().any(|p| p == "pyo3"), "cargo tree listed the Python package: {python:?}");
