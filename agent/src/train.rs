@@ -1,6 +1,6 @@
 //! What a training run is set up with and what it records: the algorithms' settings
 //! (`config.json`), `metrics.csv`, and the progress written with each checkpoint. Deployment
-//! and the study read these without libtorch; the learning itself is [`crate::trainer`]'s.
+//! and the study read these without libtorch; the learning itself is `sa2co-learn`'s (its trainer).
 
 use anyhow::{Context, Result};
 pub use sa2co_core::Algo;
@@ -78,7 +78,7 @@ impl TrainConfig {
 
     /// The guard this algorithm trains under, as the paper trains it (Algorithm 1): SA2CO's
     /// network (learning, then frozen into `out/security/`) or the exact power flow, in the
-    /// algorithm's training mode, with the cost fallback. [`assessor`](Self::assessor) makes it.
+    /// algorithm's training mode, with the cost fallback. `sa2co-learn`'s `training_assessor` makes it.
     pub fn training_guard(&self, out: &Path) -> GuardConfig {
         let assessor = match self.algo {
             Algo::Sa2co => AssessorConfig::Network { dir: RunFolder::new(out).security().dir().to_owned() },

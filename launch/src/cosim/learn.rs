@@ -1,5 +1,5 @@
 //! `sa2co train --cosim`: training through the four processes. The agent process learns
-//! ([`sa2co_agent::process::serve_learning`]), the guard process judges with the learning assessor
+//! ([`sa2co_learn::process::serve_learning`]), the guard process judges with the learning assessor
 //! (exact power flow teaching the security network until it freezes), the solver corrects, the
 //! simulator runs the training period once per episode. The launcher turns the telemetry into
 //! the same `metrics.csv` as in-process training, and at each episode's end pauses the
