@@ -28,8 +28,10 @@ mod supervise;
 mod swap;
 
 use anyhow::{ensure, Context, Result};
+#[cfg(feature = "hosts")]
+pub use procs::own_program;
 use procs::Cores;
-pub use procs::{be, own_program, started_as};
+pub use procs::{be, started_as};
 use run_loop::{execute, Plan};
 use sa2co_core::guard::GuardFlags;
 use sa2co_core::AssessorConfig;

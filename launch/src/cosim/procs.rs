@@ -1,7 +1,7 @@
 //! The child processes of a run: found next to the `sa2co` binary, pinned, tied to the
 //! launcher's life, stopped in order.
 
-use anyhow::{bail, ensure, Context, Result};
+use anyhow::{bail, Context, Result};
 use sa2co_ipc::Role;
 use std::collections::BTreeMap;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
@@ -59,11 +59,12 @@ pub fn be(name: &str) -> Result<()> {
 
 /// The program of this release that `name` means: `sa2co` itself or one of its processes
 /// ([`sibling`]); what a node runs when a launcher names one.
+#[cfg(feature = "hosts")]
 pub fn own_program(name: &str) -> Result<PathBuf> {
     if name == "sa2co" {
         return std::env::current_exe().context("locating the sa2co binary");
     }
-    ensure!(PROCESSES.contains(&name), "{name}: not a program of sa2co's (a program of another host's is given by its path)");
+    anyhow::ensure!(PROCESSES.contains(&name), "{name}: not a program of sa2co's (a program of another host's is given by its path)");
     sibling(name)
 }
 
