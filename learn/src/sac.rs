@@ -114,17 +114,21 @@ impl Sac {
                 t.copy_(&from[&k]);
             }
         });
-        self.norm = taught.norm.clone();
-        self.set_reference(policy)
+        self.norm = taught.norm;
+        self.use_reference(taught.actor_vs);
+        Ok(())
     }
 
     /// The frozen reference actor, from a policy folder (a resumed fine-tuning sets it again).
     pub fn set_reference(&mut self, policy: &Path) -> anyhow::Result<()> {
-        let mut reference = Sac::load(policy)?.actor_vs;
-        reference.freeze();
-        self.hand.set_reference(&reference.variables());
-        self.reference_vs = Some(reference);
+        self.use_reference(Sac::load(policy)?.actor_vs);
         Ok(())
+    }
+
+    fn use_reference(&mut self, mut actor: nn::VarStore) {
+        actor.freeze();
+        self.hand.set_reference(&actor.variables());
+        self.reference_vs = Some(actor);
     }
 
     /// The update's handles on the var stores' tensors and gradients. The backward pass writes

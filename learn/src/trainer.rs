@@ -102,10 +102,11 @@ impl Learner {
     /// An exploring action in [−1, 1]^K for a raw observation (uniform during the warm-up; a
     /// taught actor explores from the start, with its normalisation fixed).
     pub fn propose(&mut self, obs: &[f64]) -> Vec<f64> {
-        if self.fine_tune.is_none() {
+        let taught = self.fine_tune.is_some();
+        if !taught {
             self.sac.norm.update(obs);
         }
-        if (self.env_steps as usize) < self.cfg.warmup && self.fine_tune.is_none() {
+        if (self.env_steps as usize) < self.cfg.warmup && !taught {
             (0..self.sac.act_dim).map(|_| self.rng.gen_range(-1.0..1.0)).collect()
         } else {
             self.sac.act(obs, false)

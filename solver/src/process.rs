@@ -28,14 +28,13 @@ pub fn main() -> Result<()> {
     let stop = Shutdown::install()?;
     let sc = Scenario::load_with(&a.scenario, &a.stress).with_context(|| format!("loading scenario {}", a.scenario.display()))?;
     let buses: Vec<usize> = sc.ess.iter().map(|e| e.bus).collect();
-    let sd = SafeDispatch::new(&sc.network, &buses, sc.limits.vmin_pu, sc.limits.vmax_pu);
     let node = service::node(Role::Solver, a.run)?;
     let requests = service::open_topic::<topic::SolveRequest>(&node, a.run)?;
     // A feeder DistFlow cannot model (meshed, or several sources): the process stays, as the run
     // expects, but does not subscribe, so the guard finds nobody to ask and holds
     // (`solver_unavailable`) instead of waiting for answers.
-    let request_sub = match &sd {
-        Ok(_) => Some(requests.subscriber_builder().create().map_err(service::context("subscribing to solver requests"))?),
+    let serving = match SafeDispatch::new(&sc.network, &buses, sc.limits.vmin_pu, sc.limits.vmax_pu) {
+        Ok(sd) => Some((sd, requests.subscriber_builder().create().map_err(service::context("subscribing to solver requests"))?)),
         Err(e) => {
             eprintln!("sa2co-solver: {e:#}; it serves no requests (the guard holds where a proposal is unsafe)");
             None
@@ -49,7 +48,7 @@ pub fn main() -> Result<()> {
     let life_pub = life.publisher_builder().create().map_err(service::context("creating the lifecycle publisher"))?;
     let ready = Lifecycle::new(a.run.0, 0, LifeKind::Ready, Role::Solver, 0);
     life_pub.send_copy(ready).map_err(service::context("announcing readiness"))?;
-    let (Ok(mut sd), Some(request_sub)) = (sd, request_sub) else {
+    let Some((mut sd, request_sub)) = serving else {
         while inbox.until(None, &stop, || Ok::<_, sa2co_ipc::Error>(None::<()>))?.is_some() {}
         return Ok(());
     };

@@ -445,7 +445,7 @@ impl Hosts {
 
 impl Drop for Hosts {
     fn drop(&mut self) {
-        procs::place_elsewhere(procs::Elsewhere { roles: Vec::new(), prefix: Vec::new(), by_name: false });
+        procs::place_elsewhere(procs::Elsewhere::NOWHERE);
         self.stop_tunnels();
         for ns in self.ns.iter().flatten() {
             // Deleting a namespace removes its end of the veth, and so the pair.

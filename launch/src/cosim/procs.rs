@@ -100,9 +100,10 @@ fn link_to(me: &Path, name: &str) -> Result<PathBuf> {
             bail!("{}: not a folder of this user's alone (mode 0700), so the process links are not made there", d.display());
         }
     }
-    remove_stale(&user, &dir);
     let link = dir.join(name);
     if std::fs::read_link(&link).ok().as_deref() != Some(me) {
+        // A link made, so a folder for a new binary, maybe: the time to sweep the old ones.
+        remove_stale(&user, &dir);
         let tmp = dir.join(format!(".{name}.{}", std::process::id()));
         let _ = std::fs::remove_file(&tmp);
         std::os::unix::fs::symlink(me, &tmp).with_context(|| format!("linking {} to {}", tmp.display(), me.display()))?;
@@ -223,7 +224,12 @@ pub struct Elsewhere {
     pub by_name: bool,
 }
 
-static ELSEWHERE: std::sync::Mutex<Elsewhere> = std::sync::Mutex::new(Elsewhere { roles: Vec::new(), prefix: Vec::new(), by_name: false });
+impl Elsewhere {
+    /// Every role on this host.
+    pub const NOWHERE: Elsewhere = Elsewhere { roles: Vec::new(), prefix: Vec::new(), by_name: false };
+}
+
+static ELSEWHERE: std::sync::Mutex<Elsewhere> = std::sync::Mutex::new(Elsewhere::NOWHERE);
 
 /// From now on, the roles of `e` are started through its prefix (first and restarts alike).
 pub fn place_elsewhere(e: Elsewhere) {
