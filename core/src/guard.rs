@@ -88,11 +88,14 @@ pub struct GuardConfig {
     pub fallback: Fallback,
 }
 
+/// The safe command closest to the proposal: it keeps what the agent meant for the hours ahead
+/// (a charge it is saving, a reserve it keeps), where eq. 26's cheapest command of this one hour
+/// spends the stored energy now. The paper's SA2CO and training keep eq. 26 ([`GuardConfig::paper`]).
 // `wire_enum!` makes the enum and derives no `Default`, so the default is written here.
 #[allow(clippy::derivable_impls)]
 impl Default for Fallback {
     fn default() -> Self {
-        Fallback::Cost
+        Fallback::Project
     }
 }
 
@@ -107,7 +110,7 @@ impl GuardConfig {
         GuardConfig { mode: Mode::Unguarded, ..GuardConfig::default() }
     }
 
-    /// One line, as reports print it, e.g. `verified, exact, cost` or `paper, network DIR, cost`.
+    /// One line, as reports print it, e.g. `verified, exact, project` or `paper, network DIR, cost`.
     pub fn describe(&self) -> String {
         let assessor = match &self.assessor {
             AssessorConfig::Exact => "exact".to_string(),
@@ -134,9 +137,10 @@ pub struct GuardFlags {
     /// proposals executed as they are.
     #[arg(long, value_enum, default_value_t = Mode::Verified)]
     pub guard_mode: Mode,
-    /// What the optimiser minimises when it replaces a proposal: cost (eq. 26) or project (the
-    /// safe command closest to the proposal).
-    #[arg(long, default_value = "cost")]
+    /// What the optimiser minimises when it replaces a proposal: project (the safe command
+    /// closest to the proposal) or cost (eq. 26, the cheapest safe command of the hour, as the
+    /// paper's SA2CO).
+    #[arg(long, default_value = "project")]
     pub fallback: Fallback,
 }
 
@@ -200,12 +204,12 @@ mod tests {
         Cli::try_parse_from(std::iter::once("x".to_string()).chain(args.iter().cloned())).map(|c| c.g)
     }
 
-    /// No flags: verified with the exact check, cost fallback; every configuration goes through
+    /// No flags: verified with the exact check, project fallback; every configuration goes through
     /// the flags another process is given and back unchanged, unguarded included.
     #[test]
     fn every_configuration_round_trips_through_the_flags() {
         assert_eq!(parse(&[]).unwrap().config(None).unwrap(), GuardConfig::default());
-        assert_eq!(GuardConfig::default(), GuardConfig { assessor: AssessorConfig::Exact, mode: Mode::Verified, fallback: Fallback::Cost });
+        assert_eq!(GuardConfig::default(), GuardConfig { assessor: AssessorConfig::Exact, mode: Mode::Verified, fallback: Fallback::Project });
         let dir = PathBuf::from("/m/a b/security");
         let assessors = [AssessorConfig::Exact, AssessorConfig::Network { dir: dir.clone() }, AssessorConfig::Hybrid { dir: dir.clone(), band_pu: 0.1 + 0.2 }];
         for assessor in &assessors {

@@ -66,8 +66,9 @@ pub struct LocalSolver {
 }
 
 impl LocalSolver {
+    /// With the default guard's fallback.
     pub fn new(sc: &Scenario) -> std::result::Result<Self, sa2co_solver::SolverError> {
-        Self::with_fallback(sc, Fallback::Cost)
+        Self::with_fallback(sc, Fallback::default())
     }
 
     pub fn with_fallback(sc: &Scenario, fallback: Fallback) -> std::result::Result<Self, sa2co_solver::SolverError> {

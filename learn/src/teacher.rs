@@ -17,7 +17,7 @@ use rand_chacha::ChaCha8Rng;
 use sa2co_agent::policy::Trained;
 use sa2co_agent::train::SacConfig;
 use sa2co_agent::{action_to_power, power_to_action};
-use sa2co_guard::{Assessor, Guard, LocalSolver, Mode};
+use sa2co_guard::{Assessor, Fallback, Guard, LocalSolver, Mode};
 use sa2co_sim::{Env, PeriodName, Scenario};
 use sa2co_solver::mpc::Mpc;
 use serde::{Deserialize, Serialize};
@@ -95,7 +95,8 @@ pub struct Labels {
 /// the guard (exact, verified) decides, and the teacher labels every state.
 pub fn rollout(sc: &Scenario, mut actor: Option<&mut Trained>) -> Result<Labels> {
     let mut guard = Guard::new(sc, PeriodName::Train, Assessor::Exact, Mode::Verified)?;
-    let mut opt = LocalSolver::new(sc).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
+    // Eq. 26's fallback, as the stored rounds were labelled behind.
+    let mut opt = LocalSolver::with_fallback(sc, Fallback::Cost).map_err(|e| anyhow::anyhow!("setting up the optimiser: {e}"))?;
     let mut mpc = Mpc::for_scenario(sc)?;
     let (mut obs, mut a, mut p) = (Vec::new(), vec![0.0; sc.ess.len()], vec![0.0; sc.ess.len()]);
     let mut out = Labels::default();

@@ -37,7 +37,8 @@ class Sa2coEnv(gym.Env):
     guard_mode: ``"verified"`` (the exact power flow checks every command before it executes,
         whatever assessed it), ``"paper"`` (the assessor alone decides, as the Rust learner trains)
         or ``"unguarded"`` (proposals executed as they are, as SAC trains).
-    fallback: what the optimiser minimises: ``"cost"`` (eq. 26) or ``"project"``.
+    fallback: what the optimiser minimises: ``"project"`` (the safe command closest to the
+        proposal) or ``"cost"`` (eq. 26).
     exact_band: with a network, proposals it predicts within this many p.u. of a limit are
         judged by the exact power flow instead (the hybrid guard).
     action: ``"normalized"`` (in [-1, 1], the Rust learner's map) or ``"power"`` (MW, + =
@@ -54,7 +55,7 @@ class Sa2coEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, scenario="ieee33", period="train", guard="exact", security=None, guard_mode="verified", fallback="cost", exact_band=None, action="normalized", render_mode=None):
+    def __init__(self, scenario="ieee33", period="train", guard="exact", security=None, guard_mode="verified", fallback="project", exact_band=None, action="normalized", render_mode=None):
         from . import _core
 
         if action not in ("normalized", "power"):

@@ -49,7 +49,7 @@ fn write_f64(py: Python<'_>, obj: &Bound<'_, PyAny>, v: &[f64]) -> PyResult<()> 
 
 /// The guard configuration of a [`Grid`], parsed as `sa2co run`'s flags are: `guard` is
 /// `exact`, `network` (the frozen network shipped with the scenario's model, or `security`) or a
-/// folder; `guard_mode` verified | paper | unguarded; `fallback` cost | project.
+/// folder; `guard_mode` verified | paper | unguarded; `fallback` project | cost.
 fn guard_config(scenario_path: &Path, guard: &str, guard_mode: &str, fallback: &str, exact_band: Option<f64>, security: Option<&str>) -> PyResult<GuardConfig> {
     let mode = <Mode as clap::ValueEnum>::from_str(guard_mode, false).map_err(|_| err(format!("guard_mode={guard_mode:?}: expected 'verified', 'paper' or 'unguarded'")))?;
     let fallback: Fallback = fallback.parse().map_err(|e| err(format!("fallback={fallback:?}: {e}")))?;
@@ -82,7 +82,7 @@ struct Grid {
 #[pymethods]
 impl Grid {
     #[new]
-    #[pyo3(signature = (scenario, period = "train", guard = "exact", guard_mode = "verified", fallback = "cost", exact_band = None, security = None))]
+    #[pyo3(signature = (scenario, period = "train", guard = "exact", guard_mode = "verified", fallback = "project", exact_band = None, security = None))]
     fn new(scenario: &str, period: &str, guard: &str, guard_mode: &str, fallback: &str, exact_band: Option<f64>, security: Option<&str>) -> PyResult<Self> {
         let path = PathBuf::from(scenario);
         let sc = Arc::new(Scenario::load(&path).map_err(|e| err(format!("loading scenario {scenario}: {e}")))?);

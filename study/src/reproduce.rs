@@ -325,6 +325,8 @@ fn machine() -> String {
 
 /// Table III's guard for each row, named: the paper's SA2CO judges by its network alone, ACPF-SAC
 /// and the taught actor by the exact power flow, SAC, CSAC and MPC execute their own commands.
+/// The paper's algorithms replace an unsafe proposal by eq. 26's cheapest command; the taught
+/// actor has the product's default guard (the safe command closest to its proposal).
 fn table3_guard(algo: Row) -> GuardFlags {
     let mode = match algo {
         Row::Rl(Algo::Sa2co) => Mode::Paper,
@@ -332,7 +334,8 @@ fn table3_guard(algo: Row) -> GuardFlags {
         _ => Mode::Unguarded,
     };
     let assessor = if algo == Row::Rl(Algo::Sa2co) { "network" } else { "exact" };
-    GuardFlags { assessor: assessor.into(), guard_mode: mode, ..GuardFlags::default() }
+    let fallback = if algo == Row::Taught { Fallback::default() } else { Fallback::Cost };
+    GuardFlags { assessor: assessor.into(), guard_mode: mode, fallback, ..GuardFlags::default() }
 }
 
 fn eval_args(a: &ReproduceArgs, algo: Row, checkpoint: Option<PathBuf>) -> EvalArgs {
@@ -477,8 +480,8 @@ fn score_all(a: &ReproduceArgs, sc: &Scenario, runs: &Path, out: &Path, trained:
             let with = |g: GuardFlags| EvalArgs { guard: g, ..base.clone() };
             let verified = GuardFlags { guard_mode: Mode::Verified, ..base.guard.clone() };
             score(row.clone(), Some(t.seed), "verified", with(verified.clone()), false)?;
-            score(row.clone(), Some(t.seed), "hybrid", with(GuardFlags { exact_band: Some(DEFAULT_EXACT_BAND_PU), ..verified }), false)?;
-            score(row.clone(), Some(t.seed), "exact", with(GuardFlags::default()), false)?;
+            score(row.clone(), Some(t.seed), "hybrid", with(GuardFlags { exact_band: Some(DEFAULT_EXACT_BAND_PU), ..verified.clone() }), false)?;
+            score(row.clone(), Some(t.seed), "exact", with(GuardFlags { assessor: "exact".into(), ..verified }), false)?;
             score(row.clone(), Some(t.seed), "project", with(GuardFlags { fallback: Fallback::Project, ..base.guard.clone() }), false)?;
         }
     }

@@ -13,11 +13,17 @@ fn test_agent() -> &'static str {
 }
 
 /// The reference for an agent whose every proposal is refused: the same chain in one process
-/// with a NaN proposal (the optimiser's command does not depend on what was refused).
+/// with a NaN proposal (with nothing usable to project, the optimiser's command does not depend
+/// on what was refused).
 fn refused_reference() -> Vec<Step> {
+    reference_proposing(f64::NAN)
+}
+
+/// The same chain in one process, ESS 1 proposing `p1` and the others idle.
+fn reference_proposing(p1: f64) -> Vec<Step> {
     in_process_with(STEPS, None, &mut |_, _, p| {
         p.fill(0.0);
-        p[0] = f64::NAN;
+        p[0] = p1;
     })
 }
 
@@ -32,13 +38,18 @@ fn run_mode(mode: &str) -> Finished {
 fn bad_proposals_are_refused_with_their_reason_and_the_fallback_executes() {
     let reference = refused_reference();
     assert!(reference.iter().any(|s| s.source == "optimiser"), "the reference exercises the optimiser");
+    // A finite proposal outside its bounds is refused and projected onto the safe commands (the
+    // default fallback), so its reference proposes the same; the others leave nothing to project.
+    let projected = reference_proposing(1000.0);
+    assert_ne!(projected.iter().map(|s| s.cost_gbp.to_bits()).collect::<Vec<_>>(), reference.iter().map(|s| s.cost_gbp.to_bits()).collect::<Vec<_>>(), "projecting differs from eq. 26");
     for (mode, reason) in [("nan", "not_finite"), ("inf", "not_finite"), ("range", "out_of_bounds"), ("short", "out_of_bounds"), ("long", "out_of_bounds")] {
+        let reference = if mode == "range" { &projected } else { &reference };
         let f = run_mode(mode);
         let s = &f.summary;
         assert_eq!(s["steps"], STEPS, "{mode}: {}", f.stderr);
         assert_eq!(s["fallback_reasons"][reason], STEPS, "{mode}: every proposal refused as {reason}: {s}");
         assert!(f.trace.iter().all(|r| r["reason"] == reason && r["source"] != "agent"), "{mode}");
-        assert_same(&f.trace, &reference);
+        assert_same(&f.trace, reference);
         assert_eq!(s["refused_commands"], 0);
     }
 }
