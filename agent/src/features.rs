@@ -6,8 +6,11 @@ use serde::{Deserialize, Serialize};
 /// them near unit scale, after, when `relative_prices` says where they start, the look-ahead
 /// prices as z-scores within their own window, (C_e(t+h) − mean) / (std + 1 £/MWh). That is what
 /// a price rule looks at, and it does not move when a whole season's prices are higher or lower
-/// than the training days' (the test period's are). One place for both, so training, the
-/// replay's batches and the deployed actor see the same inputs.
+/// than the training days' (the test period's are). With `effective_prices` (the grid tariff
+/// C_r, £/MWh) the window is instead (C_r + C_e(t+h)) / (C_r + mean) − 1: what an hour of
+/// charging costs against the window's average, which is what decides whether a spread pays for
+/// the ESS's losses; a z-score looks the same for a £5 and a £50 spread. One place for all, so
+/// training, the replay's batches and the deployed actor see the same inputs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ObsNorm {
     pub count: f64,
@@ -15,11 +18,13 @@ pub struct ObsNorm {
     pub m2: Vec<f64>,
     #[serde(default)]
     pub relative_prices: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub effective_prices: Option<f64>,
 }
 
 impl ObsNorm {
-    pub fn new(dim: usize, relative_prices: Option<usize>) -> Self {
-        ObsNorm { count: 0.0, mean: vec![0.0; dim], m2: vec![0.0; dim], relative_prices }
+    pub fn new(dim: usize, relative_prices: Option<usize>, effective_prices: Option<f64>) -> Self {
+        ObsNorm { count: 0.0, mean: vec![0.0; dim], m2: vec![0.0; dim], relative_prices, effective_prices }
     }
 
     /// The observation with its prices made relative (a copy only when they are).
@@ -29,9 +34,18 @@ impl ObsNorm {
         let w = &mut f[at..at + sa2co_sim::scenario::PRICE_HORIZON];
         let n = w.len() as f64;
         let mean = w.iter().sum::<f64>() / n;
-        let std = (w.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / n).sqrt();
-        for p in w.iter_mut() {
-            *p = (*p - mean) / (std + 1.0);
+        match self.effective_prices {
+            Some(c_r) => {
+                for p in w.iter_mut() {
+                    *p = (c_r + *p) / (c_r + mean) - 1.0;
+                }
+            }
+            None => {
+                let std = (w.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / n).sqrt();
+                for p in w.iter_mut() {
+                    *p = (*p - mean) / (std + 1.0);
+                }
+            }
         }
         f.into()
     }
@@ -76,7 +90,7 @@ mod tests {
             o
         };
         let (a, b) = (obs(0.0), obs(-45.0));
-        let rel = ObsNorm::new(dim, Some(at));
+        let rel = ObsNorm::new(dim, Some(at), None);
         let fa = rel.features(&a);
         assert_eq!(&fa[..at], &a[..at]);
         assert_eq!(&fa[at + PRICE_HORIZON..], &a[at + PRICE_HORIZON..]);
@@ -89,7 +103,34 @@ mod tests {
         let cheapest = (0..PRICE_HORIZON).min_by(|&i, &j| a[at + i].total_cmp(&a[at + j])).unwrap();
         let lowest = (0..PRICE_HORIZON).min_by(|&i, &j| fa[at + i].total_cmp(&fa[at + j])).unwrap();
         assert_eq!(cheapest, lowest);
-        let raw = ObsNorm::new(dim, None);
+        let raw = ObsNorm::new(dim, None, None);
         assert_eq!(&*raw.features(&b), &b[..], "the paper's setting leaves the observation as it is");
+    }
+
+    /// Effective prices: an hour costing C_r + C_e against the window's mean, so that scaling
+    /// C_r and every C_e by one factor leaves the features as they are, while the spread of the
+    /// energy prices alone moves them in proportion; a z-score barely sees that spread.
+    #[test]
+    fn effective_prices_see_the_spread_against_the_whole_price() {
+        let at = 1;
+        let dim = at + PRICE_HORIZON;
+        let shape = |h: usize| ((h as f64) * 0.7).sin();
+        let mean_shape = (0..PRICE_HORIZON).map(shape).sum::<f64>() / PRICE_HORIZON as f64;
+        let obs = |level: f64, spread: f64| -> Vec<f64> { std::iter::once(0.5).chain((0..PRICE_HORIZON).map(|h| level + spread * shape(h))).collect() };
+        let c_r = 35.0;
+        let f = |norm: &ObsNorm, o: &[f64]| norm.features(o)[at..].to_vec();
+        let (base, doubled) = (ObsNorm::new(dim, Some(at), Some(c_r)), ObsNorm::new(dim, Some(at), Some(2.0 * c_r)));
+        for (x, y) in f(&base, &obs(30.0, 10.0)).iter().zip(f(&doubled, &obs(60.0, 20.0))) {
+            assert!((x - y).abs() < 1e-12, "scaled together: {x} vs {y}");
+        }
+        for spread in [10.0, 5.0] {
+            for (h, x) in f(&base, &obs(30.0, spread)).iter().enumerate() {
+                let closed = spread * (shape(h) - mean_shape) / (c_r + 30.0 + spread * mean_shape);
+                assert!((x - closed).abs() < 1e-12, "spread {spread}, hour {h}: {x} vs {closed}");
+            }
+        }
+        let z = ObsNorm::new(dim, Some(at), None);
+        let (wide, narrow) = (f(&z, &obs(30.0, 10.0)), f(&z, &obs(30.0, 5.0)));
+        assert!(wide.iter().zip(&narrow).all(|(w, n)| (w - n).abs() <= 0.2 * w.abs() + 1e-12), "z-scores of a halved spread stay within 20 %");
     }
 }

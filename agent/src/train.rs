@@ -116,6 +116,10 @@ pub struct SacConfig {
     /// to their own window ([`crate::features::ObsNorm`]); `None`: as they are (the paper).
     #[serde(default)]
     pub relative_prices: Option<usize>,
+    /// With `relative_prices`: the grid tariff C_r (£/MWh), when the networks see the window as
+    /// effective prices against its mean rather than as z-scores ([`crate::features::ObsNorm`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub effective_prices: Option<f64>,
 }
 
 /// Configurations written before a setting existed held its paper value.
@@ -140,6 +144,7 @@ impl Default for SacConfig {
             reward_scale: 1.0,
             alpha_init: 1.0,
             relative_prices: None,
+            effective_prices: None,
         }
     }
 }

@@ -402,7 +402,9 @@ mod tests {
     #[test]
     fn verification_catches_what_the_network_lets_through() {
         let sc = scenario();
-        let mut opt = LocalSolver::new(&sc).unwrap();
+        // Eq. 26 empties the ESS after an override, so full charge keeps meeting the limits on
+        // the guard's trajectory; a projection would stay just inside them.
+        let mut opt = LocalSolver::with_fallback(&sc, Fallback::Cost).unwrap();
         let mut net = fallible_network(&sc);
         let hours = Replica::new(&sc, PeriodName::Test).unwrap().env().hours();
         for mode in [Mode::Verified, Mode::Paper] {

@@ -41,6 +41,9 @@ pub struct TeachArgs {
     /// Wind and solar multipliers of the situations, drawn from [LO, HI].
     #[arg(long, num_args = 2, value_names = ["LO", "HI"], default_values_t = [TeacherConfig::default().renewable_scale.0, TeacherConfig::default().renewable_scale.1])]
     renewable_range: Vec<f64>,
+    /// Energy-price multipliers of the situations (the grid tariff kept), drawn from [LO, HI].
+    #[arg(long, num_args = 2, value_names = ["LO", "HI"], default_values_t = [TeacherConfig::default().price_scale.0, TeacherConfig::default().price_scale.1])]
+    price_range: Vec<f64>,
     /// Threads that roll out and label at once.
     #[arg(long, default_value_t = TeacherConfig::default().threads)]
     threads: usize,
@@ -70,10 +73,11 @@ pub fn teach(a: TeachArgs) -> Result<()> {
         lr: a.lr,
         load_scale: range(&a.load_range, "--load-range")?,
         renewable_scale: range(&a.renewable_range, "--renewable-range")?,
+        price_scale: range(&a.price_range, "--price-range")?,
         threads: a.threads.max(1),
         ..TeacherConfig::default()
     };
-    let sac_cfg = a.learner.sac(Env::new(&sc, PeriodName::Train)?.layout())?;
+    let sac_cfg = a.learner.sac(Env::new(&sc, PeriodName::Train)?.layout(), sc.tariff.grid_price_gbp_per_mwh)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let run = RunFolder::new(&a.out);
     let config = TeachConfig { scenario: &a.scenario, seed: a.seed, teacher: cfg, sac: sac_cfg };

@@ -88,7 +88,7 @@ pub fn train(a: TrainArgs) -> Result<()> {
         episodes: a.episodes,
         seed: a.seed,
         checkpoint_every: a.checkpoint_every,
-        sac: a.learner.sac(sa2co_sim::Env::new(&sc, sa2co_sim::PeriodName::Train)?.layout())?,
+        sac: a.learner.sac(sa2co_sim::Env::new(&sc, sa2co_sim::PeriodName::Train)?.layout(), sc.tariff.grid_price_gbp_per_mwh)?,
         security: SecurityConfig::default(),
         csac: CsacConfig { cost_limit: a.cost_limit, lambda_lr: a.lambda_lr, ..CsacConfig::default() },
         fine_tune,

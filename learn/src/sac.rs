@@ -82,7 +82,7 @@ impl Sac {
             log_alpha,
             target_entropy: -(act_dim as f64),
             hand,
-            norm: ObsNorm::new(obs_dim, cfg.relative_prices),
+            norm: ObsNorm::new(obs_dim, cfg.relative_prices, cfg.effective_prices),
             updates: 0,
             reference_vs: None,
             pull: 0.0,
@@ -96,17 +96,20 @@ impl Sac {
     pub fn start_from(&mut self, policy: &Path) -> anyhow::Result<()> {
         let taught = Sac::load(policy)?;
         anyhow::ensure!(
-            (taught.obs_dim, taught.act_dim, taught.cfg.hidden, taught.cfg.relative_prices) == (self.obs_dim, self.act_dim, self.cfg.hidden, self.cfg.relative_prices),
-            "{}: an actor of {} observations, {} ESS, {} hidden, relative prices {:?}; this run's has {}, {}, {}, {:?}",
+            (taught.obs_dim, taught.act_dim, taught.cfg.hidden, taught.cfg.relative_prices, taught.cfg.effective_prices)
+                == (self.obs_dim, self.act_dim, self.cfg.hidden, self.cfg.relative_prices, self.cfg.effective_prices),
+            "{}: an actor of {} observations, {} ESS, {} hidden, relative prices {:?}, effective prices {:?}; this run's has {}, {}, {}, {:?}, {:?}",
             policy.display(),
             taught.obs_dim,
             taught.act_dim,
             taught.cfg.hidden,
             taught.cfg.relative_prices,
+            taught.cfg.effective_prices,
             self.obs_dim,
             self.act_dim,
             self.cfg.hidden,
-            self.cfg.relative_prices
+            self.cfg.relative_prices,
+            self.cfg.effective_prices
         );
         let from = taught.actor_vs.variables();
         tch::no_grad(|| {

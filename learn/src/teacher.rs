@@ -40,13 +40,25 @@ pub struct TeacherConfig {
     /// of every round is the training period as it is).
     pub load_scale: (f64, f64),
     pub renewable_scale: (f64, f64),
+    /// The energy prices C_e are multiplied by a factor drawn from this range (C_r kept): the
+    /// training days at other seasons' price levels. (1, 1), the default, draws nothing.
+    #[serde(default = "unit_range", skip_serializing_if = "is_unit_range")]
+    pub price_scale: (f64, f64),
     /// Threads that roll out and label situations at once.
     pub threads: usize,
 }
 
+fn unit_range() -> (f64, f64) {
+    (1.0, 1.0)
+}
+
+fn is_unit_range(r: &(f64, f64)) -> bool {
+    *r == unit_range()
+}
+
 impl Default for TeacherConfig {
     fn default() -> Self {
-        TeacherConfig { rounds: 4, situations: 8, epochs: 30, batch: 256, lr: 1e-3, load_scale: (0.8, 1.4), renewable_scale: (0.5, 1.5), threads: 2 }
+        TeacherConfig { rounds: 4, situations: 8, epochs: 30, batch: 256, lr: 1e-3, load_scale: (0.8, 1.4), renewable_scale: (0.5, 1.5), price_scale: unit_range(), threads: 2 }
     }
 }
 
@@ -55,6 +67,7 @@ impl Default for TeacherConfig {
 pub struct Situation {
     pub load_scale: f64,
     pub renewable_scale: f64,
+    pub price_scale: f64,
     pub soe_init: Vec<f64>,
 }
 
@@ -62,6 +75,7 @@ impl Situation {
     /// The scenario as this situation sees it.
     pub fn scenario(&self, sc: &Scenario) -> Result<Scenario> {
         let mut s = sc.clone().with_stress(self.load_scale, self.renewable_scale)?;
+        s.scaling.price_scale *= self.price_scale;
         for (e, &soe) in s.ess.iter_mut().zip(&self.soe_init) {
             e.soe_init = soe;
         }
@@ -71,12 +85,13 @@ impl Situation {
     /// Situation `i` of a round: the first is the training period as it is.
     fn draw(sc: &Scenario, cfg: &TeacherConfig, i: usize, rng: &mut ChaCha8Rng) -> Self {
         if i == 0 {
-            return Situation { load_scale: 1.0, renewable_scale: 1.0, soe_init: sc.ess.iter().map(|e| e.soe_init).collect() };
+            return Situation { load_scale: 1.0, renewable_scale: 1.0, price_scale: 1.0, soe_init: sc.ess.iter().map(|e| e.soe_init).collect() };
         }
+        // A degenerate range draws nothing, so a run without price scaling sees the situations it did before there was one.
         let mut u = |(lo, hi): (f64, f64)| if hi > lo { rng.gen_range(lo..=hi) } else { lo };
-        let (load_scale, renewable_scale) = (u(cfg.load_scale), u(cfg.renewable_scale));
+        let (load_scale, renewable_scale, price_scale) = (u(cfg.load_scale), u(cfg.renewable_scale), u(cfg.price_scale));
         let soe_init = sc.ess.iter().map(|e| rng.gen_range(e.soe_min..=e.soe_max)).collect();
-        Situation { load_scale, renewable_scale, soe_init }
+        Situation { load_scale, renewable_scale, price_scale, soe_init }
     }
 }
 

@@ -421,6 +421,6 @@ pub fn write_untrained_policy(dir: &Path) {
     let files = PolicyFolder::new(dir);
     std::fs::create_dir_all(dir).expect("the policy folder");
     safetensors::serialize_to_file(views, &None, &files.actor()).expect("writing the actor");
-    let meta = serde_json::json!({ "obs_dim": obs, "act_dim": act, "cfg": cfg, "norm": ObsNorm::new(obs, None), "updates": 0 });
+    let meta = serde_json::json!({ "obs_dim": obs, "act_dim": act, "cfg": cfg, "norm": ObsNorm::new(obs, None, None), "updates": 0 });
     std::fs::write(files.meta(), serde_json::to_string_pretty(&meta).expect("sac.json")).expect("writing sac.json");
 }

@@ -41,7 +41,11 @@ fn bad_proposals_are_refused_with_their_reason_and_the_fallback_executes() {
     // A finite proposal outside its bounds is refused and projected onto the safe commands (the
     // default fallback), so its reference proposes the same; the others leave nothing to project.
     let projected = reference_proposing(1000.0);
-    assert_ne!(projected.iter().map(|s| s.cost_gbp.to_bits()).collect::<Vec<_>>(), reference.iter().map(|s| s.cost_gbp.to_bits()).collect::<Vec<_>>(), "projecting differs from eq. 26");
+    assert_ne!(
+        projected.iter().map(|s| s.cost_gbp.to_bits()).collect::<Vec<_>>(),
+        reference.iter().map(|s| s.cost_gbp.to_bits()).collect::<Vec<_>>(),
+        "projecting differs from eq. 26"
+    );
     for (mode, reason) in [("nan", "not_finite"), ("inf", "not_finite"), ("range", "out_of_bounds"), ("short", "out_of_bounds"), ("long", "out_of_bounds")] {
         let reference = if mode == "range" { &projected } else { &reference };
         let f = run_mode(mode);
