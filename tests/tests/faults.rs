@@ -60,14 +60,20 @@ fn inject(role: &str, fault: Fault, agent: &str, env: &[(&str, &str)]) -> (Finis
     assert!(x["replacement_pid"].as_u64().is_some_and(|p| p != u64::from(pid)), "{x}");
     let detected = (x["detected_ns"].as_u64().unwrap().saturating_sub(at)) as f64 / 1e6;
     let ready = x["ready_ms"].as_f64().expect("the replacement became ready");
-    let recovery = x["recovery_ms"].as_f64().expect("the replacement served a step");
     let at_step = x["at_step"].as_u64().unwrap() as usize;
-    let back = x["recovered_at_step"].as_u64().unwrap() as usize;
-    assert!(at_step > 3 && back < STEPS && back >= at_step, "{x}");
-    assert!(ready <= recovery, "{x}");
-    println!(
-        "FAULT {what} {role}: detected after {detected:.1} ms ({cause}), replacement ready after {ready:.1} ms, serving again after {recovery:.1} ms (step {at_step} -> {back})"
-    );
+    assert!(at_step > 3, "{x}");
+    // A solver nobody asks serves no step, before its fault or after.
+    let served = match (x["recovery_ms"].as_f64(), x["recovered_at_step"].as_u64()) {
+        (Some(recovery), Some(back)) => {
+            assert!(back < STEPS as u64 && back as usize >= at_step && ready <= recovery, "{x}");
+            format!("serving again after {recovery:.1} ms (step {at_step} -> {back})")
+        }
+        _ => {
+            assert!(role == "solver" && f.trace.iter().all(|r| r["source"] == "agent"), "the replacement served a step: {x}");
+            "not asked again".into()
+        }
+    };
+    println!("FAULT {what} {role}: detected after {detected:.1} ms ({cause}), replacement ready after {ready:.1} ms, {served}");
     (f, x)
 }
 
@@ -138,6 +144,16 @@ fn a_hung_solver_is_killed_and_restarted() {
     solver_recovered(&f, &x);
     let at = x["at_step"].as_u64().unwrap() as usize;
     assert!(f.trace[at - 2..at].iter().all(|r| r["hold_reason"] == "solver_late"), "the deadlines that told");
+}
+
+/// A solver stopped while every proposal is safe is never asked, so no deadline can tell: its
+/// process state does, and it is replaced before it is needed.
+#[test]
+fn a_solver_stopped_while_nobody_asks_it_is_found_by_its_state() {
+    let (f, x) = inject("solver", Fault::Stop, "rule", &[]);
+    let cause = x["cause"].as_str().unwrap();
+    assert!(cause.contains("its process state"), "{cause}");
+    assert!(f.trace.iter().all(|r| r["source"] == "agent"), "the rule's proposals were all safe: the solver was never asked");
 }
 
 /// The simulator is the grid and is not restarted: a hung one ends the run with an error naming

@@ -202,6 +202,14 @@ impl Proc {
     pub fn pid(&self) -> u32 {
         self.child.id()
     }
+    /// Whether the kernel has it stopped (SIGSTOP, or a tracer): the state field of
+    /// `/proc/PID/stat`, after the command name's closing parenthesis.
+    pub fn stopped(&self) -> bool {
+        std::fs::read_to_string(format!("/proc/{}/stat", self.pid()))
+            .ok()
+            .and_then(|s| s.rsplit_once(')').and_then(|(_, rest)| rest.trim_start().chars().next()))
+            .is_some_and(|c| c == 'T' || c == 't')
+    }
     /// When its exit was seen, if the pidfd watch saw it (it may lose the race with `waitpid`).
     pub fn exited_ns(&self) -> Option<u64> {
         Some(self.exited_ns.load(Ordering::Acquire)).filter(|&t| t > 0)

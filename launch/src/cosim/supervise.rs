@@ -9,6 +9,9 @@
 //! - the agent: no proposal of its own for [`AGENT_HANG_STEPS`] steps in a row (the guard's
 //!   agent deadline paces those steps);
 //! - the solver: [`SOLVER_HANG_STEPS`] answers in a row missing the guard's solver deadline;
+//!   while steps go by without asking it (an agent whose proposals are all safe asks it
+//!   nothing), its process state is read every [`SOLVER_PROBE_NS`] instead, and it counts as
+//!   hung when the kernel has it stopped;
 //! - the guard: the state of the next step out longer than the solver deadline plus
 //!   [`GUARD_GRACE_NS`] with no command (the guard answers by the solver deadline whatever the
 //!   others do).
@@ -43,6 +46,8 @@ use std::process::ExitStatus;
 pub const AGENT_HANG_STEPS: usize = 3;
 /// Solver answers in a row past the deadline before the solver counts as hung.
 pub const SOLVER_HANG_STEPS: usize = 2;
+/// How often the state of a solver is read when steps were executed meanwhile and none asked it.
+pub const SOLVER_PROBE_NS: u64 = 10_000_000;
 /// Beyond the solver deadline, before a guard that sent no command counts as hung.
 pub const GUARD_GRACE_NS: u64 = 500_000_000;
 /// Restarts per role in one run (`sa2co soak --chaos` allows one per planned fault besides);
@@ -131,6 +136,10 @@ pub struct Supervisor {
     /// When the last step's telemetry was sent.
     last_step_ns: u64,
     solver_late: usize,
+    /// Since `solver_probe_ns`: steps executed, and whether one of them asked the solver.
+    probe_steps: usize,
+    solver_asked: bool,
+    solver_probe_ns: u64,
     /// Telemetry already looked at.
     seen_steps: usize,
     /// Processes killed as hung, awaiting their exit: pid → (cause, detected_ns).
@@ -178,6 +187,9 @@ impl Supervisor {
             period_ns: period_ms.unwrap_or(0) * 1_000_000,
             last_step_ns: 0,
             solver_late: 0,
+            probe_steps: 0,
+            solver_asked: false,
+            solver_probe_ns: now_ns(),
             seen_steps: 0,
             hung: BTreeMap::new(),
             restarts: BTreeMap::new(),
@@ -234,6 +246,8 @@ impl Supervisor {
             let fell_back = matches!(source, Some(Source::Hold | Source::LeastViolation));
             let late = fell_back && matches!(hold, Some(Reason::SolverLate | Reason::SolverFailed));
             let answered = source == Some(Source::Optimiser) || (fell_back && !late && hold != Some(Reason::SolverUnavailable));
+            self.probe_steps += 1;
+            self.solver_asked |= late || answered;
             self.solver_late = if late {
                 self.solver_late + 1
             } else if answered {
@@ -278,6 +292,14 @@ impl Supervisor {
         }
         if self.solver_late >= SOLVER_HANG_STEPS {
             verdicts.push((Role::Solver, None, format!("hung: {SOLVER_HANG_STEPS} answers in a row missed the solver deadline")));
+        }
+        // Steps that went by without the solver say nothing of it; while one waits for it, its
+        // deadlines tell.
+        if now.saturating_sub(self.solver_probe_ns) >= SOLVER_PROBE_NS {
+            if self.probe_steps > 0 && !self.solver_asked && procs.0.iter().any(|p| p.role == Role::Solver && p.stopped()) {
+                verdicts.push((Role::Solver, None, "hung: stopped while the steps went by without it (its process state)".into()));
+            }
+            (self.probe_steps, self.solver_asked, self.solver_probe_ns) = (0, false, now);
         }
         let published = self.newest_state.is_some_and(|(step, _)| step as usize >= steps);
         if steps > 0 && !published && now.saturating_sub(self.last_step_ns) > self.period_ns + GUARD_GRACE_NS {
