@@ -16,6 +16,11 @@ Columns (all µs per solve, medians):
   ls dc        lightsim2grid KLU Newton from its DC solution (DC solve included)
   sa2co warm / ls warm   Newton from the converged solution (what a series step costs at best)
   pp           pandapower runpp (numba), init="dc"
+  sa2co series / ls series   per hour of a 96-hour series (the case's loads, P and Q, times a daily
+               shape from 0.6 to 1.0, SERIES_FACTOR below, the same as sim/benches/anchors.rs), each
+               hour from the previous hour's solution, the first from DC: sa2co's
+               NewtonRaphson::solve_series, lightsim2grid's TimeSeriesCPP.compute_Vs (KLU), on the
+               network as sa2co evaluated it (pandapower's from_ppc of the exported case)
 """
 import glob
 import json
@@ -33,6 +38,7 @@ import pandapower.networks as pn
 from pandapower.converter.pypower.from_ppc import from_ppc
 from lightsim2grid.algorithm import AlgorithmType
 from lightsim2grid.network import init_from_pandapower
+from lightsim2grid.lightsim2grid_cpp import TimeSeriesCPP
 
 warnings.filterwarnings("ignore")
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
@@ -52,6 +58,35 @@ def median_us(f, budget=0.3, min_rounds=5):
             f()
         ts.append((time.perf_counter() - t) / inner * 1e6)
     return statistics.median(ts)
+
+
+SERIES_HOURS = 96
+SERIES_FACTOR = 0.6 + 0.4 * (0.5 - 0.5 * np.cos(2 * np.pi * np.arange(SERIES_HOURS) / 24))
+
+
+def lightsim_series(net):
+    """µs per hour of lightsim2grid's time series over SERIES_FACTOR, or None with the reason."""
+    model = init_from_pandapower(net)
+    model.change_algorithm(AlgorithmType.NR_KLU)
+    flat = np.ones(len(model.get_bus_vn_kv()), dtype=complex)
+    v_dc = model.dc_pf(flat, 10, 1e-8)
+    note = ""
+    if len(v_dc) == 0:
+        # (lightsim2grid's DC on some from_ppc networks fails: its series then starts flat.)
+        v_dc, note = flat, "ls series from flat"
+    loads, gens = model.get_loads(), model.get_generators()
+    rows = lambda x: np.ascontiguousarray(np.outer(SERIES_FACTOR, x))
+    load_p, load_q = rows([l.target_p_mw for l in loads]), rows([l.target_q_mvar for l in loads])
+    gen_p = np.ascontiguousarray(np.tile([g.target_p_mw for g in gens], (SERIES_HOURS, 1)))
+    sgen_p = np.zeros((SERIES_HOURS, len(model.get_static_generators())))
+    ts = TimeSeriesCPP(model)
+
+    def run():
+        return ts.compute_Vs(gen_p, sgen_p, load_p, load_q, v_dc.reshape(-1, 1), 20, 1e-8)
+
+    if run() != 1 or ts.nb_converged() != SERIES_HOURS:
+        return None, "ls series not solved"
+    return median_us(run, budget=0.5, min_rounds=3) / SERIES_HOURS, note
 
 
 def lightsim(net):
@@ -106,11 +141,18 @@ def main():
                 t_pp = median_us(run, budget=0.5, min_rounds=3)
             except pp.LoadflowNotConverged:
                 t_pp, why = float("nan"), (why + " pandapower did not converge").strip()
-            rows.append((name, sa2co[name], ls_dc, ls_warm, t_pp, why))
+            ppc = json.load(open(os.path.join(tmp, f"{name}.json")))
+            ppc = {k: np.array(v) for k, v in ppc.items()}
+            ppc["baseMVA"], ppc["version"] = float(ppc["baseMVA"]), "2"
+            try:
+                ls_series, why_series = lightsim_series(from_ppc(ppc, f_hz=50, validate_conversion=False))
+            except Exception as e:
+                ls_series, why_series = None, str(e)[:40]
+            rows.append((name, sa2co[name], ls_dc, ls_warm, t_pp, (why + " " + why_series).strip(), ls_series))
     print(f"CPU: {cpu}")
-    print(f"{'case':16} {'buses':>5} {'auto':>6} {'sa2co auto':>10} {'sa2co dc':>9} {'ls dc':>9} {'dc ratio':>8} {'sa2co warm':>10} {'ls warm':>8} {'pp':>9} {'pp/sa2co':>8}")
-    ratios_dc, ratios_warm, ratios_pp = [], [], []
-    for name, s, ls_dc, ls_warm, t_pp, why in rows:
+    print(f"{'case':16} {'buses':>5} {'auto':>6} {'sa2co auto':>10} {'sa2co dc':>9} {'ls dc':>9} {'dc ratio':>8} {'sa2co warm':>10} {'ls warm':>8} {'pp':>9} {'pp/sa2co':>8} {'sa2co series':>12} {'ls series':>9} {'ratio':>6}")
+    ratios_dc, ratios_warm, ratios_pp, ratios_series = [], [], [], []
+    for name, s, ls_dc, ls_warm, t_pp, why, ls_series in rows:
         r_dc = s["newton_dc_us"] / ls_dc if ls_dc else float("nan")
         r_warm = s["newton_warm_us"] / ls_warm if ls_warm else float("nan")
         r_pp = t_pp / s["auto_us"]
@@ -119,12 +161,17 @@ def main():
             ratios_warm.append(r_warm)
         if r_pp == r_pp:
             ratios_pp.append(r_pp)
+        r_series = s["series_us_per_hour"] / ls_series if ls_series else float("nan")
+        if ls_series:
+            ratios_series.append(r_series)
         fmt = lambda x: f"{x:9.1f}" if x else f"{'-':>9}"
-        print(f"{name:16} {s['buses']:5d} {s['auto_method']:>6} {s['auto_us']:10.1f} {s['newton_dc_us']:9.1f} {fmt(ls_dc)} {r_dc:8.2f} {s['newton_warm_us']:10.1f} {fmt(ls_warm)[1:]} {t_pp:9.0f} {r_pp:8.0f} {why}")
+        print(f"{name:16} {s['buses']:5d} {s['auto_method']:>6} {s['auto_us']:10.1f} {s['newton_dc_us']:9.1f} {fmt(ls_dc)} {r_dc:8.2f} {s['newton_warm_us']:10.1f} {fmt(ls_warm)[1:]} {t_pp:9.0f} {r_pp:8.0f} {s['series_us_per_hour']:12.1f} {fmt(ls_series)} {r_series:6.2f} {why}")
     if not ratios_dc:
         ratios_dc = ratios_warm = [float("nan")]
+    ratios_series = ratios_series or [float("nan")]
     print(f"median sa2co/lightsim2grid Newton from DC: {statistics.median(ratios_dc):.2f}; from the solution: {statistics.median(ratios_warm):.2f}; "
-          f"pandapower/sa2co auto: {statistics.median(ratios_pp):.0f} (ratios > 1 mean sa2co is slower, for the first two)")
+          f"series per hour: {statistics.median(ratios_series):.2f} (worst {max(ratios_series):.2f}); "
+          f"pandapower/sa2co auto: {statistics.median(ratios_pp):.0f} (ratios > 1 mean sa2co is slower, but for the last)")
 
 
 if __name__ == "__main__":

@@ -1,13 +1,22 @@
 //! Per-solve timings for scripts/bench-anchors.py, inside one process (no start-up counted):
 //! `cargo bench -p sa2co-sim --bench anchors -- [--export DIR] CASE.m...`. One JSON line per case.
 //! With `--export DIR` it also writes each case as evaluated (units converted) to DIR/NAME.json
-//! ({baseMVA, bus, gen, branch}), so other tools can solve the very same network.
+//! ({baseMVA, bus, gen, branch}), so other tools can solve the very same network. The series
+//! is [`SERIES_HOURS`] hours of the case's loads (P and Q) scaled by [`series_factor`], each hour
+//! from the previous hour's solution, the first from the DC start.
 
 use sa2co_sim::matpower::{MatpowerCase, Row};
 use sa2co_sim::powerflow::{AutoSolver, Injections, NewtonOptions, NewtonRaphson, PowerFlowSolver, Solution, Start};
 use sa2co_sim::Network;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+
+pub const SERIES_HOURS: usize = 96;
+
+/// A daily load shape between 0.6 and 1.0 of the case's loads (scripts/bench-anchors.py uses the same).
+pub fn series_factor(hour: usize) -> f64 {
+    0.6 + 0.4 * (0.5 - 0.5 * (2.0 * std::f64::consts::PI * hour as f64 / 24.0).cos())
+}
 
 /// Median of the per-call time, µs, over repeats filling about `budget`.
 fn time(budget: Duration, mut f: impl FnMut()) -> f64 {
@@ -88,8 +97,11 @@ fn main() {
         let mut def = NewtonRaphson::new(&net);
         let default_us = time(budget, || def.solve_into(&inj, &mut out).unwrap());
         let setup_us = time(budget, || drop(std::hint::black_box(NewtonRaphson::new(&net))));
+        let hours: Vec<Injections> = (0..SERIES_HOURS).map(|h| Injections::from_loads(&net, series_factor(h))).collect();
+        let series_us = time(budget, || drop(std::hint::black_box(dc.solve_series(&hours).unwrap()))) / SERIES_HOURS as f64;
+        let series_iterations: usize = dc.solve_series(&hours).unwrap().iter().map(|s| s.iterations).sum();
         println!(
-            "{{\"case\":\"{name}\",\"buses\":{},\"auto_method\":\"{method}\",\"auto_us\":{auto_us:.3},\"newton_default_us\":{default_us:.3},\"newton_default_start\":\"{}\",\"newton_dc_us\":{dc_us:.3},\"newton_dc_iterations\":{dc_it},\"newton_warm_us\":{warm_us:.3},\"newton_warm_iterations\":{warm_it},\"newton_setup_us\":{setup_us:.3},\"jacobian_nnz\":{}}}",
+            "{{\"case\":\"{name}\",\"buses\":{},\"auto_method\":\"{method}\",\"auto_us\":{auto_us:.3},\"newton_default_us\":{default_us:.3},\"newton_default_start\":\"{}\",\"newton_dc_us\":{dc_us:.3},\"newton_dc_iterations\":{dc_it},\"newton_warm_us\":{warm_us:.3},\"newton_warm_iterations\":{warm_it},\"newton_setup_us\":{setup_us:.3},\"series_us_per_hour\":{series_us:.3},\"series_iterations\":{series_iterations},\"jacobian_nnz\":{}}}",
             net.n_bus(),
             out.start,
             dc.jacobian_nnz()

@@ -63,11 +63,13 @@ impl Default for NewtonOptions {
 }
 
 /// A branch as the loss sum needs it.
+/// A branch's series element for its losses, r·|(V_from / tap − V_to) / z|², the divisions done once.
 struct Series {
     from: usize,
     to: usize,
-    tap: Complex64,
-    z: Complex64,
+    inv_tap: Complex64,
+    r: f64,
+    y: Complex64,
 }
 
 /// The reduced DC system B'·θ = P − P_shift − G_sh over non-reference buses (MATPOWER's makeBdc).
@@ -158,7 +160,12 @@ impl NewtonRaphson {
             jpos[k][slot] = p;
         }
         let nnz = row_idx.len();
-        let series = net.branches.iter().filter(|b| b.in_service).map(|b| Series { from: b.from, to: b.to, tap: Complex64::from_polar(b.tap, b.shift_rad), z: b.z() }).collect();
+        let series = net
+            .branches
+            .iter()
+            .filter(|b| b.in_service)
+            .map(|b| Series { from: b.from, to: b.to, inv_tap: Complex64::from_polar(b.tap, b.shift_rad).inv(), r: b.r_pu, y: b.z().inv() })
+            .collect();
         let dc_branches = net
             .branches
             .iter()
@@ -395,7 +402,7 @@ impl NewtonRaphson {
     /// Newton from the present `v`: (iterations, final mismatch) or why it failed.
     fn iterate(&mut self, max_iter: usize) -> Result<(usize, f64)> {
         for (i, v) in self.v.iter().enumerate() {
-            (self.vm[i], self.va[i]) = (v.norm(), v.arg());
+            self.vm[i] = v.norm();
             self.vn[i] = v / self.vm[i];
         }
         let mut worst = self.mismatch();
@@ -403,6 +410,13 @@ impl NewtonRaphson {
         while !(worst < TOLERANCE_PU || (step < STEP_TOL && worst < self.roundoff_floor)) {
             if it == max_iter || !worst.is_finite() {
                 return Err(SimError::NotConverged { method: "newton", iterations: it, mismatch: worst });
+            }
+            // The angles are needed only to be updated: a start that is already a solution
+            // (the previous hour's, unchanged) costs no arctangent.
+            if it == 0 {
+                for &i in &self.pvpq {
+                    self.va[i] = self.v[i].arg();
+                }
             }
             it += 1;
             self.jacobian();
@@ -475,7 +489,7 @@ impl NewtonRaphson {
         out.slack_q_mvar = slack.im;
         out.source_q_mvar.clear();
         out.source_q_mvar.extend(self.sources.iter().map(|&i| output(i).im));
-        out.loss_mw = self.series.iter().map(|b| b.z.re * ((v[b.from] / b.tap - v[b.to]) / b.z).norm_sqr()).sum::<f64>() * self.base;
+        out.loss_mw = self.series.iter().map(|b| b.r * ((v[b.from] * b.inv_tap - v[b.to]) * b.y).norm_sqr()).sum::<f64>() * self.base;
     }
 }
 
