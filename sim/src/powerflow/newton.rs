@@ -401,8 +401,9 @@ impl NewtonRaphson {
 
     /// Newton from the present `v`: (iterations, final mismatch) or why it failed.
     fn iterate(&mut self, max_iter: usize) -> Result<(usize, f64)> {
+        // (|V| by the square root of |V|², not `norm`'s overflow-safe hypot: voltages are near 1 p.u.)
         for (i, v) in self.v.iter().enumerate() {
-            self.vm[i] = v.norm();
+            self.vm[i] = v.norm_sqr().sqrt();
             self.vn[i] = v / self.vm[i];
         }
         let mut worst = self.mismatch();
@@ -472,12 +473,21 @@ impl NewtonRaphson {
         }
     }
 
+    /// The solution [`Self::iterate`] left: its magnitudes, and its angles where it updated them
+    /// (after an iteration, at PV and PQ buses), the others by the arctangent.
     fn write(&self, out: &mut Solution, it: usize, worst: f64, start: &'static str, note: Option<String>) {
         let v = &self.v;
         out.vm_pu.clear();
         out.va_rad.clear();
-        out.vm_pu.extend(v.iter().map(|x| x.norm()));
-        out.va_rad.extend(v.iter().map(|x| x.arg()));
+        out.vm_pu.extend_from_slice(&self.vm);
+        if it > 0 {
+            out.va_rad.extend_from_slice(&self.va);
+            for &i in &self.refs {
+                out.va_rad[i] = v[i].arg();
+            }
+        } else {
+            out.va_rad.extend(v.iter().map(|x| x.arg()));
+        }
         out.iterations = it;
         out.mismatch_pu = worst;
         out.start = start;
