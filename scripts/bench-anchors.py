@@ -19,8 +19,9 @@ Columns (all µs per solve, medians):
   sa2co series / ls series   per hour of a 96-hour series (the case's loads, P and Q, times a daily
                shape from 0.6 to 1.0, SERIES_FACTOR below, the same as sim/benches/anchors.rs), each
                hour from the previous hour's solution, the first from DC: sa2co's
-               NewtonRaphson::solve_series, lightsim2grid's TimeSeriesCPP.compute_Vs (KLU), on the
-               network as sa2co evaluated it (pandapower's from_ppc of the exported case)
+               NewtonRaphson::solve_series, lightsim2grid's TimeSeriesCPP.compute_Vs (KLU). The
+               export folds static generators into the buses' loads, so lightsim2grid scales its
+               loads and static generators alike.
 """
 import glob
 import json
@@ -74,11 +75,11 @@ def lightsim_series(net):
     if len(v_dc) == 0:
         # (lightsim2grid's DC on some from_ppc networks fails: its series then starts flat.)
         v_dc, note = flat, "ls series from flat"
-    loads, gens = model.get_loads(), model.get_generators()
-    rows = lambda x: np.ascontiguousarray(np.outer(SERIES_FACTOR, x))
+    loads, gens, sgens = model.get_loads(), model.get_generators(), model.get_static_generators()
+    rows = lambda x: np.ascontiguousarray(np.outer(SERIES_FACTOR, x).reshape(SERIES_HOURS, len(x)))
     load_p, load_q = rows([l.target_p_mw for l in loads]), rows([l.target_q_mvar for l in loads])
     gen_p = np.ascontiguousarray(np.tile([g.target_p_mw for g in gens], (SERIES_HOURS, 1)))
-    sgen_p = np.zeros((SERIES_HOURS, len(model.get_static_generators())))
+    sgen_p = rows([g.target_p_mw for g in sgens])
     ts = TimeSeriesCPP(model)
 
     def run():
@@ -141,11 +142,8 @@ def main():
                 t_pp = median_us(run, budget=0.5, min_rounds=3)
             except pp.LoadflowNotConverged:
                 t_pp, why = float("nan"), (why + " pandapower did not converge").strip()
-            ppc = json.load(open(os.path.join(tmp, f"{name}.json")))
-            ppc = {k: np.array(v) for k, v in ppc.items()}
-            ppc["baseMVA"], ppc["version"] = float(ppc["baseMVA"]), "2"
             try:
-                ls_series, why_series = lightsim_series(from_ppc(ppc, f_hz=50, validate_conversion=False))
+                ls_series, why_series = lightsim_series(net)
             except Exception as e:
                 ls_series, why_series = None, str(e)[:40]
             rows.append((name, sa2co[name], ls_dc, ls_warm, t_pp, (why + " " + why_series).strip(), ls_series))
