@@ -1,5 +1,6 @@
 //! The learners of Table III.
 
+use crate::codes::Fallback;
 use crate::guard::Mode;
 
 choice! {
@@ -27,5 +28,10 @@ impl Algo {
         } else {
             Mode::Paper
         }
+    }
+
+    /// What replaces a refused proposal while it trains: eq. 26, as the paper's Algorithm 1 has it.
+    pub fn training_fallback(self) -> Fallback {
+        Fallback::Cost
     }
 }

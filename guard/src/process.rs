@@ -60,7 +60,7 @@ pub fn main(name: &'static str, learner: Option<MakeLearner>) -> Result<()> {
             let cfg: TrainPart = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)
                 .with_context(|| format!("parsing {}", path.display()))?;
             // Training judges as the paper does: the assessor alone (SA2CO's learning network, or exact).
-            config.mode = cfg.algo.training_mode();
+            (config.mode, config.fallback) = (cfg.algo.training_mode(), cfg.algo.training_fallback());
             if cfg.algo == Algo::Sa2co {
                 let make = learner.with_context(|| {
                     format!("{}: SA2CO trains its security network in sa2co-guard-learn, the training side's guard; {name} only runs a frozen one", path.display())

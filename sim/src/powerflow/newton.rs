@@ -233,6 +233,11 @@ impl NewtonRaphson {
             let vm = if self.mpos[i] != NONE { prev.vm_pu[i] } else { self.v_case[i].norm() };
             self.v[i] = Complex64::from_polar(vm, prev.va_rad[i]);
         }
+        self.iterate_from_present(out)
+    }
+
+    /// Newton from the voltages in hand (a warm start), the configured start when it fails.
+    fn iterate_from_present(&mut self, out: &mut Solution) -> Result<()> {
         match self.iterate(self.opts.max_iter) {
             Ok((it, worst)) => {
                 self.write(out, it, worst, "previous solution", None);
@@ -247,13 +252,16 @@ impl NewtonRaphson {
 
     /// Solves each injection in turn, each from the previous solution (the first from the
     /// configured start): one network over many hours, the pattern and its analysis reused.
+    /// The previous solution is the solver's own voltages, so no hour converts from polar form.
     pub fn solve_series(&mut self, injs: &[Injections]) -> Result<Vec<Solution>> {
         let mut out: Vec<Solution> = Vec::with_capacity(injs.len());
         for (h, inj) in injs.iter().enumerate() {
             let mut s = Solution::default();
-            let r = match out.last() {
-                None => self.solve_into(inj, &mut s),
-                Some(prev) => self.solve_from(inj, prev, &mut s),
+            let r = if h == 0 {
+                self.solve_into(inj, &mut s)
+            } else {
+                self.set_injections(inj);
+                self.iterate_from_present(&mut s)
             };
             r.map_err(|e| SimError::PowerFlow { method: "newton", msg: format!("step {h} of the series: {e}") })?;
             out.push(s);
