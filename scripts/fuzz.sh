@@ -2,6 +2,9 @@
 # Runs each cargo-fuzz target (fuzz/fuzz_targets/) for a bounded time, seeded with the shipped
 # files, and prints libFuzzer's execution counts. Not part of the test suite.
 #   scripts/fuzz.sh [SECONDS_PER_TARGET=60] [TARGET...]
+# RUNS=N stops a target after N executions instead (the time bound still holds); SANITIZER=none
+# builds without AddressSanitizer (the parsers are safe Rust: what is hunted is a panic, an
+# overflow or a hang, and the targets run several times faster).
 # A crash is written to fuzz/artifacts/<target>/; reproduce it with
 #   cd fuzz && cargo +nightly fuzz run <target> artifacts/<target>/<file>
 set -euo pipefail
@@ -20,7 +23,7 @@ cd fuzz
 for t in "${targets[@]}"; do
     echo "== $t: ${secs} s"
     # -timeout: a single input taking over 10 s is reported as a hang.
-    cargo +nightly fuzz run "$t" "corpus/$t" -- -max_total_time="$secs" -timeout=10 -rss_limit_mb=4096 -print_final_stats=1 >"logs/$t.log" 2>&1 || {
+    cargo +nightly fuzz run --sanitizer "${SANITIZER:-address}" "$t" "corpus/$t" -- -max_total_time="$secs" ${RUNS:+-runs="$RUNS"} -timeout=10 -rss_limit_mb=4096 -print_final_stats=1 >"logs/$t.log" 2>&1 || {
         echo "$t: FAILED (see fuzz/logs/$t.log and fuzz/artifacts/$t/)"
         tail -30 "logs/$t.log"
         continue

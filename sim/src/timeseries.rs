@@ -39,7 +39,9 @@ impl Column {
 pub struct GbSeries {
     pub file: String,
     pub start: DateTime<Utc>,
-    cols: [Vec<Option<f64>>; 4],
+    /// Shared, so that a scenario's copy (a stressed one, a teaching situation's) does not copy
+    /// two years of hours.
+    cols: std::sync::Arc<[Vec<Option<f64>>; 4]>,
 }
 
 /// A filled cell, reported to the user.
@@ -116,7 +118,7 @@ impl GbSeries {
             }
         }
         let start = start.ok_or_else(|| err(2, "no data rows".into()))?;
-        Ok(GbSeries { file: file.to_owned(), start, cols })
+        Ok(GbSeries { file: file.to_owned(), start, cols: std::sync::Arc::new(cols) })
     }
 
     pub fn len(&self) -> usize {
