@@ -140,7 +140,7 @@ pub struct GuardFlags {
     /// What the optimiser minimises when it replaces a proposal: project (the safe command
     /// closest to the proposal) or cost (eq. 26, the cheapest safe command of the hour, as the
     /// paper's SA2CO).
-    #[arg(long, default_value = "project")]
+    #[arg(long, default_value = Fallback::default().name())]
     pub fallback: Fallback,
 }
 

@@ -10,12 +10,11 @@
 //! on lv_schutterwald's Jacobian it left ~3× the flops of AMD (measured, 2 ms vs 0.6 ms an
 //! iteration).
 
-use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::perm::PermRef;
 use faer::sparse::linalg::amd;
-use faer::sparse::linalg::lu::simplicial::{factorize_simplicial_numeric_lu, factorize_simplicial_numeric_lu_scratch, solve_in_place_scratch, SimplicialLu};
+use faer::sparse::linalg::lu::simplicial::{factorize_simplicial_numeric_lu, factorize_simplicial_numeric_lu_scratch, SimplicialLu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::Par;
 
 /// A refactorisation keeps the old pivot order while each pivot is at least this fraction of the
 /// largest entry it would have been chosen among (threshold partial pivoting).
@@ -38,7 +37,7 @@ pub(crate) struct SparseLu {
     /// Dense work column, zero between uses.
     work: Vec<f64>,
     factored: bool,
-    /// Factorisations by faer (with pivoting) and refactorisations, for the benchmarks.
+    /// Factorisations by faer (with pivoting) and refactorisations, for the tests to tell them apart.
     pub(crate) counts: (usize, usize),
     mem: MemBuffer,
 }
@@ -76,7 +75,8 @@ impl SparseLu {
             let mut mem = MemBuffer::new(amd::order_scratch::<usize>(n, nnz));
             amd::order(&mut fwd, &mut inv, pattern, amd::Control::default(), MemStack::new(&mut mem)).map(|_| (fwd, inv)).map_err(|e| format!("ordering failed: {e:?}"))
         };
-        let req = StackReq::any_of(&[factorize_simplicial_numeric_lu_scratch::<usize, f64>(n, n), solve_in_place_scratch::<usize, f64>(n, 1, Par::Seq)]);
+        // Only faer's factorisation needs scratch: the solves run on the kept factors.
+        let req = factorize_simplicial_numeric_lu_scratch::<usize, f64>(n, n);
         SparseLu {
             n,
             col_ptr,

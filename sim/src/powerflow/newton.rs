@@ -62,7 +62,6 @@ impl Default for NewtonOptions {
     }
 }
 
-/// A branch as the loss sum needs it.
 /// A branch's series element for its losses, r·|(V_from / tap − V_to) / z|², the divisions done once.
 struct Series {
     from: usize,
