@@ -44,6 +44,11 @@ pub struct TeachArgs {
     /// Energy-price multipliers of the situations (the grid tariff kept), drawn from [LO, HI].
     #[arg(long, num_args = 2, value_names = ["LO", "HI"], default_values_t = [TeacherConfig::default().price_scale.0, TeacherConfig::default().price_scale.1])]
     price_range: Vec<f64>,
+    /// Draw each situation's days (the first situation's excepted) from every day between the
+    /// training period's start and two days before the test period's, not only the training
+    /// period: the seasons a dispatcher deployed at the test period's start has seen.
+    #[arg(long)]
+    history: bool,
     /// Threads that roll out and label at once.
     #[arg(long, default_value_t = TeacherConfig::default().threads)]
     threads: usize,
@@ -74,9 +79,14 @@ pub fn teach(a: TeachArgs) -> Result<()> {
         load_scale: range(&a.load_range, "--load-range")?,
         renewable_scale: range(&a.renewable_range, "--renewable-range")?,
         price_scale: range(&a.price_range, "--price-range")?,
+        history: a.history,
         threads: a.threads.max(1),
         ..TeacherConfig::default()
     };
+    if cfg.history {
+        let pool = sa2co_learn::teacher::history(&sc)?;
+        eprintln!("{}: situations draw {} days at a time from {} .. {}", sc.name, sc.train.days(), pool.first, pool.last);
+    }
     let sac_cfg = a.learner.sac(Env::new(&sc, PeriodName::Train)?.layout(), sc.tariff.grid_price_gbp_per_mwh)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let run = RunFolder::new(&a.out);

@@ -18,7 +18,7 @@ use sa2co_agent::policy::Trained;
 use sa2co_agent::train::SacConfig;
 use sa2co_agent::{action_to_power, power_to_action};
 use sa2co_guard::{Assessor, Fallback, Guard, LocalSolver, Mode};
-use sa2co_sim::{Env, PeriodName, Scenario};
+use sa2co_sim::{Env, Period, PeriodName, Scenario};
 use sa2co_solver::mpc::Mpc;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -44,6 +44,11 @@ pub struct TeacherConfig {
     /// training days at other seasons' price levels. (1, 1), the default, draws nothing.
     #[serde(default = "unit_range", skip_serializing_if = "is_unit_range")]
     pub price_scale: (f64, f64),
+    /// Situations after the first take a window of the training period's length from every day
+    /// between the training period's start and the test period's (see [`history`]), so that the
+    /// actor sees the seasons a dispatcher deployed at the test period's start has lived through.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub history: bool,
     /// Threads that roll out and label situations at once.
     pub threads: usize,
 }
@@ -58,17 +63,61 @@ fn is_unit_range(r: &(f64, f64)) -> bool {
 
 impl Default for TeacherConfig {
     fn default() -> Self {
-        TeacherConfig { rounds: 4, situations: 8, epochs: 30, batch: 256, lr: 1e-3, load_scale: (0.8, 1.4), renewable_scale: (0.5, 1.5), price_scale: unit_range(), threads: 2 }
+        TeacherConfig {
+            rounds: 4,
+            situations: 8,
+            epochs: 30,
+            batch: 256,
+            lr: 1e-3,
+            load_scale: (0.8, 1.4),
+            renewable_scale: (0.5, 1.5),
+            price_scale: unit_range(),
+            history: false,
+            threads: 2,
+        }
     }
 }
 
-/// One rollout's conditions: the training period stressed, from an initial SoE.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// One rollout's conditions: the training period (or a window of the history) stressed, from an
+/// initial SoE.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Situation {
     pub load_scale: f64,
     pub renewable_scale: f64,
     pub price_scale: f64,
     pub soe_init: Vec<f64>,
+    /// The days rolled out in place of the training period's, when drawn from the history.
+    pub days: Option<Period>,
+}
+
+/// The days teaching may draw from with [`TeacherConfig::history`]: from the training period's
+/// first day to two days before the test period's, so that not even the price look-ahead past a
+/// window's end reads a test hour. The validation days must lie outside them (they choose what
+/// ships), and the test period must come after training.
+pub fn history(sc: &Scenario) -> Result<Period> {
+    let (train, test) = (sc.train, sc.test);
+    let last = test.first - chrono::Days::new(2);
+    anyhow::ensure!(
+        last >= train.last,
+        "{}: teaching from the history needs the test period ({} .. {}) to start at least two days after the training period ends ({})",
+        sc.file,
+        test.first,
+        test.last,
+        train.last
+    );
+    let pool = Period { first: train.first, last };
+    if let Some(v) = sc.validation {
+        anyhow::ensure!(
+            v.last < pool.first || v.first > pool.last,
+            "{}: the validation period ({} .. {}) lies in the days teaching would draw from ({} .. {}); it must stay held out",
+            sc.file,
+            v.first,
+            v.last,
+            pool.first,
+            pool.last
+        );
+    }
+    Ok(pool)
 }
 
 impl Situation {
@@ -79,19 +128,28 @@ impl Situation {
         for (e, &soe) in s.ess.iter_mut().zip(&self.soe_init) {
             e.soe_init = soe;
         }
+        if let Some(days) = self.days {
+            s.train = days;
+        }
         Ok(s)
     }
 
     /// Situation `i` of a round: the first is the training period as it is.
-    fn draw(sc: &Scenario, cfg: &TeacherConfig, i: usize, rng: &mut ChaCha8Rng) -> Self {
+    fn draw(sc: &Scenario, cfg: &TeacherConfig, pool: Option<Period>, i: usize, rng: &mut ChaCha8Rng) -> Self {
         if i == 0 {
-            return Situation { load_scale: 1.0, renewable_scale: 1.0, price_scale: 1.0, soe_init: sc.ess.iter().map(|e| e.soe_init).collect() };
+            return Situation { load_scale: 1.0, renewable_scale: 1.0, price_scale: 1.0, soe_init: sc.ess.iter().map(|e| e.soe_init).collect(), days: None };
         }
         // A degenerate range draws nothing, so a run without price scaling sees the situations it did before there was one.
         let mut u = |(lo, hi): (f64, f64)| if hi > lo { rng.gen_range(lo..=hi) } else { lo };
         let (load_scale, renewable_scale, price_scale) = (u(cfg.load_scale), u(cfg.renewable_scale), u(cfg.price_scale));
         let soe_init = sc.ess.iter().map(|e| rng.gen_range(e.soe_min..=e.soe_max)).collect();
-        Situation { load_scale, renewable_scale, price_scale, soe_init }
+        // Drawn last, so that a run without the history draws what it did before there was one.
+        let days = pool.map(|p| {
+            let n = sc.train.days() as u64;
+            let first = p.first + chrono::Days::new(rng.gen_range(0..=p.days() as u64 - n));
+            Period { first, last: first + chrono::Days::new(n - 1) }
+        });
+        Situation { load_scale, renewable_scale, price_scale, soe_init, days }
     }
 }
 
@@ -256,11 +314,12 @@ pub fn imitate(
     let env = Env::new(sc, PeriodName::Train)?;
     let mut sac = Sac::new(env.layout().len(), sc.ess.len(), SacConfig { lr_actor: cfg.lr, ..sac_cfg })?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let pool = cfg.history.then(|| history(sc)).transpose()?;
     let (mut obs, mut act) = (Vec::<Vec<f64>>::new(), Vec::<Vec<f64>>::new());
     let mut reports = Vec::new();
     for round in 0..=cfg.rounds {
         let t0 = Instant::now();
-        let situations: Vec<Situation> = (0..cfg.situations.max(1)).map(|i| Situation::draw(sc, cfg, i, &mut rng)).collect();
+        let situations: Vec<Situation> = (0..cfg.situations.max(1)).map(|i| Situation::draw(sc, cfg, pool, i, &mut rng)).collect();
         let stored = store.map(|s| s.load(round)).transpose()?.flatten();
         let from_store = stored.is_some();
         let (labels, label_s) = match stored {
@@ -341,4 +400,53 @@ fn fit(sac: &mut Sac, obs: &[Vec<f64>], act: &[Vec<f64>], cfg: &TeacherConfig, r
         }
     }
     sac.imitation_mse(&x, &y)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use chrono::NaiveDate;
+
+    fn ieee33() -> Scenario {
+        Scenario::load(&sa2co_sim::data_dir().join("../scenarios/ieee33.toml")).unwrap()
+    }
+
+    /// The history's windows are of the training period's length, lie between its first day and
+    /// two days before the test period (ieee33: 2019-09-21 .. 2020-04-11), never touch the
+    /// validation or test days, reach across the seasons, and the rolled-out scenario reads the
+    /// series at the drawn days.
+    #[test]
+    fn history_windows_stay_before_the_test_period() {
+        let sc = ieee33();
+        let day = |s: &str| NaiveDate::parse_from_str(s, "%Y-%m-%d").unwrap();
+        let pool = history(&sc).unwrap();
+        assert_eq!((pool.first, pool.last), (day("2019-09-21"), day("2020-04-11")));
+        let cfg = TeacherConfig { history: true, ..TeacherConfig::default() };
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let windows: Vec<Period> = (1..200).map(|i| Situation::draw(&sc, &cfg, Some(pool), i, &mut rng).days.unwrap()).collect();
+        let (val, test) = (sc.validation.unwrap(), sc.test);
+        for w in &windows {
+            assert_eq!(w.days(), 20);
+            assert!(w.first >= day("2019-09-21") && w.last <= day("2020-04-11"), "{w:?}");
+            assert!(w.last < test.first && (w.first > val.last || w.last < val.first));
+        }
+        assert!(windows.iter().any(|w| w.first < day("2019-10-15")) && windows.iter().any(|w| w.last > day("2020-03-15")));
+        let first = Situation::draw(&sc, &cfg, Some(pool), 0, &mut rng);
+        assert_eq!(first.days, None, "the first situation is the training period as it is");
+        let w = windows[0];
+        let s = Situation { days: Some(w), ..first }.scenario(&sc).unwrap();
+        let (rolled, direct) = (s.profile(PeriodName::Train).unwrap(), sc.series.window(w.start(), w.hours()).unwrap());
+        assert_eq!(rolled.window.price[..w.hours()], direct.price[..]);
+    }
+
+    /// A validation period inside the history would be trained on and then choose what ships:
+    /// refused, by name.
+    #[test]
+    fn history_refuses_to_swallow_the_validation_days() {
+        let mut sc = ieee33();
+        let day = |s: &str| NaiveDate::parse_from_str(s, "%Y-%m-%d").unwrap();
+        sc.validation = Some(Period { first: day("2019-12-01"), last: day("2019-12-20") });
+        let err = history(&sc).unwrap_err().to_string();
+        assert!(err.contains("validation period (2019-12-01 .. 2019-12-20)"), "{err}");
+    }
 }

@@ -21,7 +21,7 @@ pub mod ybus;
 pub use env::Env;
 pub use error::{Result, SimError};
 pub use network::Network;
-pub use scenario::{PeriodName, Scenario};
+pub use scenario::{Period, PeriodName, Scenario};
 
 /// The workspace's `data/` folder (networks and time series), found from this crate's location
 /// at build time so tests and binaries run from any working directory.

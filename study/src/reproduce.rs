@@ -45,6 +45,11 @@ pub struct ReproduceArgs {
     /// `sa2co teach --situations` of the taught runs (default: teach's).
     #[arg(long)]
     teach_situations: Option<usize>,
+    /// Teach from every day before the test period (`sa2co teach --history`), not only the
+    /// training days: the runs are `taught-history-sK`, the row "SA2CO + MPC teacher, days
+    /// before the test (DAgger)", beside the other taught row when merged.
+    #[arg(long)]
+    teach_history: bool,
     /// SAC's settings, passed to `sa2co train` and `sa2co teach` (defaults: Table II's).
     #[command(flatten)]
     learner: LearnerArgs,
@@ -190,9 +195,18 @@ fn taught_complete(dir: &Path) -> bool {
     dir.join("rounds.json").is_file() && RunFolder::new(dir).policy().exists()
 }
 
+/// The taught runs' label: their folders' and reports' prefix, and the manifest's key.
+fn taught_label(a: &ReproduceArgs) -> &'static str {
+    if a.teach_history {
+        "taught-history"
+    } else {
+        "taught"
+    }
+}
+
 /// A taught run's folder.
-fn taught_dir(runs: &Path, seed: u64) -> PathBuf {
-    runs.join(format!("taught-s{seed}"))
+fn taught_dir(a: &ReproduceArgs, runs: &Path, seed: u64) -> PathBuf {
+    runs.join(format!("{}-s{seed}", taught_label(a)))
 }
 
 /// Trains and teaches every missing run, `jobs` at once, each logging to `<run folder>.log`.
@@ -215,10 +229,11 @@ fn train_all(a: &ReproduceArgs, runs: &Path) -> Result<()> {
     }
     let trains = todo.len();
     for seed in 0..a.taught_seeds {
-        let dir = taught_dir(runs, seed);
+        let dir = taught_dir(a, runs, seed);
         if !taught_complete(&dir) {
             let mut args = os(&["teach", "--threads", "1", "--seed", &seed.to_string()]);
             args.extend(dir.join("labels").is_dir().then(|| "--resume".into()));
+            args.extend(a.teach_history.then(|| "--history".into()));
             for (flag, v) in [("--rounds", a.teach_rounds), ("--situations", a.teach_situations)] {
                 if let Some(v) = v {
                     args.extend(os(&[flag, &v.to_string()]));
@@ -298,11 +313,9 @@ struct Manifest {
     /// Each SA2CO seed over the validation period, and the best: the one to ship.
     sa2co_validation: Vec<SeedScore>,
     sa2co_best_seed_on_validation: Option<u64>,
-    /// The same for the taught actor's seeds.
-    #[serde(skip_serializing_if = "Vec::is_empty")]
-    taught_validation: Vec<SeedScore>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    taught_best_seed_on_validation: Option<u64>,
+    /// The same for the taught actor's seeds ([`taught_entries`]).
+    #[serde(flatten)]
+    taught: serde_json::Map<String, serde_json::Value>,
 }
 
 #[derive(Serialize)]
@@ -494,10 +507,10 @@ fn score_all(a: &ReproduceArgs, sc: &Scenario, runs: &Path, out: &Path, trained:
         }
     }
     for seed in 0..a.taught_seeds {
-        let dir = taught_dir(runs, seed);
-        score("taught".into(), Some(seed), "", eval_args(a, Row::Taught, Some(dir.clone())), false)?;
+        let dir = taught_dir(a, runs, seed);
+        score(taught_label(a).into(), Some(seed), "", eval_args(a, Row::Taught, Some(dir.clone())), false)?;
         if sc.validation.is_some() {
-            score("taught".into(), Some(seed), "validation", EvalArgs { period: PeriodName::Validation, ..eval_args(a, Row::Taught, Some(dir)) }, false)?;
+            score(taught_label(a).into(), Some(seed), "validation", EvalArgs { period: PeriodName::Validation, ..eval_args(a, Row::Taught, Some(dir)) }, false)?;
         }
     }
     // Scored with a merge too: the model shipped may have changed since the table was made.
@@ -529,8 +542,9 @@ fn write_tables(a: &ReproduceArgs, runs: &Path, out: &Path, scored: &Scored, tra
     }
     if a.taught_seeds > 0 {
         // Teaching's time: the teacher's solves (labelling) and the fits, per seed.
-        let minutes = (0..a.taught_seeds).map(|seed| taught_minutes(&taught_dir(runs, seed))).collect::<Result<Vec<_>>>()?;
-        table.push(TableRow { training_min: Stat::of(&minutes), ..row("SA2CO + MPC teacher (DAgger)", &pick("taught"), &[]) });
+        let minutes = (0..a.taught_seeds).map(|seed| taught_minutes(&taught_dir(a, runs, seed))).collect::<Result<Vec<_>>>()?;
+        let name = if a.teach_history { "SA2CO + MPC teacher, days before the test (DAgger)" } else { "SA2CO + MPC teacher (DAgger)" };
+        table.push(TableRow { training_min: Stat::of(&minutes), ..row(name, &pick(taught_label(a)), &[]) });
     }
     if let Some(dir) = &scored.shipped {
         // A taught actor (`sa2co teach`, its rounds.json) or a trained one.
@@ -611,11 +625,7 @@ fn merge_manifest(a: &ReproduceArgs, out: &Path, scored: &Scored) -> Result<()> 
     let mut m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?).with_context(|| format!("parsing {}", path.display()))?;
     let obj = m.as_object_mut().with_context(|| format!("{}: not a JSON object", path.display()))?;
-    let taught = taught_scores(a, scored);
-    if !taught.is_empty() {
-        obj.insert("taught_best_seed_on_validation".into(), serde_json::json!(best_seed(&taught)));
-        obj.insert("taught_validation".into(), serde_json::to_value(&taught)?);
-    }
+    obj.extend(taught_entries(a, scored)?);
     let call = serde_json::json!({
         "command": command_line(),
         "build_revision": env!("SA2CO_BUILD_REVISION"),
@@ -627,9 +637,19 @@ fn merge_manifest(a: &ReproduceArgs, out: &Path, scored: &Scored) -> Result<()> 
     Ok(())
 }
 
-/// The taught seeds' savings over the validation period.
-fn taught_scores(a: &ReproduceArgs, scored: &Scored) -> Vec<SeedScore> {
-    (0..a.taught_seeds).zip(scored.variant("taught", "validation")).map(|(seed, r)| SeedScore { seed, improvement_pct: r.improvement_pct }).collect()
+/// The taught seeds' savings over the validation period and the best seed, as the manifest names
+/// them (`taught_validation`, `taught_best_seed_on_validation`; `taught_history_…` for the runs
+/// taught from the history); none without taught seeds.
+fn taught_entries(a: &ReproduceArgs, scored: &Scored) -> Result<serde_json::Map<String, serde_json::Value>> {
+    let scores: Vec<SeedScore> =
+        (0..a.taught_seeds).zip(scored.variant(taught_label(a), "validation")).map(|(seed, r)| SeedScore { seed, improvement_pct: r.improvement_pct }).collect();
+    let mut m = serde_json::Map::new();
+    if !scores.is_empty() {
+        let key = taught_label(a).replace('-', "_");
+        m.insert(format!("{key}_best_seed_on_validation"), serde_json::json!(best_seed(&scores)));
+        m.insert(format!("{key}_validation"), serde_json::to_value(&scores)?);
+    }
+    Ok(m)
 }
 
 /// The seed that saves most: the one to ship.
@@ -657,13 +677,11 @@ fn write_manifest(a: &ReproduceArgs, out: &Path, runs: &Path, scored: &Scored, t
         .map(|((_, _, r), t)| SeedScore { seed: t.seed, improvement_pct: r.improvement_pct })
         .collect();
     let best_on_validation = best_seed(&validation);
-    let taught_validation = taught_scores(a, scored);
     let manifest = Manifest {
         learner: a.learner.to_args().join(" "),
         sa2co_validation: validation,
         sa2co_best_seed_on_validation: best_on_validation,
-        taught_best_seed_on_validation: best_seed(&taught_validation),
-        taught_validation,
+        taught: taught_entries(a, scored)?,
         command: command_line(),
         build_revision: env!("SA2CO_BUILD_REVISION").into(),
         git_revision: git(&["rev-parse", "HEAD"]).unwrap_or_else(|| "unknown".into()),
