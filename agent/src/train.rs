@@ -4,7 +4,7 @@
 
 use anyhow::{Context, Result};
 pub use sa2co_core::Algo;
-use sa2co_core::{AssessorConfig, GuardConfig, Reason, Source};
+use sa2co_core::{AssessorConfig, GuardConfig, Reason, Reserve, Source};
 use sa2co_store::{atomic, Checkpoint, RunFolder};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -84,7 +84,7 @@ impl TrainConfig {
             Algo::Sa2co => AssessorConfig::Network { dir: RunFolder::new(out).security().dir().to_owned() },
             Algo::AcpfSac | Algo::Sac | Algo::Csac => AssessorConfig::Exact,
         };
-        GuardConfig { assessor, mode: self.algo.training_mode(), fallback: self.algo.training_fallback() }
+        GuardConfig { assessor, mode: self.algo.training_mode(), fallback: self.algo.training_fallback(), reserve: Reserve::Off }
     }
 }
 

@@ -120,6 +120,9 @@ wire_enum! {
         SolverInfeasible = 9 => "solver_infeasible",
         /// The solver reported an error.
         SolverFailed = 10 => "solver_failed",
+        /// It would discharge an ESS into the energy the guard holds for the hours ahead
+        /// ([`Reserve`](crate::Reserve)).
+        Reserve = 11 => "reserve",
     }
 }
 

@@ -41,6 +41,20 @@ impl Mode {
     }
 }
 
+choice! {
+    /// What the guard holds back for the hours ahead.
+    #[derive(Default)]
+    pub enum Reserve, "reserve" {
+        /// Energy for the hours in which the idle feeder was short of voltage at the same hour the
+        /// day before (a persistence forecast, as MPC's): a command that would discharge into it is
+        /// refused, so that when no command is safe there is energy to do the least harm with.
+        #[default]
+        Persistence => "persistence",
+        /// Nothing held back: the paper's guard, and training's.
+        Off => "none",
+    }
+}
+
 /// What judges a proposal.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", tag = "kind")]
@@ -80,12 +94,15 @@ impl AssessorConfig {
     }
 }
 
-/// The guard's whole configuration: assessor × mode × fallback objective.
+/// The guard's whole configuration: assessor × mode × fallback objective × reserve.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct GuardConfig {
     pub assessor: AssessorConfig,
     pub mode: Mode,
     pub fallback: Fallback,
+    /// Configurations written before there was a reserve read as the default.
+    #[serde(default)]
+    pub reserve: Reserve,
 }
 
 /// The safe command closest to the proposal: it keeps what the agent meant for the hours ahead
@@ -102,7 +119,7 @@ impl Default for Fallback {
 impl GuardConfig {
     /// The configuration of the paper's SA2CO (Table III): its frozen network in `dir`, alone.
     pub fn paper(dir: PathBuf) -> Self {
-        GuardConfig { assessor: AssessorConfig::Network { dir }, mode: Mode::Paper, fallback: Fallback::Cost }
+        GuardConfig { assessor: AssessorConfig::Network { dir }, mode: Mode::Paper, fallback: Fallback::Cost, reserve: Reserve::Off }
     }
 
     /// No guard: the unguarded baselines' way.
@@ -110,14 +127,16 @@ impl GuardConfig {
         GuardConfig { mode: Mode::Unguarded, ..GuardConfig::default() }
     }
 
-    /// One line, as reports print it, e.g. `verified, exact, project` or `paper, network DIR, cost`.
+    /// One line, as reports print it, e.g. `verified, exact, project` or `paper, network DIR, cost,
+    /// no reserve` (the reserve is named only when it is not the default).
     pub fn describe(&self) -> String {
         let assessor = match &self.assessor {
             AssessorConfig::Exact => "exact".to_string(),
             AssessorConfig::Network { dir } => format!("network {}", dir.display()),
             AssessorConfig::Hybrid { dir, band_pu } => format!("hybrid {} within {band_pu} p.u.", dir.display()),
         };
-        format!("{}, {assessor}, {}", self.mode, self.fallback.name())
+        let reserve = if self.reserve == Reserve::Off && self.mode != Mode::Unguarded { ", no reserve" } else { "" };
+        format!("{}, {assessor}, {}{reserve}", self.mode, self.fallback.name())
     }
 }
 
@@ -142,6 +161,10 @@ pub struct GuardFlags {
     /// paper's SA2CO).
     #[arg(long, default_value = Fallback::default().name())]
     pub fallback: Fallback,
+    /// persistence: energy is held for the hours in which the idle feeder was short of voltage
+    /// the day before, so that least harm has some to spend; none: nothing held (the paper's guard).
+    #[arg(long, value_enum, default_value_t = Reserve::default())]
+    pub reserve: Reserve,
 }
 
 impl Default for GuardFlags {
@@ -166,7 +189,7 @@ impl GuardFlags {
             (Some(dir), Some(b)) if b.is_finite() && b >= 0.0 => AssessorConfig::Hybrid { dir, band_pu: b },
             (Some(_), Some(b)) => return Err(format!("--exact-band must be a non-negative number of p.u., got {b}")),
         };
-        Ok(GuardConfig { assessor, mode: self.guard_mode, fallback: self.fallback })
+        Ok(GuardConfig { assessor, mode: self.guard_mode, fallback: self.fallback, reserve: self.reserve })
     }
 
     /// The flags that give `c` to another process.
@@ -176,6 +199,7 @@ impl GuardFlags {
             exact_band: c.assessor.band_pu(),
             guard_mode: c.mode,
             fallback: c.fallback,
+            reserve: c.reserve,
         }
     }
 
@@ -185,6 +209,7 @@ impl GuardFlags {
             v.extend(["--exact-band".to_string(), format!("{b:?}")]);
         }
         v.extend(["--guard-mode".to_string(), self.guard_mode.name().to_string(), "--fallback".to_string(), self.fallback.name().to_string()]);
+        v.extend(["--reserve".to_string(), self.reserve.name().to_string()]);
         v
     }
 }
@@ -209,20 +234,24 @@ mod tests {
     #[test]
     fn every_configuration_round_trips_through_the_flags() {
         assert_eq!(parse(&[]).unwrap().config(None).unwrap(), GuardConfig::default());
-        assert_eq!(GuardConfig::default(), GuardConfig { assessor: AssessorConfig::Exact, mode: Mode::Verified, fallback: Fallback::Project });
+        assert_eq!(GuardConfig::default(), GuardConfig { assessor: AssessorConfig::Exact, mode: Mode::Verified, fallback: Fallback::Project, reserve: Reserve::Persistence });
         let dir = PathBuf::from("/m/a b/security");
         let assessors = [AssessorConfig::Exact, AssessorConfig::Network { dir: dir.clone() }, AssessorConfig::Hybrid { dir: dir.clone(), band_pu: 0.1 + 0.2 }];
         for assessor in &assessors {
             for &mode in Mode::ALL {
                 for fallback in Fallback::ALL.iter().copied() {
-                    let c = GuardConfig { assessor: assessor.clone(), mode, fallback };
-                    let back = parse(&GuardFlags::from_config(&c).to_args()).unwrap().config(None).unwrap();
-                    assert_eq!(back, c);
-                    let json: GuardConfig = serde_json::from_str(&serde_json::to_string(&c).unwrap()).unwrap();
-                    assert_eq!(json, c);
+                    for &reserve in Reserve::ALL {
+                        let c = GuardConfig { assessor: assessor.clone(), mode, fallback, reserve };
+                        let back = parse(&GuardFlags::from_config(&c).to_args()).unwrap().config(None).unwrap();
+                        assert_eq!(back, c);
+                        let json: GuardConfig = serde_json::from_str(&serde_json::to_string(&c).unwrap()).unwrap();
+                        assert_eq!(json, c);
+                    }
                 }
             }
         }
+        let before: GuardConfig = serde_json::from_str(r#"{"assessor":{"kind":"exact"},"mode":"verified","fallback":"project"}"#).unwrap();
+        assert_eq!(before.reserve, Reserve::Persistence, "a configuration from before the reserve reads as the default");
         let net = parse(&["--guard".into(), "network".into()]).unwrap();
         assert_eq!(net.config(Some(&dir)).unwrap().assessor, AssessorConfig::Network { dir: dir.clone() });
         assert!(net.config(None).unwrap_err().contains("--guard network"));

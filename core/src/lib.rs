@@ -14,7 +14,7 @@ pub mod stress;
 
 pub use algo::Algo;
 pub use codes::{ExactCheck, Fallback, LifeKind, Reason, Role, SolveStatus, Source, UnknownCode};
-pub use guard::{AssessorConfig, GuardConfig, Mode, AGENT_DEADLINE_US, SOLVER_DEADLINE_US};
+pub use guard::{AssessorConfig, GuardConfig, Mode, Reserve, AGENT_DEADLINE_US, SOLVER_DEADLINE_US};
 pub use obs::{ObsLayout, PRICE_HORIZON};
 pub use period::PeriodName;
 pub use stress::StressArgs;

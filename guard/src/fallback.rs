@@ -26,8 +26,13 @@ pub struct SolveInput {
 impl SolveInput {
     /// The present hour of the replica, with the agent's proposal when it is usable.
     pub fn new(replica: &Replica, proposal: Option<&[f64]>) -> Self {
+        Self::with_bounds(replica, proposal, replica.bounds())
+    }
+
+    /// The same with other ESS bounds (eq. 5–6's alone, when the reserve is to be spent).
+    pub fn with_bounds(replica: &Replica, proposal: Option<&[f64]>, bounds: Vec<(f64, f64)>) -> Self {
         let env = replica.env();
-        let (lo, hi): (Vec<f64>, Vec<f64>) = env.bounds().into_iter().unzip();
+        let (lo, hi): (Vec<f64>, Vec<f64>) = bounds.into_iter().unzip();
         let proposal = proposal.filter(|p| p.len() == lo.len() && p.iter().all(|x| x.is_finite())).map(<[f64]>::to_vec);
         SolveInput { injections: env.base_injections(), lo, hi, c_e: env.price(), c_r: env.scenario().tariff.grid_price_gbp_per_mwh, proposal }
     }

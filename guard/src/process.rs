@@ -14,7 +14,7 @@ use anyhow::{Context, Result};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use sa2co_core::{Algo, AssessorConfig, GuardConfig};
+use sa2co_core::{Algo, AssessorConfig, GuardConfig, Reserve};
 use sa2co_ipc::args::GuardArgs as Args;
 use sa2co_ipc::msg::*;
 use sa2co_ipc::service::{self, open_topic, Error, Ipc, Role, RunId, TopicFactory};
@@ -49,7 +49,7 @@ pub fn main(name: &'static str, learner: Option<MakeLearner>) -> Result<()> {
     let mut config = a.guard.config(None).map_err(anyhow::Error::msg)?;
     anyhow::ensure!(
         a.learn.is_none() || a.guard == sa2co_core::guard::GuardFlags::default(),
-        "--learn: a training run's guard is its algorithm's (config.json); --guard, --exact-band, --guard-mode and --fallback go with a run"
+        "--learn: a training run's guard is its algorithm's (config.json); --guard, --exact-band, --guard-mode, --fallback and --reserve go with a run"
     );
     let mut assessor = Assessor::from_config(&config.assessor, &sc).context("--guard")?;
     let training = match &a.learn {
@@ -60,7 +60,7 @@ pub fn main(name: &'static str, learner: Option<MakeLearner>) -> Result<()> {
             let cfg: TrainPart = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)
                 .with_context(|| format!("parsing {}", path.display()))?;
             // Training judges as the paper does: the assessor alone (SA2CO's learning network, or exact).
-            (config.mode, config.fallback) = (cfg.algo.training_mode(), cfg.algo.training_fallback());
+            (config.mode, config.fallback, config.reserve) = (cfg.algo.training_mode(), cfg.algo.training_fallback(), Reserve::Off);
             if cfg.algo == Algo::Sa2co {
                 let make = learner.with_context(|| {
                     format!("{}: SA2CO trains its security network in sa2co-guard-learn, the training side's guard; {name} only runs a frozen one", path.display())
@@ -294,7 +294,7 @@ fn proposal_for(
 /// Serves until SIGTERM/SIGINT. Returns the number of commands sent.
 pub fn serve(a: GuardArgs, sc: &Scenario, assessor: Assessor, training: Option<Training>) -> Result<u64> {
     let stop = Shutdown::install()?;
-    let mut guard = Guard::new(sc, a.period, assessor, a.config.mode)?;
+    let mut guard = Guard::new(sc, a.period, assessor, a.config.mode)?.with_reserve(a.config.reserve);
     let n_ess = sc.ess.len();
     let node = service::node(Role::Guard, a.run)?;
     let states = open_topic::<topic::State>(&node, a.run)?;

@@ -6,9 +6,9 @@
 
 use crate::assess::{Assessment, Assessor};
 use crate::fallback::{Answer, Optimiser, SolveInput};
-use crate::replica::Replica;
-use sa2co_core::GuardConfig;
+use crate::replica::{Check, Replica};
 use sa2co_core::{ExactCheck, Reason, Source};
+use sa2co_core::{GuardConfig, Reserve};
 use sa2co_sim::env::StepResult;
 use sa2co_sim::{PeriodName, Result, Scenario};
 use serde::{Deserialize, Serialize};
@@ -95,7 +95,13 @@ impl<'a> Guard<'a> {
 
     /// The guard a configuration names (its network loaded and checked against `sc`).
     pub fn configured(sc: &'a Scenario, period: PeriodName, cfg: &GuardConfig) -> anyhow::Result<Self> {
-        Ok(Guard::new(sc, period, Assessor::from_config(&cfg.assessor, sc)?, cfg.mode)?)
+        Ok(Guard::new(sc, period, Assessor::from_config(&cfg.assessor, sc)?, cfg.mode)?.with_reserve(cfg.reserve))
+    }
+
+    /// The guard with `reserve` held back (none with [`Guard::new`]).
+    pub fn with_reserve(mut self, reserve: Reserve) -> Self {
+        self.replica = self.replica.with_reserve(reserve);
+        self
     }
 
     pub fn replica(&self) -> &Replica<'a> {
@@ -144,6 +150,7 @@ impl<'a> Guard<'a> {
                 }
             }
             (_, None) => (Assessment { reason: Reason::AgentLate, flagged: 0, exact: false }, ExactCheck::None),
+            (_, Some(p)) if self.replica.spends_reserve(p) => (Assessment { reason: Reason::Reserve, flagged: 0, exact: false }, ExactCheck::None),
             (mode, Some(p)) => {
                 let a = self.assessor.assess(&mut self.replica, p);
                 checks += u32::from(a.exact);
@@ -170,31 +177,59 @@ impl<'a> Guard<'a> {
             return decision(p.to_vec(), Source::Agent, Reason::None, checks);
         }
         let input = SolveInput::new(&self.replica, proposal);
-        let answer = opt.solve(&input).map(|a| match a {
+        let mut least = match self.solve_checked(opt, &input, &mut checks) {
+            Ok(p) => return decision(p, Source::Optimiser, Reason::None, checks),
+            Err(l) => l,
+        };
+        // The reserve never costs a safe hour: with no safe command inside it, ask again without it.
+        if self.replica.reserve_binds() {
+            let unreserved = SolveInput::with_bounds(&self.replica, proposal, self.replica.env().bounds());
+            match self.solve_checked(opt, &unreserved, &mut checks) {
+                Ok(p) => return decision(p, Source::Optimiser, Reason::None, checks),
+                Err(l) => {
+                    let better = match (&l.0, &least.0) {
+                        (Some((_, c)), Some((_, c0))) => c.violation.less_harm_than(&c0.violation),
+                        (Some(_), None) => true,
+                        (None, _) => false,
+                    };
+                    if better {
+                        least = l;
+                    }
+                }
+            }
+        }
+        // No safe command from the optimiser: least harm between its command and the hold.
+        let (least, hold_reason) = least;
+        let (hold, hold_check) = self.replica.hold(&mut checks);
+        match least {
+            Some((p, c)) if !hold_check.safe() && c.violation.less_harm_than(&hold_check.violation) => decision(p, Source::LeastViolation, hold_reason, checks),
+            _ => decision(hold, Source::Hold, hold_reason, checks),
+        }
+    }
+
+    /// The optimiser's command for `input`, checked by the exact power flow: `Ok` when it is safe;
+    /// else its command and check when one was run (for least harm) and why it is not safe.
+    #[allow(clippy::type_complexity)]
+    fn solve_checked(&mut self, opt: &mut dyn Optimiser, input: &SolveInput, checks: &mut u32) -> std::result::Result<Vec<f64>, (Option<(Vec<f64>, Check)>, Reason)> {
+        let answer = opt.solve(input).map(|a| match a {
             Answer::Safe(p) => (p, None),
             Answer::LeastViolation(p, r) => (p, Some(r)),
         });
-        let (least, hold_reason) = match answer {
-            Ok((p, _)) if p.len() != input.lo.len() => (None, Reason::SolverFailed),
+        match answer {
+            Ok((p, _)) if p.len() != input.lo.len() => Err((None, Reason::SolverFailed)),
             Ok((mut p, why)) => {
                 // The solver works to its own tolerance; the grid takes the bounds exactly.
                 for (x, (lo, hi)) in p.iter_mut().zip(input.lo.iter().zip(&input.hi)) {
                     *x = x.clamp(*lo, *hi);
                 }
-                checks += 1;
+                *checks += 1;
                 let c = self.replica.check(&p);
                 if c.safe() {
-                    return decision(p, Source::Optimiser, Reason::None, checks);
+                    return Ok(p);
                 }
-                (c.ran.then_some((p, c)), why.unwrap_or(c.reason))
+                Err((c.ran.then_some((p, c)), why.unwrap_or(c.reason)))
             }
-            Err(r) => (None, r),
-        };
-        // No safe command from the optimiser: least harm between its command and the hold.
-        let (hold, hold_check) = self.replica.hold(&mut checks);
-        match least {
-            Some((p, c)) if !hold_check.safe() && c.violation.less_harm_than(&hold_check.violation) => decision(p, Source::LeastViolation, hold_reason, checks),
-            _ => decision(hold, Source::Hold, hold_reason, checks),
+            Err(r) => Err((None, r)),
         }
     }
 
@@ -357,6 +392,75 @@ mod tests {
         }
         assert!(least > 0 && no_safe >= least, "hours with no safe command {no_safe}, least-violation commands {least}");
         assert_eq!(better, least, "every least-violation command does less harm than idle");
+    }
+
+    /// Runs August of the test period (`load` × the loads) behind the exact guard, with an agent
+    /// that charges every ESS at full power from 00:00 to 05:59 UTC and discharges at full power
+    /// in every other hour. Returns (bus-hours below V_min, depth p.u.·h) as a fresh environment
+    /// stepped alongside measures them, checking on the way that no agent command left an ESS
+    /// below the reserve's floor computed here from that environment's own idle and
+    /// full-discharge power flows, and the decisions.
+    fn night_charger(load: f64, reserve: Reserve) -> ((usize, f64), Vec<Decision>) {
+        let mut sc = scenario().with_stress(load, 1.0).unwrap();
+        let day = |d: &str| chrono::NaiveDate::parse_from_str(d, "%Y-%m-%d").unwrap();
+        sc.test = sa2co_sim::Period { first: day("2020-08-01"), last: day("2020-08-30") };
+        let mut g = Guard::new(&sc, PeriodName::Test, Assessor::Exact, Mode::Verified).unwrap().with_reserve(reserve);
+        let mut opt = LocalSolver::new(&sc).unwrap();
+        let mut env = Env::new(&sc, PeriodName::Test).unwrap();
+        let (vmin, idle) = (sc.limits.vmin_pu, vec![0.0; sc.ess.len()]);
+        let full: Vec<f64> = sc.ess.iter().map(|e| -e.p_max_mw).collect();
+        let lowest = |env: &mut Env, p: &[f64]| env.power_flow(p).unwrap().vm_pu.iter().copied().fold(f64::INFINITY, f64::min);
+        let (mut need, mut seen) = ([0.0f64; 24], (0, 0.0));
+        let mut decisions = Vec::new();
+        while !env.done() {
+            let t = env.hour();
+            let bounds = env.bounds();
+            let p: Vec<f64> = bounds.iter().map(|&(lo, hi)| if t % 24 < 6 { hi } else { lo }).collect();
+            let d = g.decide(Some(&p), &mut opt);
+            // This hour's need, as the rule states it: the share of full discharge that lifts the
+            // idle feeder's lowest voltage to V_min, linear between the two power flows.
+            let (v0, v1) = (lowest(&mut env, &idle), lowest(&mut env, &full));
+            let this_need = if v0 >= vmin {
+                0.0
+            } else if v1 > v0 {
+                ((vmin - v0) / (v1 - v0)).min(1.0)
+            } else {
+                1.0
+            };
+            // The floor after this hour: the next run of hours short the last time they went by.
+            let ahead: Vec<f64> = (1..24).map(|h| need[(t + h) % 24]).collect();
+            let run: f64 = ahead.iter().skip_while(|&&n| need[t % 24] == 0.0 && n == 0.0).take_while(|&&n| n > 0.0).sum();
+            let soe_before = env.soe().to_vec();
+            let r = env.step(&d.p_ess_mw).unwrap();
+            if reserve == Reserve::Persistence && d.source == Source::Agent && run > 0.0 {
+                for ((e, &soe), &before) in sc.ess.iter().zip(env.soe()).zip(&soe_before) {
+                    // Below the floor already, an ESS may only not discharge.
+                    let floor = (e.soe_min + run * e.p_max_mw / (e.eta_dis * e.e_mwh)).min(e.soe_max);
+                    assert!(soe >= floor.min(before) - 1e-9, "hour {t}: {} left at SoE {soe}, below the floor {floor}", e.name);
+                }
+            }
+            need[t % 24] = this_need;
+            seen = (seen.0 + r.violations, seen.1 + r.below_pu);
+            g.commit(&d.p_ess_mw).unwrap();
+            decisions.push(d);
+        }
+        (seen, decisions)
+    }
+
+    /// With the loads × 1.3, August's evenings are short of voltage. An agent that discharges
+    /// whenever it may empties the ESS before them; behind the reserve, the energy the idle feeder
+    /// needed the day before is still there, and the feeder spends fewer bus-hours and less depth
+    /// below V_min. At the scenario's own loads the idle feeder is never short, and the reserve
+    /// changes no decision.
+    #[test]
+    fn the_reserve_keeps_energy_for_the_hours_that_were_short() {
+        let ((bus_h, depth), with) = night_charger(1.3, Reserve::Persistence);
+        let ((bus_h0, depth0), _) = night_charger(1.3, Reserve::Off);
+        assert!(with.iter().any(|d| d.reason == Reason::Reserve), "the reserve refused nothing");
+        assert!(bus_h < bus_h0 && depth < depth0, "with the reserve {bus_h} bus-h, {depth} p.u.·h; without {bus_h0}, {depth0}");
+        let (_, plain) = night_charger(1.0, Reserve::Persistence);
+        let (_, off) = night_charger(1.0, Reserve::Off);
+        assert!(plain.iter().map(|d| &d.p_ess_mw).eq(off.iter().map(|d| &d.p_ess_mw)));
     }
 
     #[test]

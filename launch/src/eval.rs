@@ -26,8 +26,8 @@ pub fn eval(a: EvalArgs) -> Result<()> {
     );
     println!("  uncontrolled: {} unsafe hours ({} bus-hours, depth {:.4} p.u.·h)", r.uncontrolled_unsafe_hours, r.uncontrolled_violations, r.uncontrolled_depth_puh);
     println!(
-        "  commands: agent {}, optimiser {}, least violation {}, hold {}; unsafe proposals {}; infeasible hours {}",
-        r.agent_commands, r.overrides, r.least_violation, r.holds, r.unsafe_proposals, r.infeasible
+        "  commands: agent {}, optimiser {}, least violation {}, hold {}; unsafe proposals {}; refused for the reserve {}; infeasible hours {}",
+        r.agent_commands, r.overrides, r.least_violation, r.holds, r.unsafe_proposals, r.reserve_refusals, r.infeasible
     );
     for f in &r.solver_failures {
         println!("  solver failure at step {}: {}", f.step, f.error);

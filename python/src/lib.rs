@@ -240,7 +240,7 @@ fn rust_rollout<'py>(py: Python<'py>, scenario: &str, policy: &str, steps: usize
             }
         }
         Some("exact") => {
-            let mut g = Guard::new(&sc, period, Assessor::Exact, Mode::Verified).map_err(err)?;
+            let mut g = Guard::configured(&sc, period, &GuardConfig::default()).map_err(err)?;
             let mut opt = LocalSolver::new(&sc).map_err(err)?;
             sa2co_guard::in_process::run(&mut g, steps, &mut opt, &mut |step, obs, p| pol.act(&Observation { step, obs, layout }, p), &mut |s| {
                 cost.push(s.result.cost_gbp);

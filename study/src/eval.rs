@@ -147,8 +147,11 @@ pub struct EvalReport {
     pub uncontrolled_depth_puh: f64,
     pub min_vm_pu: f64,
     pub max_vm_pu: f64,
-    /// Proposals the guard did not pass (any reason), and where the executed commands came from.
+    /// Proposals the guard did not pass (any reason but the reserve), and where the executed commands came from.
     pub unsafe_proposals: usize,
+    /// Proposals refused because they would discharge into the reserve for the hours ahead.
+    #[serde(default)]
+    pub reserve_refusals: usize,
     pub agent_commands: usize,
     pub overrides: usize,
     pub holds: usize,
@@ -213,6 +216,7 @@ struct Decided {
     commands: Vec<Vec<f64>>,
     sources: Vec<Option<Source>>,
     unsafe_proposals: usize,
+    reserve_refusals: usize,
     infeasible: usize,
     solver_failures: Vec<SolverFailure>,
     record: sa2co_guard::Record,
@@ -295,6 +299,7 @@ pub fn evaluate(a: &EvalArgs, sc: &Scenario) -> Result<(EvalReport, Vec<TraceRow
         min_vm_pu: sum.min_vm_pu,
         max_vm_pu: sum.max_vm_pu,
         unsafe_proposals: d.unsafe_proposals,
+        reserve_refusals: d.reserve_refusals,
         agent_commands: count(Source::Agent),
         overrides: count(Source::Optimiser),
         holds: count(Source::Hold),
@@ -341,8 +346,9 @@ fn decide_all(mut guard: Guard, policy: &mut dyn Policy, opt: &mut dyn Optimiser
         d.decision_ns.push((proposed_ns + decide_ns) as f64);
         d.unsafe_proposals += usize::from(match decision.reason {
             Reason::None => r.violations > 0,
-            reason => reason != Reason::Safe,
+            reason => !matches!(reason, Reason::Safe | Reason::Reserve),
         });
+        d.reserve_refusals += usize::from(decision.reason == Reason::Reserve);
         d.infeasible += usize::from(matches!(decision.source, Source::Hold | Source::LeastViolation) && decision.hold_reason == Reason::SolverInfeasible);
         d.commands.push(decision.p_ess_mw);
         d.sources.push(Some(decision.source));
