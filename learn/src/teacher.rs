@@ -135,22 +135,35 @@ impl Situation {
     }
 
     /// Situation `i` of a round: the first is the training period as it is.
-    fn draw(sc: &Scenario, cfg: &TeacherConfig, pool: Option<Period>, i: usize, rng: &mut ChaCha8Rng) -> Self {
+    fn draw(sc: &Scenario, cfg: &TeacherConfig, pool: Option<Period>, i: usize, rng: &mut ChaCha8Rng) -> Result<Self> {
         if i == 0 {
-            return Situation { load_scale: 1.0, renewable_scale: 1.0, price_scale: 1.0, soe_init: sc.ess.iter().map(|e| e.soe_init).collect(), days: None };
+            return Ok(Situation { load_scale: 1.0, renewable_scale: 1.0, price_scale: 1.0, soe_init: sc.ess.iter().map(|e| e.soe_init).collect(), days: None });
         }
         // A degenerate range draws nothing, so a run without price scaling sees the situations it did before there was one.
         let mut u = |(lo, hi): (f64, f64)| if hi > lo { rng.gen_range(lo..=hi) } else { lo };
         let (load_scale, renewable_scale, price_scale) = (u(cfg.load_scale), u(cfg.renewable_scale), u(cfg.price_scale));
         let soe_init = sc.ess.iter().map(|e| rng.gen_range(e.soe_min..=e.soe_max)).collect();
         // Drawn last, so that a run without the history draws what it did before there was one.
-        let days = pool.map(|p| {
-            let n = sc.train.days() as u64;
-            let first = p.first + chrono::Days::new(rng.gen_range(0..=p.days() as u64 - n));
-            Period { first, last: first + chrono::Days::new(n - 1) }
-        });
-        Situation { load_scale, renewable_scale, price_scale, soe_init, days }
+        let days = pool.map(|p| window(sc, p, rng)).transpose()?;
+        Ok(Situation { load_scale, renewable_scale, price_scale, soe_init, days })
     }
+}
+
+/// A window of the training period's length from `pool`, drawn again while its series has a
+/// gap (a missing price, such as the hour the clocks skip in spring): the first draw is kept
+/// whenever it is whole, so a run's stored rounds are drawn as they were.
+fn window(sc: &Scenario, pool: Period, rng: &mut ChaCha8Rng) -> Result<Period> {
+    let n = sc.train.days() as u64;
+    let mut gaps = Vec::new();
+    for _ in 0..100 {
+        let first = pool.first + chrono::Days::new(rng.gen_range(0..=pool.days() as u64 - n));
+        let w = Period { first, last: first + chrono::Days::new(n - 1) };
+        match (Scenario { train: w, ..sc.clone() }).profile(PeriodName::Train) {
+            Ok(_) => return Ok(w),
+            Err(e) => gaps.push(e.to_string()),
+        }
+    }
+    anyhow::bail!("{}: 100 windows drawn from {} .. {} all had gaps in the series, the last: {}", sc.file, pool.first, pool.last, gaps.last().map_or("", String::as_str))
 }
 
 /// The states of one rollout and the teacher's action in each, in [−1, 1] per ESS.
@@ -319,7 +332,7 @@ pub fn imitate(
     let mut reports = Vec::new();
     for round in 0..=cfg.rounds {
         let t0 = Instant::now();
-        let situations: Vec<Situation> = (0..cfg.situations.max(1)).map(|i| Situation::draw(sc, cfg, pool, i, &mut rng)).collect();
+        let situations: Vec<Situation> = (0..cfg.situations.max(1)).map(|i| Situation::draw(sc, cfg, pool, i, &mut rng)).collect::<Result<_>>()?;
         let stored = store.map(|s| s.load(round)).transpose()?.flatten();
         let from_store = stored.is_some();
         let (labels, label_s) = match stored {
@@ -423,7 +436,7 @@ mod tests {
         assert_eq!((pool.first, pool.last), (day("2019-09-21"), day("2020-04-11")));
         let cfg = TeacherConfig { history: true, ..TeacherConfig::default() };
         let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let windows: Vec<Period> = (1..200).map(|i| Situation::draw(&sc, &cfg, Some(pool), i, &mut rng).days.unwrap()).collect();
+        let windows: Vec<Period> = (1..200).map(|i| Situation::draw(&sc, &cfg, Some(pool), i, &mut rng).unwrap().days.unwrap()).collect();
         let (val, test) = (sc.validation.unwrap(), sc.test);
         for w in &windows {
             assert_eq!(w.days(), 20);
@@ -431,7 +444,11 @@ mod tests {
             assert!(w.last < test.first && (w.first > val.last || w.last < val.first));
         }
         assert!(windows.iter().any(|w| w.first < day("2019-10-15")) && windows.iter().any(|w| w.last > day("2020-03-15")));
-        let first = Situation::draw(&sc, &cfg, Some(pool), 0, &mut rng);
+        // The series has no price at 02:00 and 03:00 UTC on 2020-03-29 (the clocks' change): no
+        // window holds that day, nor ends the day before (its price look-ahead would read it).
+        assert!(windows.iter().all(|w| w.last < day("2020-03-28")), "{windows:?}");
+        assert!(windows.iter().any(|w| w.last > day("2020-03-20")));
+        let first = Situation::draw(&sc, &cfg, Some(pool), 0, &mut rng).unwrap();
         assert_eq!(first.days, None, "the first situation is the training period as it is");
         let w = windows[0];
         let s = Situation { days: Some(w), ..first }.scenario(&sc).unwrap();
