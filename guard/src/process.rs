@@ -102,19 +102,24 @@ pub struct GuardArgs {
     pub resume: bool,
     /// The simulator loops over the period (`sa2co-sim --repeat`): so does the replica.
     pub repeat: bool,
-    /// What the process runs: its mode and fallback objective are reported in its ready message.
+    /// What the process runs: its mode, fallback objective and reserve are reported in its ready message.
     pub config: GuardConfig,
 }
 
-/// The guard's ready message carries the mode and fallback codes it runs and its assessor's kind
-/// (0 exact, 1 network, 2 hybrid): `[mode, 4·kind + fallback]`.
+/// The guard's ready message carries the mode and fallback codes it runs, its assessor's kind
+/// (0 exact, 1 network, 2 hybrid) and its reserve (0 persistence, 1 none):
+/// `[mode, 16·reserve + 4·kind + fallback]`.
 pub fn ready_config(c: &GuardConfig) -> [f64; 2] {
     let kind = match c.assessor {
         AssessorConfig::Exact => 0,
         AssessorConfig::Network { .. } => 1,
         AssessorConfig::Hybrid { .. } => 2,
     };
-    [f64::from(c.mode.code()), f64::from(4 * kind + c.fallback.code())]
+    let reserve = match c.reserve {
+        Reserve::Persistence => 0,
+        Reserve::Off => 1,
+    };
+    [f64::from(c.mode.code()), f64::from(16 * reserve + 4 * kind + c.fallback.code())]
 }
 
 /// What the guard process does besides guarding while a policy trains.

@@ -39,6 +39,8 @@ class Sa2coEnv(gym.Env):
         or ``"unguarded"`` (proposals executed as they are, as SAC trains).
     fallback: what the optimiser minimises: ``"project"`` (the safe command closest to the
         proposal) or ``"cost"`` (eq. 26).
+    reserve: ``"persistence"`` (energy held for the hours in which the idle feeder was short of
+        voltage the day before) or ``"none"``.
     exact_band: with a network, proposals it predicts within this many p.u. of a limit are
         judged by the exact power flow instead (the hybrid guard).
     action: ``"normalized"`` (in [-1, 1], the Rust learner's map) or ``"power"`` (MW, + =
@@ -55,7 +57,7 @@ class Sa2coEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, scenario="ieee33", period="train", guard="exact", security=None, guard_mode="verified", fallback="project", exact_band=None, action="normalized", render_mode=None):
+    def __init__(self, scenario="ieee33", period="train", guard="exact", security=None, guard_mode="verified", fallback="project", reserve="persistence", exact_band=None, action="normalized", render_mode=None):
         from . import _core
 
         if action not in ("normalized", "power"):
@@ -67,7 +69,7 @@ class Sa2coEnv(gym.Env):
         self.guard = guard
         if guard is None:
             raise ValueError("guard=None: an unguarded environment is guard_mode='unguarded' (guard names what assesses: 'exact', 'network' or a folder)")
-        self._grid = _core.Grid(self.scenario, period, guard, guard_mode, fallback, exact_band, security)
+        self._grid = _core.Grid(self.scenario, period, guard, guard_mode, fallback, reserve, exact_band, security)
         self._normalized = action == "normalized"
         n, m = self._grid.n_ess, self._grid.obs_len
         self.high_risk_buses = np.array(self._grid.risk_buses, dtype=np.int64)

@@ -19,7 +19,8 @@ use pyo3::types::{PyBytes, PyDict, PyList};
 use sa2co_agent::policy::{Observation, Spec};
 use sa2co_agent::guarded_step;
 use sa2co_core::guard::GuardFlags;
-use sa2co_guard::{Assessor, Fallback, Guard, GuardConfig, LocalSolver, Mode, Transition};
+use sa2co_core::Reserve;
+use sa2co_guard::{Fallback, Guard, GuardConfig, LocalSolver, Mode, Transition};
 use sa2co_sim::{Env, PeriodName, Scenario};
 use sa2co_store::{shipped_model, SecurityFolder};
 use std::path::{Path, PathBuf};
@@ -49,15 +50,18 @@ fn write_f64(py: Python<'_>, obj: &Bound<'_, PyAny>, v: &[f64]) -> PyResult<()> 
 
 /// The guard configuration of a [`Grid`], parsed as `sa2co run`'s flags are: `guard` is
 /// `exact`, `network` (the frozen network shipped with the scenario's model, or `security`) or a
-/// folder; `guard_mode` verified | paper | unguarded; `fallback` project | cost.
-fn guard_config(scenario_path: &Path, guard: &str, guard_mode: &str, fallback: &str, exact_band: Option<f64>, security: Option<&str>) -> PyResult<GuardConfig> {
+/// folder; `guard_mode` verified | paper | unguarded; `fallback` project | cost; `reserve`
+/// persistence | none.
+#[allow(clippy::too_many_arguments)]
+fn guard_config(scenario_path: &Path, guard: &str, guard_mode: &str, fallback: &str, reserve: &str, exact_band: Option<f64>, security: Option<&str>) -> PyResult<GuardConfig> {
     let mode = <Mode as clap::ValueEnum>::from_str(guard_mode, false).map_err(|_| err(format!("guard_mode={guard_mode:?}: expected 'verified', 'paper' or 'unguarded'")))?;
     let fallback: Fallback = fallback.parse().map_err(|e| err(format!("fallback={fallback:?}: {e}")))?;
+    let reserve: Reserve = reserve.parse().map_err(|e| err(format!("reserve={reserve:?}: {e}")))?;
     let policy_network = match security {
         Some(d) => Some(PathBuf::from(d)),
         None => Some(shipped_model(scenario_path).security()).filter(SecurityFolder::exists).map(|n| n.dir().to_path_buf()),
     };
-    let flags = GuardFlags { assessor: guard.to_string(), exact_band, guard_mode: mode, fallback };
+    let flags = GuardFlags { assessor: guard.to_string(), exact_band, guard_mode: mode, fallback, reserve };
     flags.config(policy_network.as_deref()).map_err(|e| {
         let e = e.replace("--guard network", "guard='network'").replace("--guard", "guard").replace("--exact-band", "exact_band");
         err(format!("{e} (scenario {})", scenario_path.display()))
@@ -82,15 +86,16 @@ struct Grid {
 #[pymethods]
 impl Grid {
     #[new]
-    #[pyo3(signature = (scenario, period = "train", guard = "exact", guard_mode = "verified", fallback = "project", exact_band = None, security = None))]
-    fn new(scenario: &str, period: &str, guard: &str, guard_mode: &str, fallback: &str, exact_band: Option<f64>, security: Option<&str>) -> PyResult<Self> {
+    #[pyo3(signature = (scenario, period = "train", guard = "exact", guard_mode = "verified", fallback = "project", reserve = "persistence", exact_band = None, security = None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(scenario: &str, period: &str, guard: &str, guard_mode: &str, fallback: &str, reserve: &str, exact_band: Option<f64>, security: Option<&str>) -> PyResult<Self> {
         let path = PathBuf::from(scenario);
         let sc = Arc::new(Scenario::load(&path).map_err(|e| err(format!("loading scenario {scenario}: {e}")))?);
         // SAFETY: the scenario lives in the Arc held by this struct, dropped after `guard`
         // (field order); nothing hands the 'static reference out of the struct.
         let sc_ref: &'static Scenario = unsafe { &*Arc::as_ptr(&sc) };
         let period: PeriodName = period.parse().map_err(err)?;
-        let config = guard_config(&path, guard, guard_mode, fallback, exact_band, security)?;
+        let config = guard_config(&path, guard, guard_mode, fallback, reserve, exact_band, security)?;
         let g = Guard::configured(sc_ref, period, &config).map_err(|e| err(format!("guard={guard:?}: {e:#}")))?;
         let opt = LocalSolver::with_fallback(sc_ref, config.fallback).map_err(|e| err(format!("setting up the optimiser: {e}")))?;
         let risk = sa2co_guard::risk::high_risk_buses(sc_ref).map_err(err)?;

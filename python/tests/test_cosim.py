@@ -133,7 +133,7 @@ def test_a_python_agent_that_dies_or_hangs_is_restarted(cosim, fault):
         assert all(row["reason"] == "agent_late" for row in trace[at - 3 : at])
 
 
-@pytest.mark.parametrize("flags, kwargs", [([], {}), (["--guard-mode", "unguarded"], {"guard_mode": "unguarded"}), (["--fallback", "cost", "--guard-mode", "paper"], {"fallback": "cost", "guard_mode": "paper"})])
+@pytest.mark.parametrize("flags, kwargs", [([], {}), (["--guard-mode", "unguarded"], {"guard_mode": "unguarded"}), (["--fallback", "cost", "--guard-mode", "paper"], {"fallback": "cost", "guard_mode": "paper"}), (["--reserve", "none"], {"reserve": "none"})])
 def test_the_environment_runs_the_guard_sa2co_run_runs(cosim, flags, kwargs):
     """One guard configuration: given the same settings (none: the default, verified and exact),
     the Gymnasium environment and the co-simulation's guard process report the same one."""

@@ -13,7 +13,7 @@ use anyhow::{bail, Context, Result};
 use sa2co_agent::policy::Precision;
 use sa2co_agent::train::{read_metrics, Algo, EpisodeMetrics, TrainConfig};
 use sa2co_core::guard::GuardFlags;
-use sa2co_core::{Fallback, Mode};
+use sa2co_core::{Fallback, Mode, Reserve};
 use sa2co_sim::{PeriodName, Scenario};
 use sa2co_store::{atomic, RunFolder};
 use serde::Serialize;
@@ -338,8 +338,9 @@ fn machine() -> String {
 
 /// Table III's guard for each row, named: the paper's SA2CO judges by its network alone, ACPF-SAC
 /// and the taught actor by the exact power flow, SAC, CSAC and MPC execute their own commands.
-/// The paper's algorithms replace an unsafe proposal by eq. 26's cheapest command; the taught
-/// actor has the product's default guard (the safe command closest to its proposal).
+/// The paper's algorithms replace an unsafe proposal by eq. 26's cheapest command and hold no
+/// reserve; the taught actor has the product's default guard (the safe command closest to its
+/// proposal, and the reserve).
 fn table3_guard(algo: Row) -> GuardFlags {
     let mode = match algo {
         Row::Rl(Algo::Sa2co) => Mode::Paper,
@@ -347,8 +348,8 @@ fn table3_guard(algo: Row) -> GuardFlags {
         _ => Mode::Unguarded,
     };
     let assessor = if algo == Row::Rl(Algo::Sa2co) { "network" } else { "exact" };
-    let fallback = if algo == Row::Taught { Fallback::default() } else { Fallback::Cost };
-    GuardFlags { assessor: assessor.into(), guard_mode: mode, fallback, ..GuardFlags::default() }
+    let (fallback, reserve) = if algo == Row::Taught { (Fallback::default(), Reserve::default()) } else { (Fallback::Cost, Reserve::Off) };
+    GuardFlags { assessor: assessor.into(), guard_mode: mode, fallback, reserve, ..GuardFlags::default() }
 }
 
 fn eval_args(a: &ReproduceArgs, algo: Row, checkpoint: Option<PathBuf>) -> EvalArgs {

@@ -129,7 +129,7 @@ fn a_checkpoint_runs_with_the_security_network_beside_it() {
 
     // No guard flags: the exact power flow, verified, whatever came with the policy.
     let exact = run(&["--days", "3", "--agent", policy.to_str().unwrap()]);
-    assert_eq!(exact.summary["guard"], serde_json::json!({"assessor": {"kind": "exact"}, "mode": "verified", "fallback": "project"}));
+    assert_eq!(exact.summary["guard"], serde_json::json!({"assessor": {"kind": "exact"}, "mode": "verified", "fallback": "project", "reserve": "persistence"}));
     assert_same(&exact.trace, &in_process(policy.to_str().unwrap(), STEPS, None));
 }
 

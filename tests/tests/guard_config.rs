@@ -21,13 +21,20 @@ fn guard_of_run(flags: &[&str]) -> Value {
 fn every_guard_configuration_reaches_the_guard_process_and_the_summary() {
     let net = shipped_security();
     let cases: Vec<(Vec<&str>, Value)> = vec![
-        (vec![], json!({"assessor": {"kind": "exact"}, "mode": "verified", "fallback": "project"})),
-        (vec!["--guard-mode", "paper"], json!({"assessor": {"kind": "exact"}, "mode": "paper", "fallback": "project"})),
-        (vec!["--guard-mode", "unguarded"], json!({"assessor": {"kind": "exact"}, "mode": "unguarded", "fallback": "project"})),
-        (vec!["--fallback", "cost"], json!({"assessor": {"kind": "exact"}, "mode": "verified", "fallback": "cost"})),
-        (vec!["--guard", &net], json!({"assessor": {"kind": "network", "dir": net}, "mode": "verified", "fallback": "project"})),
-        (vec!["--guard", &net, "--guard-mode", "paper", "--fallback", "cost"], json!({"assessor": {"kind": "network", "dir": net}, "mode": "paper", "fallback": "cost"})),
-        (vec!["--guard", &net, "--exact-band", "0.01"], json!({"assessor": {"kind": "hybrid", "dir": net, "band_pu": 0.01}, "mode": "verified", "fallback": "project"})),
+        (vec![], json!({"assessor": {"kind": "exact"}, "mode": "verified", "fallback": "project", "reserve": "persistence"})),
+        (vec!["--guard-mode", "paper"], json!({"assessor": {"kind": "exact"}, "mode": "paper", "fallback": "project", "reserve": "persistence"})),
+        (vec!["--guard-mode", "unguarded"], json!({"assessor": {"kind": "exact"}, "mode": "unguarded", "fallback": "project", "reserve": "persistence"})),
+        (vec!["--fallback", "cost"], json!({"assessor": {"kind": "exact"}, "mode": "verified", "fallback": "cost", "reserve": "persistence"})),
+        (vec!["--guard", &net], json!({"assessor": {"kind": "network", "dir": net}, "mode": "verified", "fallback": "project", "reserve": "persistence"})),
+        (
+            vec!["--guard", &net, "--guard-mode", "paper", "--fallback", "cost", "--reserve", "none"],
+            json!({"assessor": {"kind": "network", "dir": net}, "mode": "paper", "fallback": "cost", "reserve": "none"}),
+        ),
+        (vec!["--reserve", "none"], json!({"assessor": {"kind": "exact"}, "mode": "verified", "fallback": "project", "reserve": "none"})),
+        (
+            vec!["--guard", &net, "--exact-band", "0.01"],
+            json!({"assessor": {"kind": "hybrid", "dir": net, "band_pu": 0.01}, "mode": "verified", "fallback": "project", "reserve": "persistence"}),
+        ),
     ];
     for (flags, want) in cases {
         assert_eq!(guard_of_run(&flags), want, "sa2co run {flags:?}");
@@ -42,9 +49,9 @@ fn guard_of_training(algo: &str, dir: &std::path::Path) -> Value {
 }
 
 /// With no guard flags, the co-simulation, the evaluation and what training says its policy
-/// deploys with are the same guard: verified, exact, project. Training itself names the paper's
-/// configuration: the exact power flow alone deciding for ACPF-SAC, nothing for SAC, and eq. 26
-/// replacing what is refused.
+/// deploys with are the same guard: verified, exact, project, with the reserve. Training itself
+/// names the paper's configuration: the exact power flow alone deciding for ACPF-SAC, nothing for
+/// SAC, eq. 26 replacing what is refused, and no reserve.
 #[test]
 fn run_eval_and_train_have_one_default_guard() {
     let dir = tempfile::tempdir().unwrap();
@@ -54,10 +61,10 @@ fn run_eval_and_train_have_one_default_guard() {
     let eval: Value = serde_json::from_str(&std::fs::read_to_string(&j).unwrap()).unwrap();
     let run = guard_of_run(&[]);
     assert_eq!(eval["guard"], run);
-    assert_eq!(run, json!({"assessor": {"kind": "exact"}, "mode": "verified", "fallback": "project"}));
+    assert_eq!(run, json!({"assessor": {"kind": "exact"}, "mode": "verified", "fallback": "project", "reserve": "persistence"}));
     for (algo, mode) in [("acpf-sac", "paper"), ("sac", "unguarded")] {
         let g = guard_of_training(algo, &dir.path().join(algo));
         assert_eq!(g["deployment"], run, "train --algo {algo}");
-        assert_eq!(g["training"], json!({"assessor": {"kind": "exact"}, "mode": mode, "fallback": "cost"}), "train --algo {algo}");
+        assert_eq!(g["training"], json!({"assessor": {"kind": "exact"}, "mode": mode, "fallback": "cost", "reserve": "none"}), "train --algo {algo}");
     }
 }
