@@ -4,10 +4,16 @@
 use sa2co_e2e::*;
 use sa2co_ipc::service::{self, Role, RunId};
 use std::process::Command;
+use std::sync::Mutex;
 use std::time::Duration;
+
+/// Any sa2co command that starts removes the stale resources it finds, so the two tests take
+/// turns: the other's `sa2co swap` would otherwise clean up the crashed run before `next` does.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 #[test]
 fn swap_refuses_a_run_of_another_user() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     // A fake run: its services, created here, then given to another user.
     let run = RunId::fresh();
     let node = service::node(Role::Launcher, run).unwrap();
@@ -33,6 +39,7 @@ fn swap_refuses_a_run_of_another_user() {
 
 #[test]
 fn a_crashed_run_leaves_nothing_for_the_next() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let mut r = start(&["--days", "5", "--realtime", "50", "--agent", "rule"]);
     r.wait_started();
     std::thread::sleep(Duration::from_millis(300));
