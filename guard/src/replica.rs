@@ -129,7 +129,7 @@ impl<'a> Replica<'a> {
     /// Whether an admissible proposal would discharge into the reserve: refused before any
     /// assessment, as it would spend what the hours ahead are forecast to need.
     pub fn spends_reserve(&self, p: &[f64]) -> bool {
-        self.reserve_binds() && self.admissible(p).is_ok() && p.iter().zip(self.bounds()).any(|(&x, (lo, _))| x < lo)
+        self.reserve == Reserve::Persistence && self.admissible(p).is_ok() && p.iter().zip(self.bounds()).any(|(&x, (lo, _))| x < lo)
     }
 
     /// The checks that come before any voltage assessment: one finite power per ESS, inside its
@@ -210,7 +210,7 @@ impl<'a> Replica<'a> {
     /// power flows: 0 when the idle feeder is inside, 1 when full discharge is not enough or a
     /// power flow fails.
     fn idle_need(&mut self) -> f64 {
-        let vmin = self.limits.vmin_pu + std::env::var("RES_MARGIN").ok().and_then(|s| s.parse::<f64>().ok()).unwrap_or(0.0);
+        let vmin = self.limits.vmin_pu;
         let mut shortfall = |p: &[f64]| self.env.power_flow(p).ok().map(|s| vmin - s.vm_pu.iter().copied().fold(f64::INFINITY, f64::min));
         let idle = match shortfall(&vec![0.0; self.sc.ess.len()]) {
             Some(x) if x <= 0.0 => return 0.0,

@@ -187,13 +187,10 @@ impl<'a> Guard<'a> {
             match self.solve_checked(opt, &unreserved, &mut checks) {
                 Ok(p) => return decision(p, Source::Optimiser, Reason::None, checks),
                 Err(l) => {
-                    let better = match (&l.0, &least.0) {
-                        (Some((_, c)), Some((_, c0))) => c.violation.less_harm_than(&c0.violation),
-                        (Some(_), None) => true,
-                        (None, _) => false,
-                    };
-                    if better {
-                        least = l;
+                    if let Some((_, c)) = &l.0 {
+                        if least.0.as_ref().is_none_or(|(_, c0)| c.violation.less_harm_than(&c0.violation)) {
+                            least = l;
+                        }
                     }
                 }
             }

@@ -154,16 +154,16 @@ impl Situation {
 /// whenever it is whole, so a run's stored rounds are drawn as they were.
 fn window(sc: &Scenario, pool: Period, rng: &mut ChaCha8Rng) -> Result<Period> {
     let n = sc.train.days() as u64;
-    let mut gaps = Vec::new();
+    let mut gap = String::new();
     for _ in 0..100 {
         let first = pool.first + chrono::Days::new(rng.gen_range(0..=pool.days() as u64 - n));
         let w = Period { first, last: first + chrono::Days::new(n - 1) };
         match (Scenario { train: w, ..sc.clone() }).profile(PeriodName::Train) {
             Ok(_) => return Ok(w),
-            Err(e) => gaps.push(e.to_string()),
+            Err(e) => gap = e.to_string(),
         }
     }
-    anyhow::bail!("{}: 100 windows drawn from {} .. {} all had gaps in the series, the last: {}", sc.file, pool.first, pool.last, gaps.last().map_or("", String::as_str))
+    anyhow::bail!("{}: 100 windows drawn from {} .. {} all had gaps in the series, the last: {gap}", sc.file, pool.first, pool.last)
 }
 
 /// The states of one rollout and the teacher's action in each, in [−1, 1] per ESS.
